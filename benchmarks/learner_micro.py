@@ -1,0 +1,82 @@
+"""Learner micro-benchmark: parameter count and forward / forward+backward time.
+
+Batch 32 of 6 x 48 x 64 uint8 depth frames, 10 actions (the paper's setting,
+§IV-A), for each architecture / shift variant.  CPU, 2 threads.
+
+    python benchmarks/learner_micro.py [--batch 32] [--iters 10] [--rounds 3]
+
+(with the package installed, or ``PYTHONPATH=.`` from the repository root).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from vertinav.modules import make_q_network
+
+VARIANTS = {
+    "tsm-forward": {"arch": "tsm", "shift": "forward"},
+    "tsm-bidirectional": {"arch": "tsm", "shift": "bidirectional"},
+    "tsm-none": {"arch": "tsm", "shift": "none"},
+    "stacked": {"arch": "stacked"},
+}
+
+
+def _time_ms(fn, iters: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        fn()
+    t0 = time.perf_counter()
+    for _ in range(iters):
+        fn()
+    return (time.perf_counter() - t0) / iters * 1e3
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--iters", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    pixels = torch.randint(0, 256, (args.batch, 6, 48, 64), dtype=torch.uint8)
+    print(
+        f"torch={torch.__version__} threads={torch.get_num_threads()} "
+        f"batch={args.batch} frames=6 size=48x64 actions=10 iters={args.iters} "
+        f"rounds={args.rounds} (median)"
+    )
+    nets = {name: make_q_network(cfg, num_actions=10) for name, cfg in VARIANTS.items()}
+    # Process-wide warm-up (oneDNN kernels, allocator) before any timing, so the
+    # first variant is not penalised.
+    for net in nets.values():
+        for _ in range(3):
+            net(pixels).square().mean().backward()
+    # Interleaved rounds, median per variant: robust to a shared, noisy CPU.
+    times: dict[str, dict[str, list[float]]] = {n: {"fwd": [], "fwdbwd": []} for n in nets}
+    for _ in range(args.rounds):
+        for name, net in nets.items():
+
+            def fwd(net=net):
+                with torch.no_grad():
+                    net(pixels)
+
+            def fwdbwd(net=net):
+                net.zero_grad(set_to_none=True)
+                net(pixels).square().mean().backward()
+
+            times[name]["fwd"].append(_time_ms(fwd, args.iters))
+            times[name]["fwdbwd"].append(_time_ms(fwdbwd, args.iters))
+    for name, net in nets.items():
+        params = sum(p.numel() for p in net.parameters())
+        fwd_ms = statistics.median(times[name]["fwd"])
+        fwdbwd_ms = statistics.median(times[name]["fwdbwd"])
+        print(f"{name:18s} params={params} fwd_ms={fwd_ms:.2f} fwdbwd_ms={fwdbwd_ms:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""Reward functions: the paper's Lidar-zone reward (§IV-C) and its baseline (§IV-D).
+
+Every equation lives here, and each reward returns its per-term values so the
+env can report them (as Gymnasium's MuJoCo envs do in ``info``).
+
+Velocities are the *commanded* ones by default (``velocity_source``): Eq. 10's
+case ``v_x = 0`` only makes sense for commands, a measured speed is never
+exactly zero. Interpretations are recorded in ``docs/interpretations.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vertinav.envs.sensors import LidarReading
+
+ZONE_HIGH_SPEED, ZONE_TURNING, ZONE_UP, ZONE_DOWN, ZONE_COLLISION = 0, 1, 2, 3, 4
+ZONE_NAMES = ("high_speed", "turning", "up", "down", "collision")
+
+
+@dataclass
+class ProposedRewardConfig:
+    turning_distance: float = 1.7  # m, §IV-C1: closer obstacles are in the turning zone
+    collision_distance: float = 0.8  # m, §IV-C4: min distance that counts as a collision
+    vertical_clearance: float = 0.4  # m, §IV-C4: L4/L5 ground/ceiling clearance
+    lam: float = 1.0  # lambda, Eq. 7/8 weight of |v_z| (not given in the paper)
+    alpha: float = 0.1  # Eq. 8 temporal discount of consecutive yaws (not given)
+    beta: float = 2.0  # Eq. 9, given in the paper
+    equal_tolerance: float = 0.15  # m, "min_x2 equals min_x3" (Turning condition 2)
+    collision_reward: float = -1.0
+    # "clearance": L2/L3 hits count only within the vertical collision margin of
+    # the flight level (closes the climb-and-bob loophole); "literal": all hits.
+    zone_gating: str = "clearance"
+    hull_half_height: float = 0.05  # m, added to the margin of the clearance gating
+
+
+class ProposedReward:
+    """Lidar-zone reward, Eqs. 7-9 plus the collision reward of §IV-C4."""
+
+    TERMS = ("high_speed", "turning", "up_down", "collision")
+
+    def __init__(self, cfg: ProposedRewardConfig | None = None):
+        self.cfg = cfg or ProposedRewardConfig()
+        if self.cfg.zone_gating not in ("clearance", "literal"):
+            raise ValueError(f"zone_gating must be 'clearance' or 'literal', got {self.cfg.zone_gating!r}")
+
+    # -- the four equations -------------------------------------------------
+    def high_speed(self, vx, wz, vz):
+        """Eq. 7, high-speed reward: R = v_x - |omega| - lambda |v_z|."""
+        return vx - abs(wz) - self.cfg.lam * abs(vz)
+
+    def turning(self, vx, wz, vz, n_yaw):
+        """Eq. 8, turning reward: R = |omega| (1 - alpha (n_yaw - 1)) - v_x - lambda |v_z|."""
+        return abs(wz) * (1.0 - self.cfg.alpha * (n_yaw - 1)) - vx - self.cfg.lam * abs(vz)
+
+    def up_down(self, vx, wz, vz, lower: bool):
+        """Eq. 9, up/down reward: R = +-beta v_z - v_x - |omega|.
+
+        The paper prints both cases with +beta v_z; read as the text says: climbing
+        is rewarded for an obstacle in the lower zone (min_x3 < min_x2), descending
+        for one in the upper zone (min_x3 > min_x2).
+        """
+        sign = 1.0 if lower else -1.0
+        return sign * self.cfg.beta * vz - vx - abs(wz)
+
+    # -- zones --------------------------------------------------------------
+    def zone_inputs(self, lidar: LidarReading) -> tuple[float, float, float]:
+        """Nearest forward distance and the (possibly gated) min x of L2 and L3."""
+        p2, p3 = lidar.points2, lidar.points3
+        if self.cfg.zone_gating == "clearance":
+            margin = self.cfg.vertical_clearance + self.cfg.hull_half_height
+            p2 = np.where((np.abs(p2[:, 2]) < margin)[:, None], p2, np.nan)
+            p3 = np.where((np.abs(p3[:, 2]) < margin)[:, None], p3, np.nan)
+        with np.errstate(invalid="ignore"):
+            min_x2 = float(np.nanmin(p2[:, 0])) if not np.all(np.isnan(p2[:, 0])) else math.inf
+            min_x3 = float(np.nanmin(p3[:, 0])) if not np.all(np.isnan(p3[:, 0])) else math.inf
+            d23 = np.linalg.norm(np.concatenate([p2, p3]), axis=1)
+        near = min(lidar.d1, float(np.nanmin(d23)) if not np.all(np.isnan(d23)) else math.inf)
+        return near, min_x2, min_x3
+
+    def zone(self, lidar: LidarReading) -> int:
+        near, min_x2, min_x3 = self.zone_inputs(lidar)
+        if near >= self.cfg.turning_distance:
+            return ZONE_HIGH_SPEED
+        if (math.isinf(min_x2) and math.isinf(min_x3)) or abs(min_x2 - min_x3) <= self.cfg.equal_tolerance:
+            return ZONE_TURNING
+        return ZONE_UP if min_x3 < min_x2 else ZONE_DOWN
+
+    def lidar_collision(self, lidar: LidarReading) -> bool:
+        """§IV-C4: min distance < 0.8 m, or ground/ceiling clearance < 0.4 m."""
+        c = self.cfg
+        return lidar.d1 < c.collision_distance or lidar.up < c.vertical_clearance or lidar.down < c.vertical_clearance
+
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int):
+        """Returns (reward, per-term dict, zone id)."""
+        terms = dict.fromkeys(self.TERMS, 0.0)
+        if contact or self.lidar_collision(lidar):
+            terms["collision"] = self.cfg.collision_reward
+            return self.cfg.collision_reward, terms, ZONE_COLLISION
+        zone = self.zone(lidar)
+        if zone == ZONE_HIGH_SPEED:
+            r = terms["high_speed"] = self.high_speed(vx, wz, vz)
+        elif zone == ZONE_TURNING:
+            r = terms["turning"] = self.turning(vx, wz, vz, n_yaw)
+        else:
+            r = terms["up_down"] = self.up_down(vx, wz, vz, lower=zone == ZONE_UP)
+        return r, terms, zone
+
+
+@dataclass
+class BaselineRewardConfig:
+    collision_reward: float = -10.0
+    turn_scale: float = 1.2
+    climb_scale: float = 1.25
+
+
+class BaselineReward:
+    """Eq. 10, baseline reward (no Lidar): v_x forward, 1.2 (|omega| + 1.25 |v_z|) otherwise, -10 on collision."""
+
+    TERMS = ("forward", "maneuver", "collision")
+
+    def __init__(self, cfg: BaselineRewardConfig | None = None):
+        self.cfg = cfg or BaselineRewardConfig()
+
+    def lidar_collision(self, lidar: LidarReading) -> bool:
+        return False  # the baseline uses no Lidar (§IV-D)
+
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int):
+        terms = dict.fromkeys(self.TERMS, 0.0)
+        if contact:
+            terms["collision"] = self.cfg.collision_reward
+            return self.cfg.collision_reward, terms, ZONE_COLLISION
+        if vx > 0:
+            r = terms["forward"] = vx
+        else:
+            r = terms["maneuver"] = self.cfg.turn_scale * (abs(wz) + self.cfg.climb_scale * abs(vz))
+        return r, terms, -1
+
+
+def make_reward(name: str, params: dict | None = None):
+    params = dict(params or {})
+    classes = {"proposed": (ProposedReward, ProposedRewardConfig), "baseline": (BaselineReward, BaselineRewardConfig)}
+    if name not in classes:
+        raise ValueError(f"unknown reward {name!r}; known: {sorted(classes)}")
+    cls, cfg_cls = classes[name]
+    known = set(cfg_cls.__dataclass_fields__)
+    unknown = set(params) - known
+    if unknown:
+        raise ValueError(f"unknown {name} reward parameter(s) {sorted(unknown)}; known: {sorted(known)}")
+    return cls(cfg_cls(**params))

@@ -1,0 +1,114 @@
+"""Observation transforms: depth -> normalised image, a monocular-depth noise model.
+
+Frame stacking is TorchRL's ``CatFrames`` (6 frames, §IV-A); see ``make_env``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite
+from torchrl.envs import Transform
+
+
+class DepthToImage(Transform):
+    """Metric depth [*, H, W] -> normalised uint8 image [*, 1, h, w].
+
+    ``mode="scale"``: 0 at ``min_depth``, 255 at ``max_depth``; ``mode="invert"``:
+    255 near, 0 far (disparity-like, as monocular estimators such as MiDaS output).
+    Depth is clipped to [min_depth, max_depth] first, and resized with OpenCV
+    (``INTER_AREA``) when ``size`` differs from the camera's. uint8 keeps the
+    replay buffer small (see docs/training.md).
+    """
+
+    def __init__(self, in_key="depth", out_key="pixels", min_depth: float = 0.1, max_depth: float = 6.0,
+                 mode: str = "scale", size: tuple[int, int] | None = None):
+        super().__init__(in_keys=[in_key], out_keys=[out_key])
+        if mode not in ("scale", "invert"):
+            raise ValueError(f"DepthToImage mode must be 'scale' or 'invert', got {mode!r}")
+        if not 0 <= min_depth < max_depth:
+            raise ValueError(f"DepthToImage needs 0 <= min_depth < max_depth, got {min_depth}, {max_depth}")
+        self.min_depth, self.max_depth, self.mode = float(min_depth), float(max_depth), mode
+        self.size = tuple(size) if size is not None else None
+
+    def _apply_transform(self, depth: torch.Tensor) -> torch.Tensor:
+        x = (depth.clamp(self.min_depth, self.max_depth) - self.min_depth) / (self.max_depth - self.min_depth)
+        if self.mode == "invert":
+            x = 1.0 - x
+        if self.size is not None and tuple(x.shape[-2:]) != self.size:
+            flat = x.reshape(-1, *x.shape[-2:]).cpu().numpy()
+            h, w = self.size
+            out = np.stack([cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA) for f in flat])
+            x = torch.from_numpy(out).reshape(*x.shape[:-2], h, w)
+        return (x * 255.0 + 0.5).to(torch.uint8).unsqueeze(-3)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        src = observation_spec[self.in_keys[0]]
+        h, w = self.size if self.size is not None else src.shape[-2:]
+        observation_spec[self.out_keys[0]] = Bounded(0, 255, (*src.shape[:-2], 1, h, w), dtype=torch.uint8,
+                                                     device=src.device)
+        return observation_spec
+
+
+class DepthNoise(Transform):
+    """Corrupts metric depth the way a monocular depth estimator does (sim-to-real).
+
+    Per episode: a global scale error ``s ~ U(1 - scale_error, 1 + scale_error)``
+    (monocular depth is only known up to scale). Per frame: blur across depth
+    edges (estimators smear object boundaries), multiplicative Gaussian noise that
+    grows with depth, and holes (pixels dropped to ``hole_value``).
+    """
+
+    def __init__(self, in_key="depth", scale_error: float = 0.15, edge_blur: int = 5, edge_threshold: float = 0.5,
+                 noise_std: float = 0.03, hole_prob: float = 0.01, hole_value: float = 0.0, seed: int | None = None):
+        super().__init__(in_keys=[in_key], out_keys=[in_key])
+        if edge_blur and edge_blur % 2 == 0:
+            raise ValueError(f"DepthNoise edge_blur must be odd (an OpenCV kernel size), got {edge_blur}")
+        self.scale_error, self.edge_blur, self.edge_threshold = scale_error, edge_blur, edge_threshold
+        self.noise_std, self.hole_prob, self.hole_value = noise_std, hole_prob, hole_value
+        self.rng = np.random.default_rng(seed)
+        self.scale = None
+
+    def set_seed(self, seed: int | None):
+        self.rng = np.random.default_rng(seed)
+
+    def _new_scale(self, batch_shape):
+        self.scale = self.rng.uniform(1 - self.scale_error, 1 + self.scale_error, size=batch_shape or (1,))
+
+    def _corrupt(self, frame: np.ndarray, scale: float) -> np.ndarray:
+        out = frame * scale
+        if self.edge_blur:
+            blurred = cv2.GaussianBlur(out, (self.edge_blur, self.edge_blur), 0)
+            gx, gy = cv2.Sobel(out, cv2.CV_32F, 1, 0), cv2.Sobel(out, cv2.CV_32F, 0, 1)
+            edges = np.hypot(gx, gy) > self.edge_threshold
+            out = np.where(edges, blurred, out)
+        if self.noise_std:
+            out = out * (1.0 + self.noise_std * self.rng.standard_normal(out.shape).astype(np.float32))
+        if self.hole_prob:
+            out[self.rng.random(out.shape) < self.hole_prob] = self.hole_value
+        return np.maximum(out, 0.0).astype(np.float32)
+
+    def _apply_transform(self, depth: torch.Tensor) -> torch.Tensor:
+        batch = tuple(depth.shape[:-2])
+        if self.scale is None or self.scale.shape != (batch or (1,)):
+            self._new_scale(batch)
+        flat = depth.reshape(-1, *depth.shape[-2:]).cpu().numpy()
+        scales = self.scale.reshape(-1)
+        out = np.stack([self._corrupt(f, float(s)) for f, s in zip(flat, scales)])
+        return torch.from_numpy(out).reshape(depth.shape)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        batch = tuple(tensordict_reset.batch_size)
+        if self.scale is None or self.scale.shape != (batch or (1,)):
+            self._new_scale(batch)
+        else:  # new scale only for the envs that reset
+            fresh = self.rng.uniform(1 - self.scale_error, 1 + self.scale_error, size=self.scale.shape)
+            mask = tensordict.get("_reset", None) if tensordict is not None else None
+            mask = np.ones(self.scale.shape, bool) if mask is None else mask.reshape(self.scale.shape).cpu().numpy()
+            self.scale = np.where(mask, fresh, self.scale)
+        return self._call(tensordict_reset)

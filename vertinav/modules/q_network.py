@@ -1,0 +1,360 @@
+"""Dueling Q networks over a window of depth frames (§IV-A, Fig. 1, Eq. 4).
+
+Two architectures share the same dueling head (Eq. 4)::
+
+    Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a')
+
+* :class:`TSMQNetwork` -- the paper's network (§IV-A, Fig. 1): each of the
+  ``T`` frames goes through the same 2-D CNN, with a parameter-free
+  :class:`~vertinav.modules.temporal_shift.TemporalShift` after the first and
+  the second convolution so that features mix across time; the features of
+  all frames are then concatenated and fed to the dueling head.
+* :class:`StackedFramesQNetwork` -- the ablation in the style of Xie et al.
+  2017 / Kim et al. 2022: the ``T`` frames are the input channels of a
+  single CNN of the same layer sizes.
+
+Both take a ``pixels`` tensor of shape ``[*batch, T, H, W]`` (``uint8`` in
+``0..255`` or float on the same scale) and return action values of shape
+``[*batch, num_actions]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from vertinav.modules.temporal_shift import TemporalShift
+
+__all__ = [
+    "DuelingHead",
+    "TSMQNetwork",
+    "StackedFramesQNetwork",
+    "make_q_network",
+    "make_qvalue_actor",
+    "make_egreedy",
+    "ARCHS",
+    "SHIFTS",
+]
+
+ARCHS = ("tsm", "stacked")
+SHIFTS = ("forward", "bidirectional", "none")
+
+# (kernel, stride, padding) of conv1..conv3.
+_CONV_GEOMETRY = ((5, 2, 2), (3, 2, 1), (3, 2, 1))
+
+
+def _conv_out(size: int) -> int:
+    for k, s, p in _CONV_GEOMETRY:
+        size = (size + 2 * p - k) // s + 1
+    return size
+
+
+def _check_channels(channels: Sequence[int]) -> tuple[int, int, int]:
+    channels = tuple(int(c) for c in channels)
+    if len(channels) != 3 or any(c <= 0 for c in channels):
+        raise ValueError(
+            f"channels must be three positive ints (conv1, conv2, conv3), got {channels}"
+        )
+    return channels
+
+
+class DuelingHead(nn.Module):
+    """Shared hidden layer, then value and advantage streams (Eq. 4).
+
+    ``Q = V + A - A.mean(-1, keepdim=True)``.  The sub-modules ``value`` and
+    ``advantage`` are plain :class:`~torch.nn.Linear` layers, so hooks can
+    read ``V`` and ``A`` directly.
+    """
+
+    def __init__(self, in_features: int, hidden: int, num_actions: int) -> None:
+        super().__init__()
+        self.num_actions = int(num_actions)
+        self.fc = nn.Linear(in_features, hidden)
+        self.value = nn.Linear(hidden, 1)
+        self.advantage = nn.Linear(hidden, self.num_actions)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        h = F.relu(self.fc(features))
+        v = self.value(h)
+        a = self.advantage(h)
+        return v + a - a.mean(-1, keepdim=True)
+
+
+class _FramesQNetworkBase(nn.Module):
+    """Input checks and batch flattening shared by both architectures."""
+
+    num_actions: int
+    frames: int
+    height: int
+    width: int
+    input_scale: float
+
+    def _init_common(self, num_actions, frames, height, width, input_scale):
+        if int(num_actions) < 1:
+            raise ValueError(f"num_actions must be >= 1, got {num_actions}")
+        if int(frames) < 1:
+            raise ValueError(f"frames must be >= 1, got {frames}")
+        self.num_actions = int(num_actions)
+        self.frames = int(frames)
+        self.height = int(height)
+        self.width = int(width)
+        self.input_scale = float(input_scale)
+        self.feat_h = _conv_out(self.height)
+        self.feat_w = _conv_out(self.width)
+        if self.feat_h < 1 or self.feat_w < 1:
+            raise ValueError(f"frame size {height}x{width} is too small for 3 convs")
+
+    def _prepare(self, pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
+        """Check ``[*batch, T, H, W]``; return float ``[B, T, H, W]`` and batch shape."""
+        if pixels.dim() < 3:
+            raise ValueError(
+                f"pixels must have shape [*batch, T, H, W], got {tuple(pixels.shape)}"
+            )
+        t, h, w = pixels.shape[-3:]
+        if t != self.frames:
+            raise ValueError(
+                f"pixels have {t} frames but the network was built for "
+                f"frames={self.frames}"
+            )
+        if (h, w) != (self.height, self.width):
+            raise ValueError(
+                f"pixels are {h}x{w} (HxW) but the network was built for "
+                f"{self.height}x{self.width}"
+            )
+        batch_shape = pixels.shape[:-3]
+        b = math.prod(batch_shape)
+        dtype = self.head.fc.weight.dtype
+        x = pixels.to(dtype=dtype) * self.input_scale
+        return x.reshape(b, t, h, w), batch_shape
+
+
+class TSMQNetwork(_FramesQNetworkBase):
+    """Per-frame CNN with temporal shift and a dueling head (§IV-A, Fig. 1, Eq. 4).
+
+    Pipeline, for ``pixels`` of shape ``[*batch, T, H, W]``:
+
+    1. float conversion and scaling by ``input_scale`` (``1/255`` maps
+       ``uint8`` depth images to ``[0, 1]``);
+    2. the ``T`` frames are folded into the batch: ``[B*T, 1, H, W]``;
+    3. ``conv1`` (1 -> c1, k5 s2 p2) + ReLU, temporal shift,
+       ``conv2`` (c1 -> c2, k3 s2 p1) + ReLU, temporal shift,
+       ``conv3`` (c2 -> c3, k3 s2 p1) + ReLU -- the shift reshapes to
+       ``[B, T, C, h, w]``, moves channels between frames and reshapes back;
+    4. the features of all ``T`` frames are flattened together and fed to the
+       :class:`DuelingHead` (``Linear(hidden)`` + ReLU, then
+       ``Q = V + A - mean A``, Eq. 4).
+
+    Args:
+        num_actions: size of the discrete action set.
+        frames: ``T``, the number of stacked frames (paper: 6).
+        height, width: frame size (paper: 48 x 64).
+        channels: output channels of conv1..conv3.
+        hidden: width of the shared hidden layer of the head.
+        shift: ``"forward"`` (paper: previous frame only),
+            ``"bidirectional"`` (original TSM) or ``"none"`` (per-frame CNN
+            without shift, an ablation).
+        fold_div: ``s``, a ``1/s`` fraction of channels is shifted each way;
+            ``None``: 5 for ``"forward"``, 8 for ``"bidirectional"``.
+        input_scale: factor applied after float conversion.
+
+    Returns (``forward``): action values of shape ``[*batch, num_actions]``.
+    """
+
+    def __init__(
+        self,
+        num_actions: int,
+        frames: int = 6,
+        height: int = 48,
+        width: int = 64,
+        channels: Sequence[int] = (16, 32, 32),
+        hidden: int = 256,
+        shift: str = "forward",
+        fold_div: int | None = None,
+        input_scale: float = 1.0 / 255.0,
+    ) -> None:
+        super().__init__()
+        self._init_common(num_actions, frames, height, width, input_scale)
+        if shift not in SHIFTS:
+            raise ValueError(f"shift must be one of {SHIFTS}, got {shift!r}")
+        c1, c2, c3 = _check_channels(channels)
+        self.channels = (c1, c2, c3)
+        self.shift_mode = shift
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = _CONV_GEOMETRY
+        self.conv1 = nn.Conv2d(1, c1, k1, stride=s1, padding=p1)
+        self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
+        self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
+        if shift == "none":
+            self.shift1 = nn.Identity()
+            self.shift2 = nn.Identity()
+        else:
+            self.shift1 = TemporalShift(shift, fold_div)
+            self.shift2 = TemporalShift(shift, fold_div)
+        in_features = self.frames * c3 * self.feat_h * self.feat_w
+        self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+
+    def _shift(self, shift: nn.Module, y: torch.Tensor, b: int) -> torch.Tensor:
+        bt, c, h, w = y.shape
+        y = shift(y.reshape(b, self.frames, c, h, w))
+        return y.reshape(bt, c, h, w)
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        x, batch_shape = self._prepare(pixels)
+        b = x.shape[0]
+        y = x.reshape(b * self.frames, 1, self.height, self.width)
+        y = F.relu(self.conv1(y))
+        y = self._shift(self.shift1, y, b)
+        y = F.relu(self.conv2(y))
+        y = self._shift(self.shift2, y, b)
+        y = F.relu(self.conv3(y))
+        q = self.head(y.reshape(b, -1))
+        return q.reshape(*batch_shape, self.num_actions)
+
+
+class StackedFramesQNetwork(_FramesQNetworkBase):
+    """Frames-as-channels CNN with a dueling head (ablation; §IV-A, Eq. 4).
+
+    The stacked-frames baseline of Xie et al. 2017 / Kim et al. 2022: the
+    ``T`` frames are the input channels of one CNN (``conv1`` has
+    ``in_channels = T``), with the same layer sizes as :class:`TSMQNetwork`
+    and the same :class:`DuelingHead`.  Same arguments (minus the shift
+    ones) and same call signature: ``[*batch, T, H, W] -> [*batch, num_actions]``.
+    """
+
+    def __init__(
+        self,
+        num_actions: int,
+        frames: int = 6,
+        height: int = 48,
+        width: int = 64,
+        channels: Sequence[int] = (16, 32, 32),
+        hidden: int = 256,
+        input_scale: float = 1.0 / 255.0,
+    ) -> None:
+        super().__init__()
+        self._init_common(num_actions, frames, height, width, input_scale)
+        c1, c2, c3 = _check_channels(channels)
+        self.channels = (c1, c2, c3)
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = _CONV_GEOMETRY
+        self.conv1 = nn.Conv2d(self.frames, c1, k1, stride=s1, padding=p1)
+        self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
+        self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
+        in_features = c3 * self.feat_h * self.feat_w
+        self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        x, batch_shape = self._prepare(pixels)
+        y = F.relu(self.conv1(x))
+        y = F.relu(self.conv2(y))
+        y = F.relu(self.conv3(y))
+        q = self.head(y.reshape(x.shape[0], -1))
+        return q.reshape(*batch_shape, self.num_actions)
+
+
+_CFG_KEYS = ("arch", "shift", "channels", "hidden", "fold_div", "input_scale")
+
+
+def make_q_network(
+    cfg: Mapping | None = None,
+    num_actions: int = 10,
+    frames: int = 6,
+    height: int = 48,
+    width: int = 64,
+) -> nn.Module:
+    """Build the Q network of §IV-A (Fig. 1, Eq. 4) or its ablation from a config.
+
+    ``cfg`` keys (all optional; any mapping, e.g. an OmegaConf ``DictConfig``):
+
+    * ``arch``: ``"tsm"`` (default, :class:`TSMQNetwork`) or ``"stacked"``
+      (:class:`StackedFramesQNetwork`);
+    * ``shift``: ``"forward"`` (default) | ``"bidirectional"`` | ``"none"``;
+      only for ``arch="tsm"`` (``"stacked"`` accepts only ``None``/``"none"``);
+    * ``channels``: three conv widths, default ``(16, 32, 32)``;
+    * ``hidden``: head hidden width, default 256;
+    * ``fold_div``: the shift divisor ``s`` (``arch="tsm"`` only);
+    * ``input_scale``: default ``1/255``.
+
+    Unknown keys raise :class:`ValueError` naming the key.
+    """
+    cfg = dict(cfg) if cfg is not None else {}
+    for key in cfg:
+        if key not in _CFG_KEYS:
+            raise ValueError(
+                f"unknown Q-network config key {key!r}; allowed keys: {_CFG_KEYS}"
+            )
+    arch = cfg.get("arch", "tsm")
+    if arch not in ARCHS:
+        raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
+    kwargs = dict(num_actions=num_actions, frames=frames, height=height, width=width)
+    if cfg.get("channels") is not None:
+        kwargs["channels"] = tuple(int(c) for c in cfg["channels"])
+    if cfg.get("hidden") is not None:
+        kwargs["hidden"] = int(cfg["hidden"])
+    if cfg.get("input_scale") is not None:
+        kwargs["input_scale"] = float(cfg["input_scale"])
+    if arch == "tsm":
+        if cfg.get("shift") is not None:
+            kwargs["shift"] = cfg["shift"]
+        if cfg.get("fold_div") is not None:
+            kwargs["fold_div"] = int(cfg["fold_div"])
+        return TSMQNetwork(**kwargs)
+    if cfg.get("shift") not in (None, "none"):
+        raise ValueError(
+            f"arch='stacked' has no temporal shift; got shift={cfg['shift']!r} "
+            "(use shift='none' or leave it out)"
+        )
+    if cfg.get("fold_div") is not None:
+        raise ValueError("arch='stacked' has no temporal shift; fold_div must be unset")
+    return StackedFramesQNetwork(**kwargs)
+
+
+def make_qvalue_actor(net: nn.Module, action_spec, in_key="pixels"):
+    """Wrap a Q network into a :class:`torchrl.modules.QValueActor` (§IV-A).
+
+    The network is wrapped in a ``TensorDictModule`` reading ``in_key`` and
+    writing ``"action_value"``; the actor then writes the greedy one-hot
+    ``"action"``, ``"action_value"`` and ``"chosen_action_value"``.
+
+    Args:
+        net: a network with a ``num_actions`` attribute
+            (:class:`TSMQNetwork` / :class:`StackedFramesQNetwork`).
+        action_spec: a torchrl ``OneHot`` spec with ``n == net.num_actions``.
+        in_key: the observation key, default ``"pixels"``.
+    """
+    from tensordict.nn import TensorDictModule
+    from torchrl.modules import QValueActor
+
+    n_spec = getattr(getattr(action_spec, "space", None), "n", None)
+    n_net = getattr(net, "num_actions", None)
+    if n_spec is None:
+        raise ValueError(f"action_spec has no discrete space.n: {action_spec}")
+    if n_net is None or int(n_net) != int(n_spec):
+        raise ValueError(
+            f"net.num_actions={n_net} does not match action_spec.space.n={n_spec}"
+        )
+    module = TensorDictModule(net, in_keys=[in_key], out_keys=["action_value"])
+    return QValueActor(module, spec=action_spec, in_keys=[in_key])
+
+
+def make_egreedy(actor, action_spec, eps_init, eps_end, annealing_num_steps):
+    """Actor followed by an annealed epsilon-greedy module (exploration policy).
+
+    Returns ``TensorDictSequential(actor, EGreedyModule(...))``; call
+    ``policy[-1].step(frames)`` to anneal epsilon from ``eps_init`` to
+    ``eps_end`` over ``annealing_num_steps``.
+    """
+    from tensordict.nn import TensorDictSequential
+    from torchrl.modules import EGreedyModule
+
+    return TensorDictSequential(
+        actor,
+        EGreedyModule(
+            spec=action_spec,
+            eps_init=eps_init,
+            eps_end=eps_end,
+            annealing_num_steps=annealing_num_steps,
+        ),
+    )
