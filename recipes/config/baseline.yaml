@@ -1,0 +1,9 @@
+# The paper's baseline (§IV-D, Eq. 10): same agent, reward without Lidar.
+defaults:
+  - d3qn
+  - _self_
+name: d3qn_baseline
+env:
+  env:
+    reward: baseline
+    terminate_on_lidar: false   # the baseline uses no Lidar: episodes end on real contact

@@ -1,0 +1,72 @@
+# D3QN with temporal shift and the proposed Lidar-zone reward (paper §III-B, §IV).
+# Values the paper does not give follow its lineage (Xie et al. 2017, Kim et al. 2022)
+# or were measured here; each is marked and explained in docs/training.md.
+name: d3qn_proposed
+seed: 0
+threads: 2                 # torch intra-op threads for the learner
+
+env:                       # vertinav.envs.make_env pipeline
+  frames: 6                # §IV-A: six depth frames
+  image: {mode: scale, min_depth: 0.1, max_depth: 6.0, size: null}
+  depth_noise: null
+  num_workers: 4           # drones flown side by side (SerialEnv): batched policy inference
+  parallel: false
+  env:                     # the simulator (vertinav.envs.config.DEFAULT_ENV_CONFIG)
+    map: train
+    reward: proposed
+    reward_params: {}
+    terminate_on_lidar: true
+    max_steps: 500         # §V-A
+
+network:
+  arch: tsm                # tsm | stacked (Xie et al. 2017 ablation)
+  shift: forward           # forward (paper, s = 5) | bidirectional (TSM) | none (ablation)
+  channels: [16, 32, 32]
+  hidden: 256
+
+loss:
+  gamma: 0.99              # lineage
+  tau: 0.005               # Eq. 6, given in the paper
+  target_update: soft      # soft (paper) | hard (ablation)
+  hard_update_period: 1000
+  loss_function: smooth_l1 # Huber
+
+optim:
+  lr: 2.5e-4
+  max_grad_norm: 10.0
+  batch_size: 32           # lineage: 16-32
+  updates_per_batch: 4     # gradient steps per collected batch (see env.num_workers)
+
+collector:
+  total_frames: 120000
+  frames_per_batch: 16
+  init_random_frames: 2000
+  eps_init: 1.0
+  eps_end: 0.05
+  annealing_frames: 60000
+
+buffer:
+  size: 50000              # lineage; uint8 6-frame stacks: ~1 GB (docs/training.md)
+
+logger:
+  backend: csv             # csv | tensorboard
+  log_interval: 2000       # frames
+  eval_interval: 20000     # frames; 0 disables the periodic greedy evaluation
+  eval_map: map_a
+  eval_episodes: 2
+  eval_max_steps: 500
+
+checkpoint:
+  interval: 10000          # frames
+  save_buffer: false       # also dump the replay buffer (large) for an exact resume
+  resume: true             # continue from run_dir/checkpoint.pt when it exists
+  init_from: null          # start from another run's weights (fine-tuning)
+
+run_dir: runs/${name}
+
+hydra:
+  run:
+    dir: ${run_dir}
+  output_subdir: hydra
+  job:
+    chdir: false
