@@ -9,8 +9,9 @@ env:                       # vertinav.envs.make_env pipeline
   frames: 6                # §IV-A: six depth frames
   image: {mode: scale, min_depth: 0.1, max_depth: 6.0, size: null}
   depth_noise: null
-  num_workers: 4           # drones flown side by side (SerialEnv): batched policy inference
-  parallel: false
+  num_envs: 4              # drones flown side by side in one env: batched stepping and inference
+  num_workers: 1           # > 1: ParallelEnv processes, each with num_envs drones
+  parallel: true
   env:                     # the simulator (vertinav.envs.config.DEFAULT_ENV_CONFIG)
     map: train
     reward: proposed
@@ -21,8 +22,8 @@ env:                       # vertinav.envs.make_env pipeline
 network:
   arch: tsm                # tsm | stacked (Xie et al. 2017 ablation)
   shift: forward           # forward (paper, s = 5) | bidirectional (TSM) | none (ablation)
-  channels: [16, 32, 32]
-  hidden: 256
+  channels: [8, 16, 16]     # sized for CPU training (benchmarks/learner_micro.py)
+  hidden: 128
 
 loss:
   gamma: 0.99              # lineage
@@ -35,15 +36,15 @@ optim:
   lr: 2.5e-4
   max_grad_norm: 10.0
   batch_size: 32           # lineage: 16-32
-  updates_per_batch: 4     # gradient steps per collected batch (see env.num_workers)
+  updates_per_batch: 8     # gradient steps per 16-frame batch: update-to-data ratio 0.5
 
 collector:
-  total_frames: 120000
+  total_frames: 200000
   frames_per_batch: 16
   init_random_frames: 2000
   eps_init: 1.0
   eps_end: 0.05
-  annealing_frames: 60000
+  annealing_frames: 80000
 
 buffer:
   size: 50000              # lineage; uint8 6-frame stacks: ~1 GB (docs/training.md)

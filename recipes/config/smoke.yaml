@@ -4,7 +4,7 @@ defaults:
   - _self_
 name: smoke
 env:
-  num_workers: 2
+  num_envs: 2
 network:
   channels: [8, 16, 16]
   hidden: 64

@@ -6,6 +6,10 @@ up, down; for analysis, policies never see it), ``pose`` (x, y, z, yaw),
 (path length so far, the paper's TD), ``flight_time`` (simulated seconds, T),
 ``zone`` (reward zone id), ``contact`` and ``reward_terms`` (one entry per term).
 Actions are one-hot over the YAML action list.
+
+``DroneNavEnv(cfg, num_envs=N)`` flies N drones in one env (batch size [N], one
+TensorDict per step for all of them, partial resets through ``"_reset"``): far
+less TorchRL overhead per drone than ``SerialEnv`` of N single envs.
 """
 
 from __future__ import annotations
@@ -20,71 +24,83 @@ from vertinav.envs.simulator import NavSimulator
 
 
 class DroneNavEnv(EnvBase):
-    """One quadrotor in one map; batch with ``SerialEnv`` / ``ParallelEnv``."""
+    """Quadrotor(s) in one map. ``num_envs=None``: one drone, batch size []."""
 
     batch_locked = True
 
-    def __init__(self, cfg: dict | None = None, device: str | torch.device = "cpu"):
-        super().__init__(device=device, batch_size=torch.Size([]))
-        self.sim = NavSimulator(cfg)
+    def __init__(self, cfg: dict | None = None, num_envs: int | None = None, device: str | torch.device = "cpu"):
+        batch = torch.Size([]) if num_envs is None else torch.Size([int(num_envs)])
+        super().__init__(device=device, batch_size=batch)
+        n = 1 if num_envs is None else int(num_envs)
+        if n < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.sims = [NavSimulator(cfg) for _ in range(n)]
+        self.sim = self.sims[0]
+        self._last: list[dict | None] = [None] * n
         cam = self.sim.camera
         f32 = torch.float32
-        terms = Composite({k: Unbounded((1,), dtype=f32) for k in self.sim.reward_fn.TERMS})
+        b = tuple(batch)
+        terms = Composite({k: Unbounded((*b, 1), dtype=f32) for k in self.sim.reward_fn.TERMS}, shape=batch)
         self.observation_spec = Composite(
-            depth=Bounded(0.0, cam.max_range, (cam.height, cam.width), dtype=f32),
-            lidar=Unbounded((5,), dtype=f32),
-            pose=Unbounded((4,), dtype=f32),
-            velocity=Unbounded((4,), dtype=f32),
-            travel_distance=Unbounded((1,), dtype=f32),
-            flight_time=Unbounded((1,), dtype=f32),
-            zone=Bounded(-1, 4, (1,), dtype=torch.int64),
-            contact=Categorical(2, (1,), dtype=torch.bool),
+            depth=Bounded(0.0, cam.max_range, (*b, cam.height, cam.width), dtype=f32),
+            lidar=Unbounded((*b, 5), dtype=f32),
+            pose=Unbounded((*b, 4), dtype=f32),
+            velocity=Unbounded((*b, 4), dtype=f32),
+            travel_distance=Unbounded((*b, 1), dtype=f32),
+            flight_time=Unbounded((*b, 1), dtype=f32),
+            zone=Bounded(-1, 4, (*b, 1), dtype=torch.int64),
+            contact=Categorical(2, (*b, 1), dtype=torch.bool),
             reward_terms=terms,
+            shape=batch,
         )
-        self.action_spec = OneHot(self.sim.num_actions)
-        self.reward_spec = Unbounded((1,), dtype=f32)
+        self.action_spec = OneHot(self.sim.num_actions, shape=(*b, self.sim.num_actions))
+        self.reward_spec = Unbounded((*b, 1), dtype=f32)
         self.full_done_spec = Composite(
-            done=Categorical(2, (1,), dtype=torch.bool),
-            terminated=Categorical(2, (1,), dtype=torch.bool),
-            truncated=Categorical(2, (1,), dtype=torch.bool),
+            done=Categorical(2, (*b, 1), dtype=torch.bool),
+            terminated=Categorical(2, (*b, 1), dtype=torch.bool),
+            truncated=Categorical(2, (*b, 1), dtype=torch.bool),
+            shape=batch,
         )
 
     @property
     def action_names(self) -> list[str]:
         return [a.name for a in self.sim.actions]
 
-    def _to_tensordict(self, obs: dict) -> TensorDict:
-        def t(x, dtype=torch.float32):
-            return torch.tensor([x], dtype=dtype)
+    def _to_tensordict(self, obs: list[dict]) -> TensorDict:
+        def col(key, dtype=torch.float32):
+            return torch.tensor([[o[key]] for o in obs], dtype=dtype)
 
-        terms = TensorDict({k: t(v) for k, v in obs["terms"].items()}, batch_size=[])
-        done = obs["terminated"] or obs["truncated"]
-        return TensorDict(
+        def arr(key):
+            return torch.from_numpy(np.stack([o[key] for o in obs]))
+
+        terms = {k: torch.tensor([[o["terms"][k]] for o in obs], dtype=torch.float32) for k in obs[0]["terms"]}
+        td = TensorDict(
             {
-                "depth": torch.from_numpy(obs["depth"]),
-                "lidar": torch.from_numpy(obs["lidar"]),
-                "pose": torch.from_numpy(obs["pose"]),
-                "velocity": torch.from_numpy(obs["velocity"]),
-                "travel_distance": t(obs["travel_distance"]),
-                "flight_time": t(obs["flight_time"]),
-                "zone": t(obs["zone"], torch.int64),
-                "contact": t(obs["contact"], torch.bool),
-                "reward_terms": terms,
-                "reward": t(obs["reward"]),
-                "done": t(done, torch.bool),
-                "terminated": t(obs["terminated"], torch.bool),
-                "truncated": t(obs["truncated"], torch.bool),
+                "depth": arr("depth"), "lidar": arr("lidar"), "pose": arr("pose"), "velocity": arr("velocity"),
+                "travel_distance": col("travel_distance"), "flight_time": col("flight_time"),
+                "zone": col("zone", torch.int64), "contact": col("contact", torch.bool),
+                "reward_terms": TensorDict(terms, batch_size=[len(obs)]),
+                "reward": col("reward"),
+                "done": torch.tensor([[o["terminated"] or o["truncated"]] for o in obs]),
+                "terminated": col("terminated", torch.bool), "truncated": col("truncated", torch.bool),
             },
-            batch_size=[],
+            batch_size=[len(obs)],
         )
+        return td if self.batch_size else td[0]
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        td = self._to_tensordict(self.sim.reset())
+        mask = None
+        if tensordict is not None and self.batch_size and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(-1).tolist()
+        for i, sim in enumerate(self.sims):
+            if mask is None or mask[i] or self._last[i] is None:
+                self._last[i] = sim.reset()
+        td = self._to_tensordict(self._last)
         del td["reward"]
         return td
 
     def action_index(self, action: torch.Tensor) -> int:
-        """Index of a one-hot action; anything else is a ValueError naming the problem."""
+        """Index of one one-hot action; anything else is a ValueError naming the problem."""
         n = self.sim.num_actions
         if action.shape != (n,):
             raise ValueError(f"invalid action: expected a one-hot tensor of shape ({n},), got shape {tuple(action.shape)}")
@@ -95,7 +111,16 @@ class DroneNavEnv(EnvBase):
         return int(ones.nonzero()[0, 0])
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return self._to_tensordict(self.sim.step(self.action_index(tensordict["action"])))
+        actions = tensordict["action"]
+        if not self.batch_size:
+            actions = actions.unsqueeze(0)
+        elif actions.shape[:-1] != self.batch_size:
+            raise ValueError(f"invalid action batch: expected shape {(*self.batch_size, self.sim.num_actions)}, "
+                             f"got {tuple(actions.shape)}")
+        for i, sim in enumerate(self.sims):
+            self._last[i] = sim.step(self.action_index(actions[i]))
+        return self._to_tensordict(self._last)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.sim.seed(seed)
+        for i, sim in enumerate(self.sims):
+            sim.seed(None if seed is None else seed + i)

@@ -58,3 +58,38 @@ def set_rng_state(state: dict):
     torch.set_rng_state(state["torch"])
     random.setstate((3, tuple(state["python"]), state["python_pos"]))
     np.random.set_state(("MT19937", state["numpy_keys"].numpy().astype(np.uint32), state["numpy_pos"], 0, 0.0))
+
+
+def load_q_network(path: str | Path):
+    """Rebuild the Q network of a recipe checkpoint, without building an env.
+
+    Returns ``(net, info)``; ``info`` holds ``config`` (the resolved recipe config
+    as a dict), ``frames``, ``height``, ``width``, ``actions`` (the action list)
+    and ``image`` (the DepthToImage settings) -- what a deployment needs to turn
+    depth frames into the network's input.
+    """
+    import yaml
+
+    from vertinav.envs.config import env_config
+    from vertinav.modules import make_q_network
+
+    ckpt = load_checkpoint(path)
+    cfg = yaml.safe_load(ckpt["config"])
+    sim = env_config(cfg["env"].get("env", {}))
+    image = cfg["env"].get("image", {}) or {}
+    size = image.get("size") or (sim["camera"]["height"], sim["camera"]["width"])
+    net_cfg = dict(cfg["network"])
+    frames = int(cfg["env"].get("frames", 6))
+    net = make_q_network(net_cfg, num_actions=len(sim["actions"]), frames=frames, height=int(size[0]),
+                         width=int(size[1]))
+    try:
+        net.load_state_dict(ckpt["model"])
+    except RuntimeError as err:
+        raise CheckpointError(f"checkpoint {path}: weights do not fit the network its config describes: {err}") from err
+    net.eval()
+    info = {"config": cfg, "frames": frames, "height": int(size[0]), "width": int(size[1]),
+            "actions": sim["actions"], "image": {"min_depth": image.get("min_depth", 0.1),
+                                                 "max_depth": image.get("max_depth", 6.0),
+                                                 "mode": image.get("mode", "scale")},
+            "counters": ckpt.get("counters", {})}
+    return net, info

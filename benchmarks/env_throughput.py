@@ -1,0 +1,107 @@
+"""Env throughput: steps/s of physics + depth + Lidars, and the ray/physics floor.
+
+    python benchmarks/env_throughput.py [--steps 2000]
+
+Prints, for the default camera resolution and for 128x160: the simulator core
+(`NavSimulator.step`), the TorchRL env (`DroneNavEnv.step`), and 2 workers
+(`ParallelEnv`, aggregate steps/s); and the floor, i.e. the same rays through raw
+`mj_multiRay` plus the same number of raw `mj_step` calls. Last line:
+``steps_per_s=<default-res single-process TorchRL env> floor_ratio=<env time / floor time>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+import torch
+from torchrl.envs import ParallelEnv
+
+from vertinav.envs import DroneNavEnv, NavSimulator
+from vertinav.envs.sensors import heading_rotation
+
+
+def sim_rate(cfg, steps, seed=0):
+    sim = NavSimulator(cfg)
+    sim.seed(seed)
+    sim.reset()
+    rng = np.random.default_rng(seed)
+    actions = rng.integers(sim.num_actions, size=steps)
+    t0 = time.perf_counter()
+    for a in actions:
+        if sim.step(int(a))["terminated"] or sim._needs_reset:
+            sim.reset()
+    return steps / (time.perf_counter() - t0), sim
+
+
+def env_rate(cfg, steps):
+    env = DroneNavEnv(cfg)
+    env.set_seed(0)
+    torch.manual_seed(0)
+    env.rollout(20, break_when_any_done=False)
+    t0 = time.perf_counter()
+    env.rollout(steps, break_when_any_done=False)
+    return steps / (time.perf_counter() - t0)
+
+
+def parallel_rate(cfg, steps, workers=2):
+    env = ParallelEnv(workers, lambda: DroneNavEnv(cfg))
+    env.set_seed(0)
+    env.rollout(20, break_when_any_done=False)
+    t0 = time.perf_counter()
+    env.rollout(steps // workers, break_when_any_done=False)
+    rate = (steps // workers) * workers / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def floor_rate(sim: NavSimulator, steps):
+    """Raw mj_multiRay (camera + Lidar rays) + raw mj_step, same counts per step."""
+    m, d = sim.model, sim.data
+    sim.reset()
+    cam, lid = sim.camera, sim.lidars
+    vec_c, vec_l = np.empty(cam.nray * 3), np.empty(lid.nray * 3)
+    gid_c, dist_c = np.empty(cam.nray, np.int32), np.empty(cam.nray)
+    gid_l, dist_l = np.empty(lid.nray, np.int32), np.empty(lid.nray)
+    rot = heading_rotation(0.3)
+    np.matmul(cam.dirs_local, rot.T, out=vec_c.reshape(-1, 3))
+    np.matmul(lid.dirs_local, rot.T, out=vec_l.reshape(-1, 3))
+    origin = d.qpos[:3].copy()
+    d.ctrl[:] = sim.drone_params.mass * 9.81 / 4
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d, sim.physics_per_step)
+        mujoco.mj_multiRay(m, d, origin, vec_c, cam.geomgroup, 1, sim.drone_body, gid_c, dist_c, None, cam.nray,
+                           cam.max_range)
+        mujoco.mj_multiRay(m, d, origin, vec_l, lid.geomgroup, 1, sim.drone_body, gid_l, dist_l, None, lid.nray,
+                           float(lid.range.max()))
+    return steps / (time.perf_counter() - t0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--map", default="train")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    results = {}
+    for label, cam in (("default", {}), ("128x160", {"height": 128, "width": 160})):
+        cfg = {"map": args.map, "camera": cam}
+        steps = args.steps if label == "default" else max(200, args.steps // 8)
+        core, sim = sim_rate(cfg, steps)
+        env = env_rate(cfg, steps)
+        par = parallel_rate(cfg, steps)
+        floor = floor_rate(sim, steps)
+        res = f"{sim.camera.height}x{sim.camera.width}"
+        print(f"[{label} {res}] simulator core {core:8.0f} steps/s | TorchRL env {env:8.0f} steps/s | "
+              f"ParallelEnv x2 {par:8.0f} steps/s ({par / env:.2f}x) | floor (raw rays + mj_step) {floor:8.0f} steps/s")
+        print(f"    env/floor time ratio: core {floor / core:.2f}, TorchRL env {floor / env:.2f}")
+        results[label] = (env, floor / env)
+    env, ratio = results["default"]
+    print(f"steps_per_s={env:.0f} floor_ratio={ratio:.2f}")
+
+
+if __name__ == "__main__":
+    main()

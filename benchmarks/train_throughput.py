@@ -1,0 +1,93 @@
+"""Training throughput of the default recipe: frames/s, updates/s and where the time goes.
+
+    python benchmarks/train_throughput.py [--frames 3000] [--config-name d3qn] [key=value ...]
+
+Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short
+stretch and times env stepping, policy inference, replay sampling and learning
+separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import RewardSum
+from torchrl.envs.utils import step_mdp
+
+from vertinav.training.builders import make_exploration, make_loss, make_model, make_train_env
+
+STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=3000)
+    ap.add_argument("--config-name", default="d3qn")
+    args, overrides = ap.parse_known_args()
+    with initialize_config_dir(str(Path(__file__).resolve().parent.parent / "recipes" / "config"), version_base="1.3"):
+        cfg = compose(args.config_name, overrides=overrides)
+    torch.set_num_threads(int(cfg.threads))
+    torch.manual_seed(0)
+    env = make_train_env(cfg.env)
+    env.append_transform(RewardSum())
+    env.set_seed(0)
+    net, actor = make_model(cfg.network, env)
+    policy = make_exploration(actor, env, 0.3, 0.3, 1)
+    loss_module, updater = make_loss(actor, cfg.loss)
+    opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(20000), batch_size=int(cfg.optim.batch_size))
+    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
+    n_env = max(1, int(cfg.env.num_envs)) * max(1, int(cfg.env.num_workers))
+    t = {"env": 0.0, "policy": 0.0, "sample": 0.0, "learn": 0.0}
+    td = env.reset()
+    frames = updates = 0
+    steps_per_batch = max(1, fpb // n_env)
+    # warm-up fill so sampling has data
+    t_start = time.perf_counter()
+    while frames < args.frames:
+        batch = []
+        for _ in range(steps_per_batch):
+            a = time.perf_counter()
+            with torch.no_grad():
+                td = policy(td)
+            b = time.perf_counter()
+            td_out, td = env.step_and_maybe_reset(td)
+            c = time.perf_counter()
+            t["policy"] += b - a
+            t["env"] += c - b
+            batch.append(td_out.select(*STORED))
+            frames += n_env
+        rb.extend(torch.stack(batch).reshape(-1))
+        for _ in range(upb):
+            a = time.perf_counter()
+            sample = rb.sample()
+            b = time.perf_counter()
+            loss = loss_module(sample)["loss"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+            opt.step()
+            updater.step()
+            c = time.perf_counter()
+            t["sample"] += b - a
+            t["learn"] += c - b
+            updates += 1
+    wall = time.perf_counter() - t_start
+    params = sum(p.numel() for p in net.parameters())
+    print(f"config={args.config_name} overrides={overrides} envs={n_env} frames={frames} updates={updates} "
+          f"net_params={params} pixels={tuple(env.observation_spec['pixels'].shape)}")
+    for k, v in t.items():
+        print(f"  {k:7s} {v:7.2f} s  {100 * v / wall:5.1f} %")
+    print(f"  per frame: env {1e3 * t['env'] / frames:.2f} ms, policy {1e3 * t['policy'] / frames:.2f} ms; "
+          f"per update: sample {1e3 * t['sample'] / max(updates, 1):.2f} ms, learn {1e3 * t['learn'] / max(updates, 1):.2f} ms")
+    print(f"frames_per_s={frames / wall:.1f} updates_per_s={updates / wall:.1f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,19 @@
+# Table I protocol (paper §V-B): random, baseline-trained and proposed-trained agents
+# on test maps A, B, C; 35 trials each; same actions, speeds and collision rule for all.
+seed: 1234                      # start poses and perturbations: the same trials for every method
+trials: 35
+maps: [map_a, map_b, map_c]
+flight_time_cap: 1000.0         # s of simulated flight (the paper's best average T is 992 s)
+start_noise: {xy: 0.3, z: 0.15, yaw_deg: 15.0}   # trial-to-trial perturbation of the start poses
+methods:
+  random: null
+  baseline: checkpoints/d3qn_baseline.pt
+  proposed: checkpoints/d3qn_proposed.pt
+generalisation:                 # procedurally generated maps never used in training
+  seeds: [90001, 90002, 90003]
+  trials: 12
+out_dir: docs/results
+record:                         # MCAP recordings of a few trials (runs/ is git-ignored)
+  dir: runs/recordings
+  trials: 1                     # the first N trials of each agent on each map; 0: none
+threads: 2

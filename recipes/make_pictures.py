@@ -1,0 +1,54 @@
+"""Pictures for the README and docs: every map from above, and depth frames.
+
+    python recipes/make_pictures.py [--out docs/images]
+
+Depth frames are taken in the training maze at start poses in front of a low
+bar and a high bar, at the default resolution and at 128x160; with
+``MUJOCO_GL=egl`` an RGB view from the same pose is added when rendering works.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from vertinav.envs import NavSimulator  # noqa: E402
+from vertinav.envs.mapviz import save_map_picture  # noqa: E402
+
+
+def depth_figure(out: Path):
+    no_noise = {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}
+    views = [(1, "low bar ahead (climb over)"), (2, "high bar ahead (duck under)"), (0, "open corridor, pillar")]
+    fig, axes = plt.subplots(2, len(views), figsize=(4 * len(views), 6))
+    for row, cam in enumerate(({}, {"height": 128, "width": 160})):
+        sim = NavSimulator({"map": "train", "start_noise": no_noise, "camera": cam})
+        for col, (start, title) in enumerate(views):
+            depth = sim.reset(start_index=start)["depth"]
+            ax = axes[row, col]
+            im = ax.imshow(depth, cmap="viridis_r", vmin=0, vmax=sim.camera.max_range)
+            ax.set_title(f"{title}\n{depth.shape[0]}x{depth.shape[1]} depth", fontsize=9)
+            ax.axis("off")
+    fig.colorbar(im, ax=axes, shrink=0.6, label="z-depth (m)")
+    fig.savefig(out / "depth_frames.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default="docs/images")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("train", "map_a", "map_b", "map_c", "procedural:7"):
+        save_map_picture(name, str(out / f"map_{name.replace(':', '_')}.png"))
+    depth_figure(out)
+    print(f"pictures written to {out}")
+
+
+if __name__ == "__main__":
+    main()

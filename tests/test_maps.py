@@ -1,0 +1,194 @@
+"""The shipped maps (paper §V-A, Figs. 3-4), procedural maps and map pictures."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from vertinav.envs import NavSimulator, available_maps, load_map
+from vertinav.envs.config import DEFAULT_ACTIONS
+from vertinav.envs.mapviz import save_map_picture
+from vertinav.envs.procedural import generate_map
+
+SHIPPED = ["map_a", "map_b", "map_c", "train"]
+HOVER = len(DEFAULT_ACTIONS)  # index of the zero action appended below
+ACTIONS = DEFAULT_ACTIONS + [{"name": "hover"}]
+NO_NOISE = {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}
+
+
+def _kinds(m):
+    out = {}
+    for ob in m.obstacles:
+        out[ob.kind] = out.get(ob.kind, 0) + 1
+    return out
+
+
+def _sim(map_name):
+    return NavSimulator({"map": map_name, "actions": ACTIONS, "start_noise": NO_NOISE})
+
+
+@pytest.fixture(scope="module")
+def maps():
+    return {name: load_map(name) for name in SHIPPED}
+
+
+def test_available_maps():
+    assert set(SHIPPED) <= set(available_maps())
+
+
+def test_train_map(maps):
+    m = maps["train"]
+    assert m.name == "train"
+    assert len(m.starts) == 10  # paper Fig. 3: 10 red dots
+    kinds = _kinds(m)
+    # every obstacle kind of §V-A: cylinders, planar walls, pillars, humans, bars
+    for kind in ("pillar", "cylinder", "column", "panel", "human", "bar"):
+        assert kinds.get(kind, 0) >= 1, kind
+    bars = [ob for ob in m.obstacles if ob.kind == "bar"]
+    low = [b for b in bars if b.params["z"] + b.params["thickness"] / 2 < 1.2]
+    high = [b for b in bars if b.params["z"] - b.params["thickness"] / 2 > 1.2]
+    assert low and high and len(low) + len(high) == len(bars)
+    # §V-A: some starts right in front of the horizontal bars
+    bar_s = [m.corridor.project(b.xy)[0] for b in bars]
+    in_front = []
+    for st in m.starts:
+        s, d = m.corridor.project(st[:2])
+        ahead = [bs - s for bs in bar_s if 0.0 < bs - s <= 2.5]
+        if ahead:
+            in_front.append(min(ahead))
+            # facing along the corridor, towards the bar
+            _, heading = m.corridor.point(s)
+            assert math.cos(st[3] - heading) > 0.99
+    assert len(in_front) >= 4, in_front
+    assert all(1.5 <= a <= 2.5 for a in in_front)
+
+
+def test_test_maps_contents(maps):
+    a, b, c = (_kinds(maps[n]) for n in ("map_a", "map_b", "map_c"))
+    # Test map A: pillars and horizontal bars, no humans
+    assert a.get("pillar", 0) > 0 and a.get("bar", 0) > 0
+    assert a.get("human", 0) == 0
+    assert set(a) == {"pillar", "bar"}
+    # map B: map A plus humans
+    assert b.get("human", 0) > 0
+    assert b["pillar"] == a["pillar"] and b["bar"] == a["bar"]
+    # map C: more bars and more humans than map B
+    assert c["bar"] > b["bar"]
+    assert c["human"] > b["human"]
+    # A's obstacles all appear in B (same positions)
+    pos_a = {(ob.kind, round(ob.xy[0], 3), round(ob.xy[1], 3)) for ob in maps["map_a"].obstacles}
+    pos_b = {(ob.kind, round(ob.xy[0], 3), round(ob.xy[1], 3)) for ob in maps["map_b"].obstacles}
+    assert pos_a <= pos_b
+
+
+def test_bar_heights(maps):
+    """Low bars are below the 1.2 m start height, high bars above it, all inside the room."""
+    for m in maps.values():
+        for ob in m.obstacles:
+            if ob.kind != "bar":
+                continue
+            bottom = ob.params["z"] - ob.params["thickness"] / 2
+            top = ob.params["z"] + ob.params["thickness"] / 2
+            assert 0.0 <= bottom < top <= m.height
+            assert top < 1.2 or bottom > 1.2
+
+
+def _check_closed(m):
+    cor = m.corridor
+    assert cor.length > 0
+    # the closing segment (last vertex -> first) is part of the circuit
+    closing = np.linalg.norm(cor.loop[0] - cor.loop[-1])
+    assert closing > 0
+    assert cor.length == pytest.approx(float(np.sum(np.linalg.norm(np.roll(cor.loop, -1, 0) - cor.loop, axis=1))))
+    assert cor.seg_len[-1] == pytest.approx(closing)
+    # walking the whole length comes back to the start
+    p0, h0 = cor.point(0.0)
+    p1, h1 = cor.point(cor.length)
+    np.testing.assert_allclose(p0, p1, atol=1e-9)
+    assert h0 == pytest.approx(h1)
+    end, _ = cor.point(cor.length - 1e-6)
+    np.testing.assert_allclose(end, cor.loop[0], atol=1e-5)
+    # corridor sides are closed polygons with one vertex per centre-line vertex
+    left, right = cor.side_polygons()
+    assert left.shape == right.shape == cor.loop.shape
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_maps_are_closed_circuits(maps, name):
+    _check_closed(maps[name])
+
+
+def _check_starts_collision_free(sim):
+    m = sim.map
+    for i, (x, y, z, yaw) in enumerate(m.starts):
+        sim.set_pose(x, y, z, yaw)
+        mujoco.mj_forward(sim.model, sim.data)
+        assert sim.data.ncon == 0, f"{m.name} start {i} overlaps geometry"
+        # inside the corridor, clear of floor and ceiling
+        s, d = m.corridor.project(np.array([x, y]))
+        assert abs(d) < m.corridor.width / 2 - 0.3, (m.name, i, d)
+        assert 0.4 < z < m.height - 0.4
+        obs = sim.reset(i)
+        np.testing.assert_allclose(obs["pose"], [x, y, z, math.atan2(math.sin(yaw), math.cos(yaw))], atol=1e-5)
+        assert not sim.reward_fn.lidar_collision(sim._lidar), (m.name, i, obs["lidar"])
+        obs = sim.step(HOVER)
+        assert not obs["contact"], (m.name, i)
+        assert not obs["terminated"], (m.name, i, obs["lidar"])
+        assert sim.data.ncon == 0
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_start_poses_collision_free(name):
+    _check_starts_collision_free(_sim(name))
+
+
+# ------------------------------------------------------------------ procedural
+
+
+def test_procedural_same_seed_same_map():
+    assert generate_map(3) == generate_map(3)
+    assert load_map("procedural:3").name == "procedural_3"
+
+
+def test_procedural_different_seeds_differ():
+    maps = [generate_map(s) for s in range(5)]
+    for i in range(5):
+        for j in range(i + 1, 5):
+            assert maps[i] != maps[j]
+    assert len({tuple(map(tuple, m["corridor"]["loop"])) for m in maps}) == 5
+
+
+def test_procedural_mix():
+    m = generate_map(1, mix={"pillar": 1.0})
+    assert m["obstacles"] and all(o["type"] == "pillar" for o in m["obstacles"])
+    m = generate_map(1, mix={"low_bar": 1.0})
+    assert all(o["type"] == "bar" and o["z"] == 0.75 for o in m["obstacles"])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_procedural_map_builds_and_starts_are_free(seed):
+    data = generate_map(seed)
+    spec = load_map(data)
+    assert spec.name == f"procedural_{seed}"
+    assert len(spec.starts) >= 1
+    _check_closed(spec)
+    sim = NavSimulator({"map": f"procedural:{seed}", "actions": ACTIONS, "start_noise": NO_NOISE})
+    assert sim.model.ngeom > 20
+    _check_starts_collision_free(sim)
+
+
+# ------------------------------------------------------------------ pictures
+
+
+def test_save_map_picture(tmp_path):
+    path = tmp_path / "train.png"
+    t = np.linspace(0, 1, 50)
+    traj = np.stack([1 + 25 * t, 0.3 * np.sin(6 * t)], axis=1)
+    save_map_picture("train", str(path), trajectories=[traj], title="train with a trajectory")
+    assert path.exists()
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(data) > 10_000

@@ -1,0 +1,325 @@
+"""Every reward equation of §IV-C (Eqs. 7-9 and the collision reward) and §IV-D (Eq. 10),
+pinned with hand-built Lidar readings and hand-computed numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vertinav.envs.rewards import (
+    ZONE_COLLISION,
+    ZONE_DOWN,
+    ZONE_HIGH_SPEED,
+    ZONE_TURNING,
+    ZONE_UP,
+    BaselineReward,
+    ProposedReward,
+    ProposedRewardConfig,
+    make_reward,
+)
+from vertinav.envs.sensors import LidarReading
+
+N23 = 20  # rays per L2 / L3 fan (5 azimuths x 4 elevations), like the default Lidars
+INF = math.inf
+
+
+def _points(hits) -> np.ndarray:
+    """[N23, 3] heading-frame hit points: the given rows, nan rows for misses."""
+    pts = np.full((N23, 3), np.nan)
+    for i, p in enumerate(hits):
+        pts[i] = p
+    return pts
+
+
+def reading(d1=INF, l2=(), l3=(), up=1.8, down=1.2) -> LidarReading:
+    """A LidarReading whose min_x2 / min_x3 match its L2 / L3 hit points."""
+    p2, p3 = _points(l2), _points(l3)
+    min_x2 = min((p[0] for p in l2), default=INF)
+    min_x3 = min((p[0] for p in l3), default=INF)
+    return LidarReading(d1, min_x2, min_x3, up, down, p2, p3, np.full(71, INF))
+
+
+OPEN = reading(d1=3.0)  # nothing within 1.7 m: the high-speed zone
+NEAR_WALL = reading(d1=1.2)  # a wall ahead, nothing above or below: turning zone
+
+
+@pytest.fixture
+def proposed():
+    return ProposedReward()
+
+
+def _one_term(terms: dict, name: str, value: float):
+    nonzero = {k: v for k, v in terms.items() if v != 0.0}
+    assert nonzero == {name: pytest.approx(value)}, terms
+
+
+# ------------------------------------------------------------------ Eq. 7
+
+
+@pytest.mark.parametrize("vx, wz, vz, expected", [
+    (0.8, 0.0, 0.0, 0.8),
+    (0.4, 0.0, 0.0, 0.4),
+    (0.0, 0.5, 0.0, -0.5),
+    (0.0, -0.25, 0.0, -0.25),
+    (0.0, 0.0, 0.4, -0.4),  # lambda = 1
+    (0.0, 0.0, -0.2, -0.2),
+    (0.5, -0.1, 0.2, 0.5 - 0.1 - 0.2),
+])
+def test_eq7_high_speed(proposed, vx, wz, vz, expected):
+    assert proposed.high_speed(vx, wz, vz) == pytest.approx(expected)
+    r, terms, zone = proposed(vx, wz, vz, OPEN, contact=False, n_yaw=1)
+    assert zone == ZONE_HIGH_SPEED
+    assert r == pytest.approx(expected)
+    _one_term(terms, "high_speed", expected)
+
+
+def test_eq7_lambda_weights_vertical_speed():
+    r = ProposedReward(ProposedRewardConfig(lam=2.5))
+    assert r.high_speed(0.8, 0.0, -0.4) == pytest.approx(0.8 - 2.5 * 0.4)
+    assert r(0.0, 0.0, 0.4, OPEN, False, 0)[0] == pytest.approx(-1.0)
+
+
+# ------------------------------------------------------------------ Eq. 8
+
+
+@pytest.mark.parametrize("vx, wz, vz, n_yaw, expected", [
+    (0.0, 0.5, 0.0, 1, 0.5),  # the first yaw gets its full |omega|
+    (0.0, -0.5, 0.0, 1, 0.5),
+    (0.0, 0.5, 0.0, 2, 0.5 * 0.9),  # alpha = 0.1
+    (0.0, 0.25, 0.0, 4, 0.25 * 0.7),
+    (0.0, 0.5, 0.0, 11, 0.0),  # 1 - 0.1 * 10 = 0
+    (0.0, 0.5, 0.0, 21, -0.5),  # excessive yawing turns negative
+    (0.8, 0.0, 0.0, 0, -0.8),  # moving forward towards the wall is penalised
+    (0.0, 0.0, 0.4, 0, -0.4),
+    (0.0, 0.0, -0.2, 0, -0.2),
+])
+def test_eq8_turning(proposed, vx, wz, vz, n_yaw, expected):
+    assert proposed.turning(vx, wz, vz, n_yaw) == pytest.approx(expected)
+    r, terms, zone = proposed(vx, wz, vz, NEAR_WALL, contact=False, n_yaw=n_yaw)
+    assert zone == ZONE_TURNING
+    assert r == pytest.approx(expected)
+    if expected != 0.0:
+        _one_term(terms, "turning", expected)
+    else:
+        assert all(v == 0.0 for v in terms.values())
+
+
+def test_eq8_large_n_yaw_is_negative(proposed):
+    assert proposed.turning(0.0, 0.5, 0.0, 50) == pytest.approx(0.5 * (1 - 0.1 * 49))
+    assert proposed.turning(0.0, 0.5, 0.0, 50) < 0
+    r = ProposedReward(ProposedRewardConfig(alpha=0.5))
+    assert r.turning(0.0, 0.5, 0.0, 3) == pytest.approx(0.0)
+    assert r.turning(0.0, 0.5, 0.0, 4) == pytest.approx(-0.25)
+
+
+# ------------------------------------------------------------------ Eq. 9
+
+LOWER = reading(d1=3.0, l3=[(1.0, 0.0, -0.3), (1.2, 0.2, -0.35)])  # obstacle below: min_x3 < min_x2 = inf
+UPPER = reading(d1=3.0, l2=[(1.1, 0.0, 0.3)])  # obstacle above: min_x2 < min_x3 = inf
+BOTH_LOWER_NEARER = reading(d1=3.0, l2=[(1.5, 0.0, 0.3)], l3=[(1.0, 0.0, -0.3)])
+BOTH_UPPER_NEARER = reading(d1=3.0, l2=[(0.9, 0.0, 0.3)], l3=[(1.4, 0.0, -0.3)])
+
+
+@pytest.mark.parametrize("lidar", [LOWER, BOTH_LOWER_NEARER], ids=["lower-only", "lower-nearer"])
+@pytest.mark.parametrize("vx, wz, vz, expected", [
+    (0.0, 0.0, 0.4, 2.0 * 0.4),  # climbing over a lower obstacle is rewarded, beta = 2
+    (0.0, 0.0, 0.2, 0.4),
+    (0.0, 0.0, -0.4, -0.8),  # descending onto it is penalised
+    (0.8, 0.0, 0.0, -0.8),
+    (0.0, 0.5, 0.0, -0.5),
+])
+def test_eq9_up(proposed, lidar, vx, wz, vz, expected):
+    assert proposed.zone(lidar) == ZONE_UP
+    assert proposed.up_down(vx, wz, vz, lower=True) == pytest.approx(expected)
+    r, terms, zone = proposed(vx, wz, vz, lidar, contact=False, n_yaw=0)
+    assert zone == ZONE_UP
+    assert r == pytest.approx(expected)
+    _one_term(terms, "up_down", expected)
+
+
+@pytest.mark.parametrize("lidar", [UPPER, BOTH_UPPER_NEARER], ids=["upper-only", "upper-nearer"])
+@pytest.mark.parametrize("vx, wz, vz, expected", [
+    (0.0, 0.0, -0.4, 0.8),  # ducking under an upper obstacle is rewarded: -beta * v_z
+    (0.0, 0.0, -0.2, 0.4),
+    (0.0, 0.0, 0.4, -0.8),  # climbing into it is penalised
+    (0.4, 0.0, 0.0, -0.4),
+    (0.0, -0.25, 0.0, -0.25),
+])
+def test_eq9_down(proposed, lidar, vx, wz, vz, expected):
+    assert proposed.zone(lidar) == ZONE_DOWN
+    assert proposed.up_down(vx, wz, vz, lower=False) == pytest.approx(expected)
+    r, terms, zone = proposed(vx, wz, vz, lidar, contact=False, n_yaw=0)
+    assert zone == ZONE_DOWN
+    assert r == pytest.approx(expected)
+    _one_term(terms, "up_down", expected)
+
+
+def test_eq9_beta_parameter():
+    r = ProposedReward(ProposedRewardConfig(beta=3.0))
+    assert r(0.0, 0.0, 0.4, LOWER, False, 0)[0] == pytest.approx(1.2)
+    assert r(0.0, 0.0, -0.4, UPPER, False, 0)[0] == pytest.approx(1.2)
+
+
+# ------------------------------------------------------------------ zones
+
+
+def test_zone_turning_distance_boundary(proposed):
+    assert proposed.zone(reading(d1=1.7)) == ZONE_HIGH_SPEED  # d1 >= 1.7
+    assert proposed.zone(reading(d1=1.71)) == ZONE_HIGH_SPEED
+    assert proposed.zone(reading(d1=INF)) == ZONE_HIGH_SPEED
+    assert proposed.zone(reading(d1=1.69)) == ZONE_TURNING  # both min_x inf -> turning
+    assert proposed.zone(reading(d1=0.9)) == ZONE_TURNING
+
+
+def test_zone_equal_min_x_is_turning(proposed):
+    # min_x2 ~ min_x3 within equal_tolerance (0.15 m): no way over or under
+    same = reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.3, 0.0, -0.3)])
+    assert proposed.zone(same) == ZONE_TURNING
+    exact = reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.2, 0.1, -0.3)])
+    assert proposed.zone(exact) == ZONE_TURNING
+    # just outside the tolerance: lower nearer -> up, upper nearer -> down
+    assert proposed.zone(reading(d1=1.2, l2=[(1.4, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])) == ZONE_UP
+    assert proposed.zone(reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.4, 0.0, -0.3)])) == ZONE_DOWN
+    loose = ProposedReward(ProposedRewardConfig(equal_tolerance=0.3))
+    assert loose.zone(reading(d1=1.2, l2=[(1.4, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])) == ZONE_TURNING
+
+
+def test_zone_near_l23_hit_leaves_high_speed_zone(proposed):
+    # d1 sees nothing close, but an L3 hit 1.0 m ahead is nearer than 1.7 m
+    lid = reading(d1=4.0, l3=[(1.0, 0.0, -0.2)])
+    near, min_x2, min_x3 = proposed.zone_inputs(lid)
+    assert near == pytest.approx(math.hypot(1.0, 0.2))
+    assert min_x2 == INF and min_x3 == pytest.approx(1.0)
+    assert proposed.zone(lid) == ZONE_UP
+    # far L2/L3 hits do not
+    assert proposed.zone(reading(d1=4.0, l3=[(2.0, 0.0, -0.2)])) == ZONE_HIGH_SPEED
+
+
+def test_zone_gating_clearance_vs_literal():
+    clearance = ProposedReward(ProposedRewardConfig(zone_gating="clearance"))
+    literal = ProposedReward(ProposedRewardConfig(zone_gating="literal"))
+    # margin = vertical_clearance 0.4 + hull_half_height 0.05 = 0.45 m
+    # A ceiling-level beam 1.0 m above the flight level, 1.0 m ahead: the drone
+    # passes under it with room to spare.
+    high_beam = reading(d1=4.0, l2=[(1.0, 0.0, 1.0), (1.2, 0.3, 1.1)])
+    assert literal.zone_inputs(high_beam) == (pytest.approx(math.sqrt(2.0)), pytest.approx(1.0), INF)
+    assert literal.zone(high_beam) == ZONE_DOWN
+    assert clearance.zone_inputs(high_beam) == (4.0, INF, INF)
+    assert clearance.zone(high_beam) == ZONE_HIGH_SPEED
+    assert literal(0.8, 0, 0, high_beam, False, 0)[0] == pytest.approx(-0.8)
+    assert clearance(0.8, 0, 0, high_beam, False, 0)[0] == pytest.approx(0.8)
+    # hits just inside the margin count for both
+    in_margin = reading(d1=4.0, l2=[(1.0, 0.0, 0.44)])
+    assert clearance.zone(in_margin) == literal.zone(in_margin) == ZONE_DOWN
+    # a low hit 0.6 m below gated out, a bar top 0.3 m below kept: clearance sees
+    # the nearer obstacle only through the kept point
+    mixed = reading(d1=1.5, l2=[(1.0, 0.0, 0.3)], l3=[(0.8, 0.0, -0.6)])
+    assert literal.zone(mixed) == ZONE_UP  # min_x3 0.8 < min_x2 1.0
+    assert clearance.zone(mixed) == ZONE_DOWN  # L3 hit gated: min_x3 inf > min_x2
+
+
+def test_unknown_zone_gating_rejected():
+    with pytest.raises(ValueError, match="zone_gating"):
+        ProposedReward(ProposedRewardConfig(zone_gating="nope"))
+
+
+# ------------------------------------------------------------------ collision
+
+
+@pytest.mark.parametrize("lidar, contact", [
+    (reading(d1=0.79), False),
+    (reading(d1=0.3), False),
+    (reading(d1=3.0, up=0.39), False),
+    (reading(d1=3.0, down=0.39), False),
+    (reading(d1=3.0, down=0.05), False),
+    (OPEN, True),
+    (LOWER, True),
+])
+def test_collision_reward(proposed, lidar, contact):
+    for vx, wz, vz in ((0.8, 0, 0), (0, 0.5, 0), (0, 0, 0.4)):
+        r, terms, zone = proposed(vx, wz, vz, lidar, contact=contact, n_yaw=3)
+        assert r == -1.0
+        assert zone == ZONE_COLLISION
+        _one_term(terms, "collision", -1.0)
+
+
+def test_collision_thresholds_are_strict(proposed):
+    assert not proposed.lidar_collision(reading(d1=0.8, up=0.4, down=0.4))
+    assert proposed.lidar_collision(reading(d1=0.7999))
+    assert proposed.lidar_collision(reading(d1=3.0, up=0.3999))
+    assert proposed.lidar_collision(reading(d1=3.0, down=0.3999))
+    assert not proposed.lidar_collision(reading(d1=INF, up=INF, down=INF))
+    # 0.8 <= d1 < 1.7 is turning, not collision
+    assert proposed(0.0, 0.5, 0.0, reading(d1=0.8), False, 1)[2] == ZONE_TURNING
+
+
+def test_collision_reward_parameter():
+    r = ProposedReward(ProposedRewardConfig(collision_reward=-5.0, collision_distance=1.0))
+    assert r(0.8, 0, 0, reading(d1=0.95), False, 0)[0] == -5.0
+
+
+# ------------------------------------------------------------------ Eq. 10 baseline
+
+
+@pytest.mark.parametrize("vx, wz, vz, expected, term", [
+    (0.8, 0.0, 0.0, 0.8, "forward"),
+    (0.4, 0.0, 0.0, 0.4, "forward"),
+    (0.0, 0.5, 0.0, 0.6, "maneuver"),  # 1.2 * 0.5
+    (0.0, -0.5, 0.0, 0.6, "maneuver"),
+    (0.0, 0.25, 0.0, 0.3, "maneuver"),
+    (0.0, 0.0, 0.4, 0.6, "maneuver"),  # 1.2 * 1.25 * 0.4
+    (0.0, 0.0, -0.4, 0.6, "maneuver"),
+    (0.0, 0.0, 0.2, 0.3, "maneuver"),
+])
+def test_eq10_baseline(vx, wz, vz, expected, term):
+    base = BaselineReward()
+    for lidar in (OPEN, reading(d1=0.1, up=0.1, down=0.1), LOWER):  # Lidar is ignored
+        r, terms, zone = base(vx, wz, vz, lidar, contact=False, n_yaw=5)
+        assert r == pytest.approx(expected)
+        _one_term(terms, term, expected)
+        assert not base.lidar_collision(lidar)
+
+
+def test_eq10_hover_gives_zero():
+    r, terms, _ = BaselineReward()(0.0, 0.0, 0.0, OPEN, False, 0)
+    assert r == 0.0 and all(v == 0.0 for v in terms.values())
+
+
+def test_eq10_contact():
+    r, terms, zone = BaselineReward()(0.8, 0.0, 0.0, OPEN, contact=True, n_yaw=0)
+    assert r == -10.0
+    assert zone == ZONE_COLLISION
+    _one_term(terms, "collision", -10.0)
+
+
+def test_eq10_forward_cap_exceeds_maneuver_cap():
+    # §IV-D: forward reward max 0.8 > maneuver max 0.6 with the default action caps
+    base = BaselineReward()
+    assert base(0.8, 0, 0, OPEN, False, 0)[0] > base(0, 0.5, 0, OPEN, False, 0)[0]
+    assert base(0.8, 0, 0, OPEN, False, 0)[0] > base(0, 0, 0.4, OPEN, False, 0)[0]
+
+
+# ------------------------------------------------------------------ make_reward
+
+
+def test_make_reward():
+    r = make_reward("proposed", {"beta": 3.0, "lam": 0.5})
+    assert isinstance(r, ProposedReward)
+    assert r.cfg.beta == 3.0 and r.cfg.lam == 0.5
+    assert isinstance(make_reward("baseline"), BaselineReward)
+    assert make_reward("baseline", {"collision_reward": -3.0}).cfg.collision_reward == -3.0
+
+
+def test_make_reward_unknown_name():
+    with pytest.raises(ValueError, match="'nope'") as err:
+        make_reward("nope")
+    assert "proposed" in str(err.value) and "baseline" in str(err.value)
+
+
+def test_make_reward_unknown_param():
+    with pytest.raises(ValueError, match="gamma_x"):
+        make_reward("proposed", {"gamma_x": 1.0})
+    with pytest.raises(ValueError, match="beta"):  # beta is not a baseline parameter
+        make_reward("baseline", {"beta": 2.0})
