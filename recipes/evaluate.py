@@ -68,7 +68,10 @@ def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames):
     step_time = 0.2
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
            "start_noise": start_noise}
-    return make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg})
+    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg})
+    n_starts = len(load_map(map_name).starts)
+    env.base_env.assign_starts([i % n_starts for i in range(trials)])  # trial i: start pose i mod n
+    return env
 
 
 class RandomPolicy:
@@ -224,12 +227,13 @@ def _recorder_factory(cfg):
     n = int((cfg.get("record") or {}).get("trials", 0))
     if n <= 0:
         return lambda map_name, method: None
-    try:
-        from vertinav.eval_recording import TrialRecorder
-    except ImportError:
-        return lambda map_name, method: None
+    from vertinav.envs.simulator import parse_actions
+    from vertinav.envs.config import DEFAULT_ACTIONS
+    from vertinav.eval.trial_recorder import TrialRecorder
+
     rec_dir = Path(cfg["record"]["dir"])
-    return lambda map_name, method: TrialRecorder(rec_dir / f"{method}_{map_name.replace(':', '_')}", n)
+    return lambda map_name, method: TrialRecorder(rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name,
+                                                  parse_actions(DEFAULT_ACTIONS))
 
 
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):

@@ -121,6 +121,15 @@ class DroneNavEnv(EnvBase):
             self._last[i] = sim.step(self.action_index(actions[i]))
         return self._to_tensordict(self._last)
 
+    def assign_starts(self, start_indices: list[int]):
+        """Pin drone ``i`` to the map's start pose ``start_indices[i]`` (evaluation trials)."""
+        if len(start_indices) != len(self.sims):
+            raise ValueError(f"assign_starts needs {len(self.sims)} indices, got {len(start_indices)}")
+        for sim, idx in zip(self.sims, start_indices):
+            if not 0 <= idx < len(sim.map.starts):
+                raise ValueError(f"start index {idx} out of range: map {sim.map.name} has {len(sim.map.starts)} starts")
+            sim.starts = [sim.map.starts[idx]]
+
     def _set_seed(self, seed: int | None) -> None:
         for i, sim in enumerate(self.sims):
             sim.seed(None if seed is None else seed + i)
