@@ -43,7 +43,7 @@ def main():
     opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(20000), batch_size=int(cfg.optim.batch_size))
     fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
-    n_env = max(1, int(cfg.env.num_envs)) * max(1, int(cfg.env.num_workers))
+    n_env = max(1, int(cfg.env.num_envs or 1)) * max(1, int(cfg.env.num_workers))
     t = {"env": 0.0, "policy": 0.0, "sample": 0.0, "learn": 0.0}
     td = env.reset()
     frames = updates = 0

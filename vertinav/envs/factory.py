@@ -15,15 +15,15 @@ DEFAULT_PIPELINE = {
     "frames": 6,  # §IV-A: a sequence of six observations
     "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
     "depth_noise": None,  # a dict of DepthNoise arguments turns the noise model on
-    "num_envs": 1,  # drones flown in one DroneNavEnv (native batch [num_envs]; 1 -> unbatched)
+    "num_envs": None,  # drones flown in one DroneNavEnv: None -> one drone, batch []; N -> batch [N]
     "num_workers": 1,  # > 1: that many processes (ParallelEnv) or SerialEnv copies, each with num_envs drones
     "parallel": True,  # ParallelEnv (processes) or SerialEnv for num_workers > 1
 }
 
 
-def make_base_env(env_cfg: dict | None = None, num_envs: int = 1, num_workers: int = 1,
+def make_base_env(env_cfg: dict | None = None, num_envs: int | None = None, num_workers: int = 1,
                   parallel: bool = True) -> EnvBase:
-    make_one = partial(DroneNavEnv, env_cfg, None if num_envs <= 1 else num_envs)
+    make_one = partial(DroneNavEnv, env_cfg, None if num_envs is None else int(num_envs))
     if num_workers <= 1:
         return make_one()
     batched = ParallelEnv if parallel else SerialEnv
@@ -47,5 +47,5 @@ def make_env(cfg: dict | None = None) -> TransformedEnv:
     ``cfg`` follows ``DEFAULT_PIPELINE``; unknown keys raise ``KeyError``.
     """
     cfg = merge_config(DEFAULT_PIPELINE, cfg, where="make_env")
-    base = make_base_env(cfg["env"], int(cfg["num_envs"]), int(cfg["num_workers"]), bool(cfg["parallel"]))
+    base = make_base_env(cfg["env"], cfg["num_envs"], int(cfg["num_workers"]), bool(cfg["parallel"]))
     return TransformedEnv(base, make_transforms(cfg))

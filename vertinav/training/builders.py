@@ -26,7 +26,7 @@ def make_eval_env(env_cfg, map_name: str, max_steps: int):
     sim = dict(cfg.get("env", {}))
     sim.update(map=map_name, max_steps=int(max_steps), terminate_on_lidar=False, start_indices=None)
     cfg["env"] = sim
-    cfg["num_envs"] = 1
+    cfg["num_envs"] = None
     cfg["num_workers"] = 1
     return make_env(cfg)
 
