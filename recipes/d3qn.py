@@ -20,14 +20,15 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import RewardSum
+from torchrl.envs import MultiStepTransform, RewardSum
 from torchrl.record.loggers import get_logger
 
 from vertinav.training.builders import make_eval_env, make_exploration, make_loss, make_model, make_train_env
 from vertinav.training.checkpoint import CheckpointError, load_checkpoint, rng_state, save_atomic, set_rng_state
 from vertinav.training.evaluation import fly_greedy
 
-STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
+STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
+               ("next", "truncated")]
 FORMAT = "vertinav-d3qn-1"
 
 
@@ -54,7 +55,12 @@ def main(cfg: DictConfig):
     policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
     loss_module, target_updater = make_loss(actor, cfg.loss)
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer.size)), batch_size=int(cfg.optim.batch_size))
+    # n-step returns: TorchRL's MultiStepTransform on the buffer keeps the last n steps of every
+    # drone across collector batches; DQNLoss then discounts by gamma ** steps_to_next_obs.
+    n_steps = int(cfg.loss.n_steps)
+    n_step = MultiStepTransform(n_steps, float(cfg.loss.gamma)) if n_steps > 1 else None
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer.size)),
+                                    batch_size=int(cfg.optim.batch_size))
 
     counters = {"frames": 0, "updates": 0, "episodes": 0}
     if cfg.checkpoint.init_from:
@@ -96,10 +102,17 @@ def main(cfg: DictConfig):
     for data in collector:
         t0 = time.perf_counter()
         timers["collect"] += t0 - t_last
-        data = data.reshape(-1)
         counters["frames"] += data.numel()
         bar.update(data.numel())
-        buffer.extend(data.select(*STORED_KEYS))
+        stored = data.select(*STORED_KEYS)
+        if n_step is not None:  # works along the last (time) dimension of [drones, time]
+            stored = n_step.inv(stored if stored.ndim > 1 else stored.unsqueeze(0))
+        if stored.numel():
+            stored = stored.reshape(-1)
+            if "steps_to_next_obs" in stored.keys():  # [N] -> [N, 1], the shape of the reward
+                stored["steps_to_next_obs"] = stored["steps_to_next_obs"].reshape(-1, 1)
+            buffer.extend(stored)
+        data = data.reshape(-1)
         done = data["next", "done"].squeeze(-1)
         counters["episodes"] += int(done.sum())
         window["return"] += data["next", "episode_reward"][done].squeeze(-1).tolist()

@@ -261,3 +261,9 @@ def test_bad_procedural_seed():
     # a non-integer seed is an error (ValueError at least; MapError is a ValueError)
     with pytest.raises(ValueError):
         load_map("procedural:abc")
+
+
+@pytest.mark.parametrize("index", [10, -1])
+def test_reset_bad_start_index(sim, index):
+    with pytest.raises(ValueError, match="start"):
+        sim.reset(index)

@@ -151,9 +151,9 @@ def test_climb_clears_low_bar(sim):
     for _ in range(12):
         obs = sim.step(CLIMB)
         assert not obs["contact"] and not obs["terminated"], obs["lidar"]
-        if obs["pose"][2] > 1.6:
+        if obs["pose"][2] > 1.85:  # bar top 1.35 m + the 0.4 m clearance rule + the hull
             break
-    assert obs["pose"][2] > 1.6
+    assert obs["pose"][2] > 1.85
     for _ in range(20):
         obs = sim.step(FORWARD)
         assert not obs["contact"], obs["pose"]
@@ -196,3 +196,16 @@ def test_kinematic_mode_exact(kin):
     assert obs["pose"][3] == pytest.approx(0.5 * DT, abs=1e-5)
     assert obs["velocity"][0] == 0.0
     np.testing.assert_allclose(obs["velocity"], [0.0, 0.0, 0.0, 0.5], atol=1e-6)
+
+
+@pytest.mark.parametrize("map_name, start", [("train", 1), ("train", 2), ("map_a", 0)],
+                         ids=["train-low-bar", "train-high-bar", "map_a-low-bar"])
+def test_bar_blocks_level_flight_without_lidar_rule(map_name, start):
+    sim = NavSimulator({"map": map_name, "start_noise": NO_NOISE, "terminate_on_lidar": False})
+    obs = sim.reset(start)
+    x0 = float(obs["pose"][0])
+    for _ in range(90):  # 18 s at 0.8 m/s: well past the first bar (2 m ahead in train, 11 m in map_a)
+        obs = sim.step(FORWARD)
+        if obs["terminated"]:
+            break
+    assert obs["contact"], f"flew from x={x0} to x={obs['pose'][0]:.2f} at z={obs['pose'][2]:.2f} untouched"

@@ -146,7 +146,7 @@ def test_parallel_env():
         torch.manual_seed(0)
         td = env.rollout(4, break_when_any_done=False)
         assert td.batch_size == torch.Size([2, 4])
-        assert td["next", "pixels" if "pixels" in td["next"].keys() else "depth"].shape[:2] == (2, 4)
+        assert td["next", "depth"].shape == (2, 4, 12, 16)
         assert torch.all(td["next", "flight_time"][:, 0] > 0)
     finally:
         env.close()
@@ -314,14 +314,10 @@ def test_depth_noise_in_pipeline():
     clean = make_env({"env": SMALL_CAM})
     clean.set_seed(0)
     ref = clean.rollout(5, break_when_any_done=False)
-    assert torch.equal(td["action"], td["action"])
-    assert not torch.equal(td["depth"][0], ref["depth"][0])  # same start, noisy depth
+    assert torch.equal(td["pose"][0], ref["pose"][0])  # same start pose ...
+    assert not torch.equal(td["depth"][0], ref["depth"][0])  # ... but noisy depth
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DepthNoise scales depth by up to 1 + scale_error and adds multiplicative noise but neither clips "
-    "to the camera's max_range nor widens the 'depth' spec (no transform_observation_spec), so noisy "
-    "depth exceeds Bounded(0, max_range) and check_env_specs fails"))
 def test_depth_noise_pipeline_respects_depth_spec():
     env = make_env({"depth_noise": {"seed": 0}, "env": SMALL_CAM})
     spec = env.observation_spec["depth"]

@@ -48,8 +48,8 @@ def test_train_map(maps):
     for kind in ("pillar", "cylinder", "column", "panel", "human", "bar"):
         assert kinds.get(kind, 0) >= 1, kind
     bars = [ob for ob in m.obstacles if ob.kind == "bar"]
-    low = [b for b in bars if b.params["z"] + b.params["thickness"] / 2 < 1.2]
-    high = [b for b in bars if b.params["z"] - b.params["thickness"] / 2 > 1.2]
+    low = [b for b in bars if b.params["z"] < m.height / 2]   # climb over
+    high = [b for b in bars if b.params["z"] > m.height / 2]  # duck under
     assert low and high and len(low) + len(high) == len(bars)
     # §V-A: some starts right in front of the horizontal bars
     bar_s = [m.corridor.project(b.xy)[0] for b in bars]
@@ -85,7 +85,7 @@ def test_test_maps_contents(maps):
 
 
 def test_bar_heights(maps):
-    """Low bars are below the 1.2 m start height, high bars above it, all inside the room."""
+    """Every bar blocks level flight at the 1.2 m start height and leaves a way over or under it."""
     for m in maps.values():
         for ob in m.obstacles:
             if ob.kind != "bar":
@@ -93,7 +93,9 @@ def test_bar_heights(maps):
             bottom = ob.params["z"] - ob.params["thickness"] / 2
             top = ob.params["z"] + ob.params["thickness"] / 2
             assert 0.0 <= bottom < top <= m.height
-            assert top < 1.2 or bottom > 1.2
+            assert bottom < 1.2 < top
+            # room above (climb) or below (duck) for the hull plus the 0.4 m clearance on both sides
+            assert (m.height - top >= 2 * 0.4 + 0.09) or (bottom >= 2 * 0.4 + 0.09)
 
 
 def _check_closed(m):
@@ -165,7 +167,7 @@ def test_procedural_mix():
     m = generate_map(1, mix={"pillar": 1.0})
     assert m["obstacles"] and all(o["type"] == "pillar" for o in m["obstacles"])
     m = generate_map(1, mix={"low_bar": 1.0})
-    assert all(o["type"] == "bar" and o["z"] == 0.75 for o in m["obstacles"])
+    assert all(o["type"] == "bar" and o["z"] == 0.875 for o in m["obstacles"])
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -237,3 +237,38 @@ def test_lidar_deterministic(sim):
     b = _lidar(sim, 8.7, 0.2, 1.25, 0.05)
     np.testing.assert_array_equal(a.as_array(), b.as_array())
     np.testing.assert_array_equal(a.ranges, b.ranges)
+
+
+# ------------------------------------------------------------------ corridor corners
+
+
+def _ray(sim, origin, direction):
+    geomid = np.zeros(1, np.int32)
+    dist = mujoco.mj_ray(sim.model, sim.data, np.asarray(origin, float), np.asarray(direction, float),
+                         np.array([1, 0, 1, 0, 0, 0], np.uint8), 1, sim.drone_body, geomid)
+    return dist, sim.model.geom(geomid[0]).name if geomid[0] >= 0 else None
+
+
+def test_outer_corner_is_closed(sim):
+    # the outer corner of the first turn, (31.5, -1.5): no gap between the two walls
+    sim.set_pose(29.0, -0.5, 1.2, 0.0)
+    for angle in np.radians([-60, -45, -30]):
+        dist, name = _ray(sim, [29.0, -0.5, 1.2], [math.cos(angle), math.sin(angle), 0.0])
+        assert name is not None and name.startswith("wall_") and dist < 4.0
+
+
+def test_inner_corner_walls_on_side_lines(sim):
+    sim.set_pose(5.0, 0.0, 1.2, 0.0)
+    # along the first segment, up to the inner corner vertex (28.5, 1.5), the wall is at y = 1.5
+    for x in (27.0, 28.2, 28.35, 28.45):
+        dist, name = _ray(sim, [x, 0.5, 1.2], [0.0, 1.0, 0.0])
+        assert 0.5 + dist == pytest.approx(1.5, abs=1e-6), (x, name)
+    # past it, x in (28.5, 31.5) is the second segment's corridor: open towards +y
+    dist, name = _ray(sim, [28.55, 0.5, 1.2], [0.0, 1.0, 0.0])
+    assert 0.5 + dist > 10.0, (dist, name)
+
+
+def test_hull_inside_corridor_near_inner_corner_is_free(sim):
+    sim.set_pose(28.4, 1.25, 1.2, 0.0)  # hull spans y 1.085 .. 1.415 < 1.5, x 28.235 .. 28.565
+    mujoco.mj_forward(sim.model, sim.data)
+    assert sim.data.ncon == 0

@@ -31,6 +31,7 @@ loss:
   target_update: soft      # soft (paper) | hard (ablation)
   hard_update_period: 1000
   loss_function: smooth_l1 # Huber
+  n_steps: 3               # n-step returns (1 = the paper's one-step target, Eq. 5)
 
 optim:
   lr: 2.5e-4

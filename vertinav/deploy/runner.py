@@ -228,7 +228,8 @@ class PolicyRunner:
             return None, f"dtype {depth.dtype} is not a real number type"
         if depth.shape != self.input_shape:
             return None, f"shape {depth.shape} != expected {self.input_shape}"
-        frame = depth.astype(np.float32, copy=False)
+        with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 becomes inf: caught below
+            frame = depth.astype(np.float32, copy=False)
         if not np.isfinite(frame).all():
             return None, f"{int((~np.isfinite(frame)).sum())} non-finite (NaN/inf) pixels"
         return frame, ""
@@ -296,6 +297,13 @@ class PolicyRunner:
             self.faults = 0
             self.stats.commands += 1
             return self._make(stamp, OK, index=index, q=q.numpy())
+
+    def report_fault(self, stamp: float, reason: str, detail: str = "") -> Command:
+        """Count a fault found outside the runner (e.g. the depth estimator failed): *hover*, or *land*."""
+        with self._lock:
+            if self.landed:
+                return self._land(stamp)
+            return self._fault(stamp, reason, detail)
 
     def tick(self, now: float) -> Command | None:
         """Watchdog: *hover* (or *land*) when the last valid frame is older than ``frame_timeout``, else None.

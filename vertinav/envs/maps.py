@@ -220,8 +220,9 @@ def parse_map(data: Any, source: str = "<dict>") -> MapSpec:
         else:
             _fail(source, where, "needs 'pos' or 's'")
         z = _number(source, f"{where}.z", st.get("z", 1.2), positive=True)
-        if z >= height:
-            _fail(source, f"{where}.z", f"start height {z} is above the ceiling {height}")
+        if not 0.1 <= z <= height - 0.1:
+            _fail(source, f"{where}.z", f"start height {z} must leave the hull clear of floor and ceiling "
+                                        f"(0.1 <= z <= {height - 0.1:g})")
         yaw = math.radians(_number(source, f"{where}.yaw", st["yaw"])) if "yaw" in st else heading
         starts.append(np.array([xy[0], xy[1], z, yaw]))
     name = data["name"]
@@ -244,7 +245,10 @@ def load_map(name_or_path: str | Path | dict) -> MapSpec:
     if text.startswith("procedural:"):
         from vertinav.envs.procedural import generate_map
 
-        return parse_map(generate_map(int(text.split(":", 1)[1])), source=text)
+        seed = text.split(":", 1)[1]
+        if not seed.lstrip("-").isdigit():
+            raise MapError(f"procedural map {text!r}: the seed must be an integer, e.g. 'procedural:7'")
+        return parse_map(generate_map(int(seed)), source=text)
     path = Path(text)
     if not path.suffix:
         path = MAPS_DIR / f"{text}.yaml"

@@ -46,9 +46,9 @@ def generate_map(seed: int, mix: dict[str, float] | None = None, spacing: float 
             kind = str(rng.choice(kinds, p=probs))
             d = round(float(rng.uniform(-0.8, 0.8)), 2)
             if kind == "low_bar":
-                obstacles.append({"type": "bar", "s": round(s, 2), "z": 0.75, "thickness": 0.7})
+                obstacles.append({"type": "bar", "s": round(s, 2), "z": 0.875, "thickness": 0.95})
             elif kind == "high_bar":
-                obstacles.append({"type": "bar", "s": round(s, 2), "z": 1.9, "thickness": 0.8})
+                obstacles.append({"type": "bar", "s": round(s, 2), "z": 1.75, "thickness": 1.2})
             elif kind == "panel":
                 obstacles.append({"type": "panel", "s": round(s, 2), "d": 0.8 if d > 0 else -0.8, "length": 1.4,
                                   "yaw": 90})

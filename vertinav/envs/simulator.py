@@ -117,7 +117,14 @@ class NavSimulator:
 
     # ------------------------------------------------------------- episodes
     def reset(self, start_index: int | None = None) -> dict:
-        i = int(self.rng.integers(len(self.starts))) if start_index is None else int(start_index)
+        if start_index is None:
+            i = int(self.rng.integers(len(self.starts)))
+        elif isinstance(start_index, (bool, np.bool_)) or not isinstance(start_index, (int, np.integer)) \
+                or not 0 <= start_index < len(self.starts):
+            raise ValueError(f"invalid start_index {start_index!r}: map {self.map.name} has {len(self.starts)} "
+                             f"start poses (0..{len(self.starts) - 1})")
+        else:
+            i = int(start_index)
         x, y, z, yaw = self.starts[i]
         n = self.cfg["start_noise"]
         x += self.rng.uniform(-n["xy"], n["xy"])

@@ -73,6 +73,12 @@ class DepthNoise(Transform):
         self.noise_std, self.hole_prob, self.hole_value = noise_std, hole_prob, hole_value
         self.rng = np.random.default_rng(seed)
         self.scale = None
+        self.max_depth = None  # the depth spec's upper bound, read in transform_observation_spec
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        # the corrupted depth stays inside the camera's range (estimators saturate too)
+        self.max_depth = float(observation_spec[self.in_keys[0]].space.high.max())
+        return observation_spec
 
     def set_seed(self, seed: int | None):
         self.rng = np.random.default_rng(seed)
@@ -91,7 +97,7 @@ class DepthNoise(Transform):
             out = out * (1.0 + self.noise_std * self.rng.standard_normal(out.shape).astype(np.float32))
         if self.hole_prob:
             out[self.rng.random(out.shape) < self.hole_prob] = self.hole_value
-        return np.maximum(out, 0.0).astype(np.float32)
+        return np.clip(out, 0.0, self.max_depth if self.max_depth is not None else np.inf).astype(np.float32)
 
     def _apply_transform(self, depth: torch.Tensor) -> torch.Tensor:
         batch = tuple(depth.shape[:-2])

@@ -51,21 +51,33 @@ def add_floor_and_ceiling(spec: mujoco.MjSpec, center, extent, height):
 
 
 def add_corridor_walls(spec: mujoco.MjSpec, map_spec: MapSpec):
-    """Boxes along both mitred sides of the centre line; outer faces sit on the lines."""
+    """Boxes along both mitred sides of the centre line; inner faces sit on the lines.
+
+    Each box spans its segment exactly; a square post at every vertex, outside
+    both adjacent walls, closes the gap at outer corners (at inner corners it
+    lies behind the walls), so no wall end sticks into the corridor.
+    """
     left, right = map_spec.corridor.side_polygons()
-    h = map_spec.height
+    h, t = map_spec.height, WALL_THICKNESS
     for side_name, poly, sign in (("left", left, +1.0), ("right", right, -1.0)):
-        for i in range(len(poly)):
-            a, b = poly[i], poly[(i + 1) % len(poly)]
+        n = len(poly)
+        outward = []
+        for i in range(n):
+            a, b = poly[i], poly[(i + 1) % n]
             seg = b - a
             length = float(np.linalg.norm(seg))
             direction = seg / length
-            outward = sign * np.array([-direction[1], direction[0]])
-            centre = (a + b) / 2 + outward * WALL_THICKNESS / 2
+            out = sign * np.array([-direction[1], direction[0]])
+            outward.append(out)
+            centre = (a + b) / 2 + out * t / 2
             yaw = math.atan2(direction[1], direction[0])
             _static_geom(spec.worldbody, f"wall_{side_name}_{i}", "wall", mujoco.mjtGeom.mjGEOM_BOX,
-                         [length / 2 + WALL_THICKNESS, WALL_THICKNESS / 2, h / 2],
-                         [centre[0], centre[1], h / 2], _yaw_quat(yaw))
+                         [length / 2, t / 2, h / 2], [centre[0], centre[1], h / 2], _yaw_quat(yaw))
+        for i in range(n):
+            post = poly[i] + (outward[i - 1] + outward[i]) * t / 2
+            yaw = math.atan2(outward[i][1], outward[i][0])
+            _static_geom(spec.worldbody, f"wall_{side_name}_post_{i}", "wall", mujoco.mjtGeom.mjGEOM_BOX,
+                         [t / 2, t / 2, h / 2], [post[0], post[1], h / 2], _yaw_quat(yaw))
 
 
 def add_pillar(spec, name, ob: Obstacle, height):

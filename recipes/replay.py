@@ -1,0 +1,186 @@
+"""Replay a flight recording through a policy, offline: what would it have commanded?
+
+    python recipes/replay.py FLIGHT.mcap --checkpoint runs/d3qn_proposed/checkpoint.pt [--out DIR]
+
+The depth frames of the recording (``/vertinav/depth``; or ``/bebop/image_raw``
+through ``--depth-model`` when the recording has RGB only) go through a
+:class:`~vertinav.deploy.runner.PolicyRunner` at their recorded stamps, so the
+runner's timing rules act as in flight: frames closer than the training control
+period are skipped (``PolicyRunner.due``), a gap longer than ``--frame-timeout``
+restarts the frame history, and the watchdog (``PolicyRunner.tick``, simulated at
+``--watchdog-hz`` between frames) hovers and counts faults while frames are
+missing.
+
+Writes ``DIR/commands.csv`` (one row per decision or watchdog command, with the
+recorded command at the same time when there is one) and ``DIR/commands.png``
+(v_x, omega, v_z commanded over time, replayed vs recorded). DIR defaults to
+``<recording stem>_replay`` next to the recording. Prints a summary, then as the
+last line ``replay_commands=<n> agreement=<fraction or nan>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from vertinav.deploy.envelope import DEFAULT_MAX_ANGULAR, DEFAULT_MAX_LINEAR, DEFAULT_MAX_VERTICAL, from_twist
+from vertinav.deploy.recording import read_flight
+from vertinav.deploy.runner import PolicyRunner
+
+COLUMNS = ["stamp", "source", "status", "reason", "action_index", "action_name", "vx", "wz", "vz",
+           "linear_x", "linear_y", "linear_z", "angular_z", "q_max", "rec_action", "rec_vx", "rec_wz", "rec_vz"]
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("recording", type=Path, help="an MCAP flight recording (vertinav.deploy.recording)")
+    p.add_argument("--checkpoint", type=Path, required=True, help="a recipe checkpoint (checkpoint.pt)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: <recording stem>_replay)")
+    p.add_argument("--frame-timeout", type=float, default=None,
+                   help="PolicyRunner frame_timeout, s (default: the recording's, else 0.5)")
+    p.add_argument("--max-faults", type=int, default=5)
+    p.add_argument("--watchdog-hz", type=float, default=10.0, help="simulated watchdog rate between frames")
+    p.add_argument("--every-frame", action="store_true",
+                   help="feed every frame (ignore the control-period thinning of PolicyRunner.due)")
+    p.add_argument("--depth-model", type=Path, default=None,
+                   help="ONNX depth model for recordings with RGB frames only (vertinav.deploy.depth_estimation)")
+    p.add_argument("--depth-scale", type=float, default=1.0)
+    p.add_argument("--depth-shift", type=float, default=0.0)
+    p.add_argument("--no-plot", action="store_true")
+    return p.parse_args(argv)
+
+
+def _depth_frames(flight, args, runner):
+    if len(flight["depth"]):
+        return flight["depth"], flight["depth_stamps"]
+    if len(flight["rgb"]) and args.depth_model is not None:
+        from vertinav.deploy.depth_estimation import OnnxDepthEstimator, RGBToDepth
+
+        est = RGBToDepth(OnnxDepthEstimator(args.depth_model, scale=args.depth_scale, shift=args.depth_shift),
+                         out_size=runner.input_shape)
+        return np.stack([est.estimate(img) for img in flight["rgb"]]), flight["rgb_stamps"]
+    raise SystemExit(f"{flight['path']}: no depth frames (/vertinav/depth)"
+                     + (" -- it has RGB frames: pass --depth-model" if len(flight["rgb"]) else ""))
+
+
+def _recorded_lookup(flight, scale):
+    """stamp_ns -> (action, vx, wz, vz) of the recorded command at exactly that time."""
+    rec = {}
+    for ns, tw in zip(flight["twist_stamps_ns"], flight["twist"]):
+        v = from_twist(tuple(tw), **scale)
+        rec[int(ns)] = [None, v.vx, v.wz, v.vz]
+    for ns, a in zip(flight["action_stamps_ns"], flight["action"]):
+        rec.setdefault(int(ns), [None, math.nan, math.nan, math.nan])[0] = int(a)
+    return rec
+
+
+def replay(flight: dict, runner: PolicyRunner, watchdog_hz: float = 10.0, every_frame: bool = False,
+           depth=None, stamps=None, scale: dict | None = None) -> list[dict]:
+    """Run ``runner`` over the recording's frames; one row (a dict of :data:`COLUMNS`) per command."""
+    if depth is None:
+        depth, stamps = flight["depth"], flight["depth_stamps"]
+    stamps_ns = np.round(np.asarray(stamps) * 1e9).astype(np.int64)
+    recorded = _recorded_lookup(flight, scale or {})
+    period = 1.0 / watchdog_hz if watchdog_hz > 0 else math.inf
+    rows = []
+
+    def row(cmd, source, ns=None):
+        rec = recorded.get(ns, [None, math.nan, math.nan, math.nan]) if ns is not None else \
+            [None, math.nan, math.nan, math.nan]
+        q = cmd.q_values
+        rows.append({"stamp": cmd.stamp, "source": source, "status": cmd.status, "reason": cmd.reason,
+                     "action_index": cmd.action_index, "action_name": cmd.action_name, "vx": cmd.vx,
+                     "wz": cmd.wz, "vz": cmd.vz, "linear_x": cmd.twist.linear_x, "linear_y": cmd.twist.linear_y,
+                     "linear_z": cmd.twist.linear_z, "angular_z": cmd.twist.angular_z,
+                     "q_max": float(np.max(q)) if q is not None else math.nan,
+                     "rec_action": "" if rec[0] is None else rec[0], "rec_vx": rec[1], "rec_wz": rec[2],
+                     "rec_vz": rec[3]})
+
+    last = None
+    for frame, stamp, ns in zip(depth, stamps, stamps_ns):
+        stamp = float(stamp)
+        if last is not None and math.isfinite(period):  # the watchdog between two frames
+            t = last + period
+            while t < stamp:
+                cmd = runner.tick(t)
+                if cmd is not None:
+                    row(cmd, "watchdog")
+                t += period
+        if not every_frame and not runner.due(stamp):
+            continue
+        row(runner.step(frame, stamp), "frame", int(ns))
+        last = stamp
+    return rows
+
+
+def write_csv(rows, path: Path):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def plot(rows, path: Path, title: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r["stamp"] for r in rows])
+    fig, axes = plt.subplots(3, 1, figsize=(9, 6.5), sharex=True)
+    for ax, key, label in zip(axes, ("vx", "wz", "vz"), ("v_x (m/s)", "omega (rad/s)", "v_z (m/s)")):
+        ax.step(t, [r[key] for r in rows], where="post", label="replayed", lw=1.6)
+        rec = np.array([r["rec_" + key] for r in rows], dtype=float)
+        if np.isfinite(rec).any():
+            ax.step(t, rec, where="post", label="recorded", lw=1.0, ls="--")
+        hov = [r["stamp"] for r in rows if r["status"] != "ok"]
+        if hov:
+            ax.plot(hov, np.zeros(len(hov)), "rx", ms=4, label="hover/land")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    flight = read_flight(args.recording)
+    meta = flight["metadata"]
+    frame_timeout = args.frame_timeout if args.frame_timeout is not None else float(meta.get("frame_timeout", 0.5))
+    scale = {"max_linear": DEFAULT_MAX_LINEAR, "max_angular": DEFAULT_MAX_ANGULAR,
+             "max_vertical": DEFAULT_MAX_VERTICAL, **(meta.get("twist_scale") or {})}
+    runner = PolicyRunner(args.checkpoint, envelope=meta.get("envelope"), frame_timeout=frame_timeout,
+                          max_faults=args.max_faults, twist_scale=scale)
+    depth, stamps = _depth_frames(flight, args, runner)
+    rows = replay(flight, runner, args.watchdog_hz, args.every_frame, depth, stamps, scale)
+    out = args.out or args.recording.with_name(args.recording.stem + "_replay")
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, png_path = out / "commands.csv", out / "commands.png"
+    write_csv(rows, csv_path)
+    if not args.no_plot and rows:
+        plot(rows, png_path, f"{args.recording.name} replayed with {args.checkpoint}")
+    decided = [r for r in rows if r["source"] == "frame" and r["rec_action"] != ""]
+    agree = sum(r["action_index"] == r["rec_action"] for r in decided)
+    agreement = agree / len(decided) if decided else math.nan
+    statuses = {s: sum(r["status"] == s for r in rows) for s in ("ok", "hover", "land")}
+    print(f"{args.recording}: {len(depth)} frames, {len(rows)} commands ({statuses}), "
+          f"{runner.dropped_frames} dropped, {runner.stats.history_resets} history resets")
+    print(f"wrote {csv_path}" + ("" if args.no_plot or not rows else f" and {png_path}"))
+    print(f"replay_commands={len(rows)} agreement={agreement:.4f}")
+    return {"rows": rows, "csv": csv_path, "png": None if args.no_plot or not rows else png_path,
+            "agreement": agreement, "runner": runner}
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(vertinav_bebop)
+find_package(catkin REQUIRED)
+catkin_package()
+catkin_install_python(PROGRAMS vertinav_bebop_node.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(FILES vertinav_bebop.launch DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
