@@ -75,8 +75,8 @@ def floor_rate(sim: NavSimulator, steps):
         mujoco.mj_step(m, d, sim.physics_per_step)
         mujoco.mj_multiRay(m, d, origin, vec_c, cam.geomgroup, 1, sim.drone_body, gid_c, dist_c, None, cam.nray,
                            cam.max_range)
-        mujoco.mj_multiRay(m, d, origin, vec_l, lid.geomgroup, 1, sim.drone_body, gid_l, dist_l, None, lid.nray,
-                           float(lid.range.max()))
+        mujoco.mj_multiRay(m, d, origin, vec_l, lid.geomgroup_vertical, 1, sim.drone_body, gid_l, dist_l, None,
+                           lid.nray, float(lid.range.max()))
     return steps / (time.perf_counter() - t0)
 
 

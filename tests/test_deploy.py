@@ -15,7 +15,16 @@ import pytest
 import torch
 import yaml
 
-from vertinav.deploy import PAPER_ENVELOPE, PolicyRunner, SafetyEnvelope, Twist, Velocity, from_twist, to_twist
+from vertinav.deploy import (
+    PAPER_ENVELOPE,
+    EnvelopeAction,
+    PolicyRunner,
+    SafetyEnvelope,
+    Twist,
+    Velocity,
+    from_twist,
+    to_twist,
+)
 from vertinav.deploy.controller import FLYING, LANDED, TAKING_OFF, FlightController
 from vertinav.deploy.recording import FlightRecorder, read_flight, record_sim_flight
 from vertinav.envs import DEFAULT_ACTIONS
@@ -172,13 +181,18 @@ def test_no_command_outside_envelope_with_garbage_network(runner, monkeypatch):
 def test_envelope_smaller_than_action_set_clamps_every_action(ckpt, monkeypatch):
     small = SafetyEnvelope(max_vx=0.05, max_wz=0.1, max_vz=0.02)
     runner = PolicyRunner(ckpt, envelope=small)
+    # the clamp acts after the network AND after the action table: corrupt the table too
+    runner.actions[0] = EnvelopeAction("forward_fast", vx=8.0, wz=0.0, vz=0.0)
+    runner.actions[3] = EnvelopeAction("yaw_right_fast", vx=0.0, wz=-float("inf"), vz=0.0)
     for i in range(10):  # force each action in turn
         monkeypatch.setattr(runner.net, "forward", lambda x, i=i: torch.nn.functional.one_hot(
             torch.tensor([i]), 10).float())
         cmd = runner.step(_depth(), i * 0.2)
         assert cmd.action_index == i and small.contains(cmd.velocity)
         limit = {"forward": 0.05, "yaw": 0.1, "climb": 0.02, "descend": 0.02}[cmd.action_name.split("_")[0]]
-        assert max(abs(cmd.vx), abs(cmd.wz), abs(cmd.vz)) == limit
+        expect = 0.0 if i == 3 else limit  # non-finite -> 0
+        assert max(abs(cmd.vx), abs(cmd.wz), abs(cmd.vz)) == expect
+        assert all(abs(v) <= 1.0 for v in cmd.twist.as_tuple())
 
 
 def test_inference_exception_hovers_then_lands_after_max_faults(runner, monkeypatch):
@@ -525,7 +539,7 @@ def test_replay_respects_timestamps(workdir, ckpt):
     assert frames == [(t, "ok") for t in stamps[:7]] + [(5.5, "land")]
     watchdog = [(r["stamp"], r["status"], r["reason"]) for r in rows if r["source"] == "watchdog"]
     assert watchdog and {w[1] for w in watchdog} == {"hover", "land"}
-    assert all(0.6 + 0.5 < t < 2.0 or 2.4 + 0.5 < t < 5.5 for t, _, _ in watchdog)
+    assert all(1.1 - 1e-6 < t < 2.0 or 2.9 - 1e-6 < t < 5.5 for t, _, _ in watchdog)  # only when stale
     first_land = min(t for t, status, _ in watchdog if status == "land")
     assert first_land == pytest.approx(2.4 + 2.5, abs=0.11)  # 5 x frame_timeout without frames
     assert res["runner"].stats.history_resets == 1 and math.isnan(res["agreement"])

@@ -199,7 +199,7 @@ class PolicyRunner:
             idx, name = -1, status
         else:
             action = self.actions[index]
-            vel = self.envelope.clamp(action.velocity)  # rule 1: after the network and the table
+            vel = action.velocity  # rule 1: after the network and the table
             idx, name = index, action.name
         cmd = Command(stamp=float(stamp), status=status, action_index=idx, action_name=name, vx=vel.vx,
                       wz=vel.wz, vz=vel.vz, twist=to_twist(vel, **self.twist_scale), q_values=q, reason=reason,

@@ -48,7 +48,7 @@ def generate_map(seed: int, mix: dict[str, float] | None = None, spacing: float 
             if kind == "low_bar":
                 obstacles.append({"type": "bar", "s": round(s, 2), "z": 0.875, "thickness": 0.95})
             elif kind == "high_bar":
-                obstacles.append({"type": "bar", "s": round(s, 2), "z": 1.75, "thickness": 1.2})
+                obstacles.append({"type": "bar", "s": round(s, 2), "z": 1.875, "thickness": 1.45})
             elif kind == "panel":
                 obstacles.append({"type": "panel", "s": round(s, 2), "d": 0.8 if d > 0 else -0.8, "length": 1.4,
                                   "yaw": 90})

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from vertinav.envs.world import GROUP_OBSTACLE, GROUP_STRUCTURE
 
 
 def heading_rotation(yaw: float) -> np.ndarray:
@@ -113,11 +112,12 @@ class LidarReading:
 
 
 class Lidars:
-    """The five Lidars of Fig. 2, all cast in one ``mj_multiRay`` call.
+    """The five Lidars of Fig. 2, cast with two ``mj_multiRay`` calls.
 
-    L1-L3 see obstacles and walls only (geom group 0): the floor and ceiling are
-    L4/L5's business, and a downward-looking L3 that saw the floor would put every
-    flight in the "lower obstacle" zone. L4/L5 see everything.
+    L1-L3 see obstacles and walls only (geom group 0; their rays pass through the
+    floor and ceiling): those are L4/L5's business, and a downward-looking L3 that
+    saw the floor would put every flight in the "lower obstacle" zone. L4/L5 see
+    everything.
     """
 
     def __init__(self, cfg: LidarConfig | None = None):
@@ -137,36 +137,32 @@ class Lidars:
         self.dirs_local = np.concatenate(parts)
         self.range = np.concatenate([np.full(len(l1), cfg.l1_range), np.full(len(l2) + len(l3), cfg.l23_range),
                                      np.full(len(l4) + len(l5), cfg.l45_range)])
-        self.obstacle_only = np.zeros(len(self.dirs_local), dtype=bool)
-        self.obstacle_only[: len(l1) + len(l2) + len(l3)] = True
+        self.n_forward = len(l1) + len(l2) + len(l3)
         self.nray = len(self.dirs_local)
         self._vec = np.empty(self.nray * 3)
         self._dist = np.empty(self.nray)
         self._geomid = np.empty(self.nray, dtype=np.int32)
-        self.geomgroup = np.array([1, 0, 1, 0, 0, 0], dtype=np.uint8)
-        self._structure = None
-
-    def _structure_geoms(self, model) -> np.ndarray:
-        if self._structure is None or len(self._structure) != model.ngeom:
-            self._structure = model.geom_group == GROUP_STRUCTURE
-        return self._structure
+        self.geomgroup_forward = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # obstacles and walls
+        self.geomgroup_vertical = np.array([1, 0, 1, 0, 0, 0], dtype=np.uint8)  # + floor and ceiling
 
     def read(self, model, data, origin: np.ndarray, yaw: float, exclude_body: int) -> LidarReading:
         np.matmul(self.dirs_local, heading_rotation(yaw).T, out=self._vec.reshape(-1, 3))
-        mujoco.mj_multiRay(model, data, origin, self._vec, self.geomgroup, 1, exclude_body,
-                           self._geomid, self._dist, None, self.nray, float(self.range.max()))
-        dist = self._dist.copy()
-        hit = self._geomid >= 0
-        structure = self._structure_geoms(model)
-        hit[hit] &= ~(structure[self._geomid[hit]] & self.obstacle_only[hit])
-        hit &= dist <= self.range
+        k = self.n_forward
+        vec, gid, dist = self._vec.reshape(-1, 3), self._geomid, self._dist
+        # L1-L3 rays pass through floor and ceiling (a ray stopped by the ceiling would hide the
+        # wall behind it); L4/L5 see everything.
+        mujoco.mj_multiRay(model, data, origin, vec[:k].reshape(-1), self.geomgroup_forward, 1, exclude_body,
+                           gid[:k], dist[:k], None, k, float(self.range[:k].max()))
+        mujoco.mj_multiRay(model, data, origin, vec[k:].reshape(-1), self.geomgroup_vertical, 1, exclude_body,
+                           gid[k:], dist[k:], None, self.nray - k, float(self.range[k:].max()))
+        dist = dist.copy()
+        hit = (gid >= 0) & (dist <= self.range)
         dist[~hit] = np.inf
         s1, s2, s3, s4, s5 = self.slices
         pts = self.dirs_local * np.where(hit, dist, np.nan)[:, None]  # heading-frame hit points
         p2, p3 = pts[s2], pts[s3]
-        with np.errstate(invalid="ignore"):
-            min_x2 = float(np.nanmin(p2[:, 0])) if np.any(hit[s2]) else math.inf
-            min_x3 = float(np.nanmin(p3[:, 0])) if np.any(hit[s3]) else math.inf
+        min_x2 = float(np.nanmin(p2[:, 0])) if np.any(hit[s2]) else math.inf
+        min_x3 = float(np.nanmin(p3[:, 0])) if np.any(hit[s3]) else math.inf
         # vertical clearance: the vertical component of the up / down hits
         up = float(np.min(dist[s4] * self.dirs_local[s4, 2])) if np.any(hit[s4]) else math.inf
         down = float(np.min(dist[s5] * -self.dirs_local[s5, 2])) if np.any(hit[s5]) else math.inf

@@ -10,13 +10,13 @@ obstacles:
   - {type: bar, s: 12.0, z: 0.875, thickness: 0.95}
   - {type: pillar, s: 18.0, d: -0.7, radius: 0.3}
   - {type: human, s: 21.5, d: 0.6}
-  - {type: bar, s: 25.0, z: 1.75, thickness: 1.2}
+  - {type: bar, s: 25.0, z: 1.875, thickness: 1.45}
   - {type: pillar, s: 31.0, d: 0.6, radius: 0.25}
   - {type: pillar, s: 42.0, d: -0.6, radius: 0.25}
   - {type: bar, s: 47.0, z: 0.875, thickness: 0.95}
   - {type: human, s: 52.0, d: -0.6}
   - {type: pillar, s: 62.0, d: 0.0, radius: 0.3}
-  - {type: bar, s: 70.0, z: 1.75, thickness: 1.2}
+  - {type: bar, s: 70.0, z: 1.875, thickness: 1.45}
   - {type: pillar, s: 80.0, d: 0.7, radius: 0.25}
   - {type: human, s: 87.0, d: -0.7}
   - {type: pillar, s: 96.0, d: -0.7, radius: 0.25}
