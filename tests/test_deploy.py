@@ -64,8 +64,22 @@ def runner(ckpt):
     return PolicyRunner(ckpt)
 
 
+try:
+    import mcap_ros1  # noqa: F401
+
+    HAVE_MCAP_ROS1 = True
+except ImportError:
+    HAVE_MCAP_ROS1 = False
+
+
+@pytest.fixture
+def ros1_ok():
+    pytest.importorskip("mcap_ros1", reason="mcap-ros1-support (pip install mcap-ros1-support) writes recordings")
+
+
 @pytest.fixture(scope="module")
 def flight(workdir, ckpt):
+    pytest.importorskip("mcap_ros1", reason="mcap-ros1-support (pip install mcap-ros1-support) writes recordings")
     path = workdir / "flight.mcap"
     data = record_sim_flight(path, ckpt, steps=30, seed=0, map="map_a", start_index=0, fly="sim")
     return path, data
@@ -320,6 +334,10 @@ def test_due_thins_a_fast_camera_to_the_control_rate(runner):
             runner.step(_depth(), t)
             used.append(k)
     assert used == [0, 6, 12, 18, 24, 30]
+    # a dropped frame uses up its period too: faults accrue at most at the control rate
+    runner.reset()
+    assert runner.step(np.full((H, W), np.nan, np.float32), 0.0).reason == "malformed_frame"
+    assert not runner.due(1 / 30) and runner.due(0.2)
 
 
 def test_runner_input_shape_resizes_like_depth_to_image(ckpt):
@@ -489,7 +507,7 @@ def test_truncated_and_foreign_files_give_clear_errors(flight, workdir, ckpt):
         read_flight(other)
 
 
-def test_truncated_recording_recovers_complete_chunks(workdir):
+def test_truncated_recording_recovers_complete_chunks(workdir, ros1_ok):
     path = workdir / "crash.mcap"
     with FlightRecorder(path, chunk_size=8192) as rec:
         for k in range(40):
@@ -525,7 +543,7 @@ def test_replay_writes_csv_and_plot_and_reproduces_the_flight(flight, ckpt, work
     assert capsys.readouterr().out.strip().splitlines()[-1] == f"replay_commands={len(rows)} agreement=1.0000"
 
 
-def test_replay_respects_timestamps(workdir, ckpt):
+def test_replay_respects_timestamps(workdir, ckpt, ros1_ok):
     path = workdir / "gappy.mcap"
     # a 1.4 s gap (hover, history restarts), a frame 0.1 s after the last (not due at 5 Hz), a 3.1 s gap (land)
     stamps = [0.0, 0.2, 0.4, 0.6, 2.0, 2.2, 2.4, 2.5, 5.5]
@@ -563,7 +581,7 @@ class _FakeDrone:
 
 def test_flight_controller_takeoff_fly_watchdog_and_land(runner, workdir):
     drone = _FakeDrone()
-    rec = FlightRecorder(workdir / "node.mcap")
+    rec = FlightRecorder(workdir / "node.mcap") if HAVE_MCAP_ROS1 else None
     ctl = FlightController(runner, drone.twist, drone.takeoff, drone.land, recorder=rec, takeoff_settle=1.0,
                            log=lambda s: None)
     ctl.on_frame(_depth(), 0.0)  # idle: processed, nothing sent
@@ -587,8 +605,9 @@ def test_flight_controller_takeoff_fly_watchdog_and_land(runner, workdir):
     ctl.on_frame(_depth(), 5.1)
     assert drone.events == ["takeoff", "land"]
     ctl.shutdown()
-    got = read_flight(workdir / "node.mcap")
-    assert len(got["depth"]) == 3 and got["status"][-1] == "land:max_faults"
+    if rec is not None:  # the node's recording: the frames it saw and every command, up to land
+        got = read_flight(workdir / "node.mcap")
+        assert len(got["depth"]) == 3 and got["status"][-1] == "land:max_faults"
 
 
 def test_flight_controller_estimator_failure_and_shutdown(runner):

@@ -60,6 +60,14 @@ _classes: dict = {}
 _classes_lock = threading.Lock()
 
 
+def _require_mcap_ros1():
+    try:
+        import mcap_ros1  # noqa: F401
+    except ImportError as err:
+        raise ImportError("flight recordings need mcap-ros1-support: pip install mcap-ros1-support "
+                          "(or the 'deploy' extra of vertinav)") from err
+
+
 def message_class(msg_type: str):
     """The genpy message class for one of :data:`MSG_DEFINITIONS` (generated once per process)."""
     with _classes_lock:
@@ -69,6 +77,7 @@ def message_class(msg_type: str):
             try:
                 from genpy import dynamic  # a ROS install's genpy, if there is one
             except ImportError:
+                _require_mcap_ros1()
                 from mcap_ros1._vendor.genpy import dynamic
             _classes[msg_type] = dynamic.generate_dynamic(msg_type, MSG_DEFINITIONS[msg_type])[msg_type]
         return _classes[msg_type]
@@ -111,6 +120,7 @@ class FlightRecorder:
     """
 
     def __init__(self, path, metadata: dict | None = None, chunk_size: int = 256 * 1024):
+        _require_mcap_ros1()
         from mcap_ros1.writer import Writer
 
         self.path = Path(path)
@@ -254,6 +264,7 @@ def read_flight(path, depth_topic: str = DEPTH_TOPIC, rgb_topic: str = RGB_TOPIC
     when it is not an MCAP file, is truncated (unless ``allow_truncated``: then the
     complete chunks are read), is corrupt, or holds none of the flight topics.
     """
+    _require_mcap_ros1()
     from mcap.reader import NonSeekingReader, make_reader
     from mcap_ros1.decoder import DecoderFactory
 

@@ -168,7 +168,8 @@ class PolicyRunner:
     def reset(self):
         """Forget the history, the faults, a latched *land*, and the counters."""
         self.history: deque[torch.Tensor] = deque(maxlen=self.frames)
-        self.last_stamp: float | None = None
+        self.last_stamp: float | None = None  # the last valid frame's
+        self._last_offered: float | None = None  # the last frame given to step(), valid or not (for due())
         self.faults = 0
         self.landed = False
         self.dropped_frames = 0
@@ -186,11 +187,12 @@ class PolicyRunner:
         The policy was trained at one decision per ``control_period`` (5 Hz), so its
         6-frame history spans 1.2 s. A 30 Hz camera must be thinned to that rate or
         the history spans 0.2 s; frames earlier than 0.9 periods after the last used
-        frame are not due. ``control_period = 0`` makes every frame due.
+        frame are not due. Dropped frames count as used here, so faults, too, accrue at
+        most once per period. ``control_period = 0`` makes every frame due.
         """
-        if self.last_stamp is None or self.control_period <= 0:
+        if self._last_offered is None or self.control_period <= 0:
             return True
-        return stamp - self.last_stamp >= 0.9 * self.control_period
+        return stamp - self._last_offered >= 0.9 * self.control_period
 
     # ------------------------------------------------------------- commands
     def _make(self, stamp, status, reason="", detail="", index: int | None = None, q=None) -> Command:
@@ -199,7 +201,7 @@ class PolicyRunner:
             idx, name = -1, status
         else:
             action = self.actions[index]
-            vel = action.velocity  # rule 1: after the network and the table
+            vel = self.envelope.clamp(action.velocity)  # rule 1: after the network and the table
             idx, name = index, action.name
         cmd = Command(stamp=float(stamp), status=status, action_index=idx, action_name=name, vx=vel.vx,
                       wz=vel.wz, vz=vel.vz, twist=to_twist(vel, **self.twist_scale), q_values=q, reason=reason,
@@ -261,6 +263,8 @@ class PolicyRunner:
                 stamp = float(stamp)
             except (TypeError, ValueError):
                 stamp = float("nan")
+            if math.isfinite(stamp) and (self._last_offered is None or stamp > self._last_offered):
+                self._last_offered = stamp
             frame, why = self._validate(depth)
             if frame is None or not math.isfinite(stamp):
                 why = why or f"non-finite stamp {stamp}"
@@ -303,6 +307,8 @@ class PolicyRunner:
         with self._lock:
             if self.landed:
                 return self._land(stamp)
+            if self._last_offered is None or stamp > self._last_offered:
+                self._last_offered = float(stamp)
             return self._fault(stamp, reason, detail)
 
     def tick(self, now: float) -> Command | None:

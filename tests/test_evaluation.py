@@ -1,0 +1,140 @@
+"""Table I evaluation protocol, MCAP flight recordings and trial videos."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import cv2
+import pytest
+import torch
+import yaml
+
+from vertinav.eval import FlightRecording, RecordingError, read_recording, write_recording
+from vertinav.eval.video import write_trial_video
+from vertinav.modules import make_q_network
+from vertinav.training.checkpoint import save_atomic
+
+ROOT = Path(__file__).resolve().parent.parent
+spec = importlib.util.spec_from_file_location("evaluate_recipe", ROOT / "recipes" / "evaluate.py")
+EVALUATE = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(EVALUATE)
+
+
+def make_recording(n=7, h=4, w=5) -> FlightRecording:
+    g = torch.Generator().manual_seed(0)
+    lidar = torch.rand(n, 5, generator=g) * 3
+    lidar[2, 1] = math.inf
+    return FlightRecording(
+        time=torch.arange(1, n + 1, dtype=torch.float64) * 0.2,
+        depth=torch.rand(n, h, w, generator=g) * 6,
+        pose=torch.randn(n, 4, generator=g),
+        action=torch.randint(10, (n,), generator=g),
+        action_names=[f"a{i}" for i in range(10)],
+        command=torch.randn(n, 3, generator=g),
+        reward=torch.randn(n, generator=g),
+        terms={"high_speed": torch.randn(n, generator=g), "collision": torch.zeros(n)},
+        lidar=lidar,
+        metadata={"map": "map_a", "trial": "3"},
+    )
+
+
+def test_recording_round_trip_is_identical(tmp_path):
+    rec = make_recording()
+    write_recording(tmp_path / "f.mcap", rec)
+    back = read_recording(tmp_path / "f.mcap")
+    torch.testing.assert_close(back.depth, rec.depth, rtol=0, atol=0)
+    torch.testing.assert_close(back.pose, rec.pose, rtol=0, atol=0)
+    torch.testing.assert_close(back.time, rec.time, rtol=0, atol=1e-9)
+    assert torch.equal(back.action, rec.action)
+    torch.testing.assert_close(back.command, rec.command, rtol=0, atol=0)
+    torch.testing.assert_close(back.reward, rec.reward, rtol=0, atol=0)
+    for k in rec.terms:
+        torch.testing.assert_close(back.terms[k], rec.terms[k], rtol=0, atol=0)
+    torch.testing.assert_close(back.lidar, rec.lidar, rtol=0, atol=0)
+    assert back.action_names == rec.action_names and back.metadata == rec.metadata
+
+
+def test_truncated_recording_is_a_clear_error(tmp_path):
+    write_recording(tmp_path / "f.mcap", make_recording())
+    data = (tmp_path / "f.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match="cut.mcap"):
+        read_recording(tmp_path / "cut.mcap")
+
+
+def test_foreign_file_is_a_clear_error(tmp_path):
+    (tmp_path / "x.mcap").write_bytes(b"\x89PNG\r\n\x1a\n" + b"0" * 100)
+    with pytest.raises(RecordingError, match="x.mcap"):
+        read_recording(tmp_path / "x.mcap")
+    with pytest.raises(RecordingError, match="does not exist"):
+        read_recording(tmp_path / "none.mcap")
+
+
+def test_trial_video(tmp_path):
+    rec = make_recording(n=6, h=36, w=48)
+    rec.pose[:, :2] = torch.tensor([[1.0 + 0.2 * i, 0.0] for i in range(6)])
+    n = write_trial_video(tmp_path / "t.mp4", rec, "map_a")
+    cap = cv2.VideoCapture(str(tmp_path / "t.mp4"))
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    assert n == 6 and frames == 6
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    torch.manual_seed(0)
+    net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
+    net = make_q_network(net_cfg, num_actions=10, frames=6, height=36, width=48)
+    cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
+                   "env": {}}, "network": net_cfg}
+    path = tmp_path_factory.mktemp("ckpt") / "agent.pt"
+    save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
+    return path
+
+
+def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
+    out = tmp_path / "results"
+    summary = EVALUATE.main(["--trials", "3", "--maps", "map_a,map_b", f"methods.baseline={tiny_checkpoint}",
+                             f"methods.proposed={tiny_checkpoint}", "flight_time_cap=6", f"out_dir={out}",
+                             "generalisation.seeds=[90001]", "generalisation.trials=2", "record.trials=1",
+                             f"record.dir={tmp_path / 'rec'}"])
+    table = json.loads((out / "table1.json").read_text())
+    assert set(table) == {"A", "B"}
+    for row in table.values():
+        assert set(row) == {"random", "baseline", "proposed"}
+        for s in row.values():
+            assert s["trials"] == 3 and s["t_mean"] <= 6.0 + 1e-6 and s["td_mean"] >= 0
+    # the same network as "baseline" and "proposed" flies identical trials: same seeds, same starts
+    assert table["A"]["baseline"] == table["A"]["proposed"]
+    assert "procedural:90001" in summary
+    assert (out / "table1.md").read_text().count("| A |") == 3 + 1  # three methods + the ratio row
+    rows = (out / "trials.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 3 * 2 + 3 * 2  # header + 2 maps x 3 methods x 3 trials + generalisation
+    for pic in ("td_distributions.png", "trajectories_map_a.png"):
+        assert (out / pic).stat().st_size > 5000
+    rec = read_recording(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
+    assert rec.depth.shape[1:] == (36, 48) and len(rec.time) == len(rec.action) > 0
+    assert (tmp_path / "rec" / "proposed_map_a_trial0.mp4").exists()
+
+
+def test_trials_start_from_pose_i_mod_n(tiny_checkpoint):
+    env = EVALUATE.trial_env("map_a", 6, 2.0, {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0},
+                             {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}, 6)
+    env.set_seed(0)
+    td = env.reset()
+    starts = env.base_env.sim.map.starts
+    for i in range(6):
+        torch.testing.assert_close(td["pose"][i, :2], torch.tensor(starts[i % len(starts)][:2], dtype=torch.float32))
+
+
+def test_unknown_map_and_key_are_refused(tiny_checkpoint):
+    from vertinav.envs import MapError
+
+    with pytest.raises(MapError, match="map_a"):
+        EVALUATE.main(["--maps", "nowhere", "methods.baseline=null", "methods.proposed=null"])
+    with pytest.raises(SystemExit, match="bogus"):
+        EVALUATE.main(["bogus=1"])

@@ -1,0 +1,131 @@
+"""End-to-end: the smoke recipe trains, checkpoints atomically, resumes, repeats with a seed; bad input errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from vertinav.training.checkpoint import CheckpointError, load_checkpoint, load_q_network
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = str(ROOT / "recipes" / "config")
+
+
+def _recipe():
+    spec = importlib.util.spec_from_file_location("d3qn_recipe", ROOT / "recipes" / "d3qn.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+RECIPE = _recipe()
+
+
+def run_smoke(run_dir, *overrides):
+    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
+        cfg = compose("smoke", overrides=[f"run_dir={run_dir}", "logger.eval_interval=0", *overrides])
+    return RECIPE.main(cfg)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("smoke")
+    counters = run_smoke(run_dir)
+    return run_dir, counters
+
+
+def test_smoke_trains_and_logs(smoke_run):
+    run_dir, counters = smoke_run
+    assert counters["frames"] == 320
+    assert counters["updates"] > 0 and counters["episodes"] > 0
+    ckpt = load_checkpoint(run_dir / "checkpoint.pt")
+    assert ckpt["counters"]["frames"] == 320
+    for name in ("episode_return", "loss", "eps", "term_high_speed", "updates_per_s"):
+        assert (run_dir / "logs" / "scalars" / f"{name}.csv").stat().st_size > 0, name
+    assert not list(run_dir.glob("*.tmp")), "atomic write left a temp file"
+
+
+def test_checkpoint_rebuilds_network(smoke_run):
+    run_dir, _ = smoke_run
+    net, info = load_q_network(run_dir / "checkpoint.pt")
+    assert info["frames"] == 6 and len(info["actions"]) == 10
+    q = net(torch.zeros(2, 6, info["height"], info["width"], dtype=torch.uint8))
+    assert q.shape == (2, 10) and torch.isfinite(q).all()
+
+
+def test_resume_continues_counters(tmp_path):
+    first = run_smoke(tmp_path, "collector.total_frames=160")
+    assert first["frames"] == 160
+    before = load_checkpoint(tmp_path / "checkpoint.pt")
+    second = run_smoke(tmp_path, "collector.total_frames=320")
+    assert second["frames"] == 320
+    assert second["updates"] > first["updates"] and second["episodes"] >= first["episodes"]
+    after = load_checkpoint(tmp_path / "checkpoint.pt")
+    changed = [k for k in before["model"] if not torch.equal(before["model"][k], after["model"][k])]
+    assert changed, "resumed training did not update the weights"
+    assert run_smoke(tmp_path, "collector.total_frames=320")["frames"] == 320  # already complete: no-op
+
+
+def test_same_seed_same_weights(tmp_path, smoke_run):
+    run_dir, _ = smoke_run
+    run_smoke(tmp_path)
+    a = load_checkpoint(run_dir / "checkpoint.pt")["model"]
+    b = load_checkpoint(tmp_path / "checkpoint.pt")["model"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_other_seed_other_weights(tmp_path, smoke_run):
+    run_dir, _ = smoke_run
+    run_smoke(tmp_path, "seed=1")
+    a = load_checkpoint(run_dir / "checkpoint.pt")["model"]
+    b = load_checkpoint(tmp_path / "checkpoint.pt")["model"]
+    assert any(not torch.equal(a[k], b[k]) for k in a)
+
+
+def test_corrupt_checkpoint_is_named(tmp_path):
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        run_smoke(tmp_path)
+
+
+def test_truncated_checkpoint_is_named(tmp_path, smoke_run):
+    run_dir, _ = smoke_run
+    data = (run_dir / "checkpoint.pt").read_bytes()
+    (tmp_path / "checkpoint.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        run_smoke(tmp_path)
+
+
+def test_missing_init_checkpoint(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        run_smoke(tmp_path, f"checkpoint.init_from={tmp_path / 'nope.pt'}")
+
+
+def test_checkpoint_of_other_network_is_refused(tmp_path, smoke_run):
+    run_dir, _ = smoke_run
+    with pytest.raises(CheckpointError, match="does not fit"):
+        run_smoke(tmp_path, f"checkpoint.init_from={run_dir / 'checkpoint.pt'}", "network.hidden=32")
+
+
+def test_frames_mismatch_names_both(tmp_path):
+    with pytest.raises(ValueError, match="network.frames=4 but the env stacks 6"):
+        run_smoke(tmp_path, "+network.frames=4")
+
+
+def test_action_count_mismatch_names_both(tmp_path):
+    with pytest.raises(ValueError, match="network.num_actions=7 but the env has 10"):
+        run_smoke(tmp_path, "+network.num_actions=7")
+
+
+def test_unknown_key_is_an_error_naming_it(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "d3qn.py"), "--config-name", "smoke",
+                          f"run_dir={tmp_path}", "optim.bogus_key=1"], capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0
+    assert "bogus_key" in out.stderr + out.stdout
