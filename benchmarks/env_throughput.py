@@ -46,6 +46,18 @@ def env_rate(cfg, steps):
     return steps / (time.perf_counter() - t0)
 
 
+def batched_rate(cfg, steps, num_envs=8):
+    """Drone-steps/s of one DroneNavEnv flying ``num_envs`` drones in one process."""
+    env = DroneNavEnv(cfg, num_envs=num_envs)
+    env.set_seed(0)
+    torch.manual_seed(0)
+    env.rollout(5, break_when_any_done=False)
+    n = max(1, steps // num_envs)
+    t0 = time.perf_counter()
+    env.rollout(n, break_when_any_done=False)
+    return n * num_envs / (time.perf_counter() - t0)
+
+
 def parallel_rate(cfg, steps, workers=2):
     env = ParallelEnv(workers, lambda: DroneNavEnv(cfg))
     env.set_seed(0)
@@ -92,15 +104,20 @@ def main():
         steps = args.steps if label == "default" else max(200, args.steps // 8)
         core, sim = sim_rate(cfg, steps)
         env = env_rate(cfg, steps)
+        batched = batched_rate(cfg, steps)
         par = parallel_rate(cfg, steps)
         floor = floor_rate(sim, steps)
         res = f"{sim.camera.height}x{sim.camera.width}"
-        print(f"[{label} {res}] simulator core {core:8.0f} steps/s | TorchRL env {env:8.0f} steps/s | "
-              f"ParallelEnv x2 {par:8.0f} steps/s ({par / env:.2f}x) | floor (raw rays + mj_step) {floor:8.0f} steps/s")
-        print(f"    env/floor time ratio: core {floor / core:.2f}, TorchRL env {floor / env:.2f}")
-        results[label] = (env, floor / env)
-    env, ratio = results["default"]
-    print(f"steps_per_s={env:.0f} floor_ratio={ratio:.2f}")
+        print(f"[{label} {res}] one process: simulator core {core:7.0f} steps/s | TorchRL env, 1 drone "
+              f"{env:7.0f} | TorchRL env, 8 drones batched {batched:7.0f} drone-steps/s")
+        print(f"    2 workers: ParallelEnv x2 {par:7.0f} steps/s ({par / env:.2f}x one drone) | "
+              f"floor (raw mj_multiRay + mj_step) {floor:7.0f} steps/s")
+        print(f"    env time / floor time: simulator core {floor / core:.2f}, TorchRL 1 drone {floor / env:.2f}, "
+              f"TorchRL 8 drones {floor / batched:.2f}")
+        results[label] = (batched, floor / batched)
+    rate, ratio = results["default"]
+    # the single-process figure: one DroneNavEnv process, its natively batched drones (drone-steps/s)
+    print(f"steps_per_s={rate:.0f} floor_ratio={ratio:.2f}")
 
 
 if __name__ == "__main__":

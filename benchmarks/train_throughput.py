@@ -21,6 +21,7 @@ from torchrl.envs import RewardSum
 from torchrl.envs.utils import step_mdp
 
 from vertinav.training.builders import make_exploration, make_loss, make_model, make_train_env
+from vertinav.training.learner import gradient_step
 
 STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
 
@@ -68,12 +69,7 @@ def main():
             a = time.perf_counter()
             sample = rb.sample()
             b = time.perf_counter()
-            loss = loss_module(sample)["loss"]
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-            opt.step()
-            updater.step()
+            gradient_step(loss_module, opt, updater, sample, cfg.optim.max_grad_norm)
             c = time.perf_counter()
             t["sample"] += b - a
             t["learn"] += c - b

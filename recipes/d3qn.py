@@ -26,6 +26,7 @@ from torchrl.record.loggers import get_logger
 from vertinav.training.builders import make_eval_env, make_exploration, make_loss, make_model, make_train_env
 from vertinav.training.checkpoint import CheckpointError, load_checkpoint, rng_state, save_atomic, set_rng_state
 from vertinav.training.evaluation import fly_greedy
+from vertinav.training.learner import gradient_step
 
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
                ("next", "truncated")]
@@ -122,15 +123,10 @@ def main(cfg: DictConfig):
 
         if counters["frames"] >= int(cfg.collector.init_random_frames):
             for _ in range(int(cfg.optim.updates_per_batch)):
-                sample = buffer.sample()
-                loss = loss_module(sample)["loss"]
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-                optimizer.step()
-                target_updater.step()  # Eq. 6 after every gradient step (or hard, every N)
+                loss = gradient_step(loss_module, optimizer, target_updater, buffer.sample(),
+                                     cfg.optim.max_grad_norm)
                 counters["updates"] += 1
-                window["loss"].append(float(loss.detach()))
+                window["loss"].append(float(loss))
             policy[-1].step(data.numel())
         t_last = time.perf_counter()
         timers["learn"] += t_last - t0

@@ -40,7 +40,7 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
 KNOWN_KEYS = {"seed", "trials", "maps", "flight_time_cap", "start_noise", "methods", "generalisation", "out_dir",
-              "record", "threads"}
+              "record", "threads", "depth_noise"}
 
 
 def load_config(path, overrides) -> dict:
@@ -63,12 +63,13 @@ def load_config(path, overrides) -> dict:
     return cfg
 
 
-def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames):
+def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None):
     """A batched env with one drone per trial; the network-facing pipeline of training."""
     step_time = 0.2
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
            "start_noise": start_noise}
-    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg})
+    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
+                    "depth_noise": depth_noise})
     n_starts = len(load_map(map_name).starts)
     env.base_env.assign_starts([i % n_starts for i in range(trials)])  # trial i: start pose i mod n
     return env
@@ -184,7 +185,8 @@ def main(argv=None):
     if not args.no_generalisation and cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
     for map_name, trials in eval_maps:
-        env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames)
+        env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
+                        cfg.get("depth_noise"))
         summary[map_name] = {}
         paths_by_map[map_name] = {}
         for method, agent in agents.items():

@@ -38,6 +38,26 @@ def depth_figure(out: Path):
     plt.close(fig)
 
 
+def rgb_figure(out: Path):
+    """Needs an OpenGL context (MUJOCO_GL=egl headless); skipped with a note when none works."""
+    try:
+        sim = NavSimulator({"map": "train", "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}})
+        views = []
+        for start in (1, 2, 0):
+            sim.reset(start_index=start)
+            views.append(sim.render_rgb(240, 320))
+    except Exception as err:  # no GL context on this machine
+        print(f"RGB pictures skipped: {err}")
+        return
+    fig, axes = plt.subplots(1, len(views), figsize=(12, 3.2))
+    for ax, img, title in zip(axes, views, ("low bar ahead", "high bar ahead", "open corridor")):
+        ax.imshow(img)
+        ax.set_title(f"RGB (mujoco.Renderer): {title}", fontsize=9)
+        ax.axis("off")
+    fig.savefig(out / "rgb_frames.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="docs/images")
@@ -47,6 +67,7 @@ def main():
     for name in ("train", "map_a", "map_b", "map_c", "procedural:7"):
         save_map_picture(name, str(out / f"map_{name.replace(':', '_')}.png"))
     depth_figure(out)
+    rgb_figure(out)
     print(f"pictures written to {out}")
 
 

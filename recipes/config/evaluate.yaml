@@ -16,4 +16,5 @@ out_dir: docs/results
 record:                         # MCAP recordings of a few trials (runs/ is git-ignored)
   dir: runs/recordings
   trials: 1                     # the first N trials of each agent on each map; 0: none
+depth_noise: null               # DepthNoise arguments: fly on monocular-estimator-like depth (sim-to-real check)
 threads: 2

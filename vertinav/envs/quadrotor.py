@@ -65,6 +65,8 @@ def add_quadrotor(spec: mujoco.MjSpec, p: QuadrotorParams):
         act.ctrllimited = True
         act.ctrlrange = [0.0, p.max_thrust]
     body.add_site(name="camera", pos=[0.12, 0, 0.0])
+    # RGB camera for pictures and videos (MuJoCo cameras look along -z with +y up: turn it to face +x)
+    body.add_camera(name="fpv", pos=[0.12, 0, 0.0], xyaxes=[0, -1, 0, 0, 0, 1], fovy=50.0)
     return body
 
 

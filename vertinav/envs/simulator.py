@@ -201,6 +201,18 @@ class NavSimulator:
         mujoco.mj_forward(self.model, d)
         d.time += dt
 
+    def render_rgb(self, height: int = 240, width: int = 320, camera: str = "fpv") -> np.ndarray:
+        """An RGB picture from the drone's camera (``fpv``) with ``mujoco.Renderer``.
+
+        Needs an OpenGL context: headless, set ``MUJOCO_GL=egl`` before importing mujoco.
+        For pictures and videos only; the policy sees the ray-cast depth.
+        """
+        if getattr(self, "_renderer", None) is None or self._renderer.height != height \
+                or self._renderer.width != width:
+            self._renderer = mujoco.Renderer(self.model, height, width)
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
     def _observe(self) -> dict:
         pose = self.pose()
         origin = self.data.qpos[:3].copy()

@@ -138,6 +138,8 @@ def build_world_spec(map_spec: MapSpec, drone: QuadrotorParams, timestep: float 
     spec.modelname = f"vertinav_{map_spec.name}"
     spec.option.timestep = timestep
     spec.option.gravity = [0, 0, -9.81]
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]  # evenly lit RGB pictures (the policy sees depth)
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     spec.option.density = 1.225  # air: MuJoCo's inertia-box model adds body drag
     lo, hi = map_spec.corridor.loop.min(0), map_spec.corridor.loop.max(0)
     centre = (lo + hi) / 2
