@@ -1,7 +1,9 @@
 """Learner micro-benchmark: parameter count and forward / forward+backward time.
 
-Batch 32 of 6 x 48 x 64 uint8 depth frames, 10 actions (the paper's setting,
-§IV-A), for each architecture / shift variant.  CPU, 2 threads.
+Batch 32 of 6 uint8 depth frames, 10 actions (§IV-A), for each architecture /
+shift variant at the recipe's default size (36 x 48, conv 8-16-16, 128 hidden)
+and at the first, larger sizing (48 x 64, conv 16-32-32, 256 hidden) for the
+ratio.  CPU, 2 threads.
 
     python benchmarks/learner_micro.py [--batch 32] [--iters 10] [--rounds 3]
 
@@ -18,11 +20,14 @@ import torch
 
 from vertinav.modules import make_q_network
 
-VARIANTS = {
-    "tsm-forward": {"arch": "tsm", "shift": "forward"},
-    "tsm-bidirectional": {"arch": "tsm", "shift": "bidirectional"},
-    "tsm-none": {"arch": "tsm", "shift": "none"},
-    "stacked": {"arch": "stacked"},
+SMALL = {"channels": [8, 16, 16], "hidden": 128}  # recipes/config/d3qn.yaml
+VARIANTS = {  # name: (network config, (height, width))
+    "tsm-forward": ({"arch": "tsm", "shift": "forward", **SMALL}, (36, 48)),
+    "tsm-bidirectional": ({"arch": "tsm", "shift": "bidirectional", **SMALL}, (36, 48)),
+    "tsm-none": ({"arch": "tsm", "shift": "none", **SMALL}, (36, 48)),
+    "stacked": ({"arch": "stacked", **SMALL}, (36, 48)),
+    "tsm-forward-large-48x64": ({"arch": "tsm", "shift": "forward", "channels": [16, 32, 32], "hidden": 256},
+                                (48, 64)),
 }
 
 
@@ -44,28 +49,29 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    pixels = torch.randint(0, 256, (args.batch, 6, 48, 64), dtype=torch.uint8)
+    inputs = {name: torch.randint(0, 256, (args.batch, 6, *hw), dtype=torch.uint8) for name, (_, hw) in VARIANTS.items()}
     print(
         f"torch={torch.__version__} threads={torch.get_num_threads()} "
-        f"batch={args.batch} frames=6 size=48x64 actions=10 iters={args.iters} "
+        f"batch={args.batch} frames=6 actions=10 iters={args.iters} "
         f"rounds={args.rounds} (median)"
     )
-    nets = {name: make_q_network(cfg, num_actions=10) for name, cfg in VARIANTS.items()}
+    nets = {name: make_q_network(cfg, num_actions=10, height=hw[0], width=hw[1])
+            for name, (cfg, hw) in VARIANTS.items()}
     # Process-wide warm-up (oneDNN kernels, allocator) before any timing, so the
     # first variant is not penalised.
-    for net in nets.values():
+    for name, net in nets.items():
         for _ in range(3):
-            net(pixels).square().mean().backward()
+            net(inputs[name]).square().mean().backward()
     # Interleaved rounds, median per variant: robust to a shared, noisy CPU.
     times: dict[str, dict[str, list[float]]] = {n: {"fwd": [], "fwdbwd": []} for n in nets}
     for _ in range(args.rounds):
         for name, net in nets.items():
 
-            def fwd(net=net):
+            def fwd(net=net, pixels=inputs[name]):
                 with torch.no_grad():
                     net(pixels)
 
-            def fwdbwd(net=net):
+            def fwdbwd(net=net, pixels=inputs[name]):
                 net.zero_grad(set_to_none=True)
                 net(pixels).square().mean().backward()
 
@@ -75,7 +81,11 @@ def main() -> None:
         params = sum(p.numel() for p in net.parameters())
         fwd_ms = statistics.median(times[name]["fwd"])
         fwdbwd_ms = statistics.median(times[name]["fwdbwd"])
-        print(f"{name:18s} params={params} fwd_ms={fwd_ms:.2f} fwdbwd_ms={fwdbwd_ms:.2f}")
+        h, w = VARIANTS[name][1]
+        print(f"{name:24s} {h}x{w} params={params} fwd_ms={fwd_ms:.2f} fwdbwd_ms={fwdbwd_ms:.2f}")
+    ratio = statistics.median(times["tsm-forward-large-48x64"]["fwdbwd"]) / statistics.median(
+        times["tsm-forward"]["fwdbwd"])
+    print(f"default TSM fwd+bwd is {ratio:.1f}x faster than the large 48x64 sizing")
 
 
 if __name__ == "__main__":
