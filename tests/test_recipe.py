@@ -129,3 +129,15 @@ def test_unknown_key_is_an_error_naming_it(tmp_path):
                           f"run_dir={tmp_path}", "optim.bogus_key=1"], capture_output=True, text=True, timeout=120)
     assert out.returncode != 0
     assert "bogus_key" in out.stderr + out.stdout
+
+
+def test_export_policy_is_slim_and_loads(tmp_path, smoke_run):
+    from vertinav.training.checkpoint import export_policy
+
+    run_dir, _ = smoke_run
+    dst = export_policy(run_dir / "checkpoint.pt", tmp_path / "policy.pt", note="smoke")
+    assert dst.stat().st_size < (run_dir / "checkpoint.pt").stat().st_size / 2
+    net, info = load_q_network(dst)
+    full, _ = load_q_network(run_dir / "checkpoint.pt")
+    x = torch.randint(0, 255, (3, 6, info["height"], info["width"]), dtype=torch.uint8)
+    assert torch.equal(net(x), full(x))

@@ -93,3 +93,16 @@ def load_q_network(path: str | Path):
                                                  "mode": image.get("mode", "scale")},
             "counters": ckpt.get("counters", {})}
     return net, info
+
+
+def export_policy(src: str | Path, dst: str | Path, note: str = "") -> Path:
+    """Write a slim copy of a recipe checkpoint: config, online network, counters.
+
+    What ``recipes/evaluate.py`` and ``vertinav.deploy`` need, without the target
+    network, the optimizer and the RNG states -- small enough to commit.
+    """
+    ckpt = load_checkpoint(src)
+    slim = {"format": ckpt["format"], "config": ckpt["config"], "model": ckpt["model"],
+            "counters": ckpt.get("counters", {}), "note": note}
+    save_atomic(slim, dst)
+    return Path(dst)
