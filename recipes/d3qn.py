@@ -64,6 +64,7 @@ def main(cfg: DictConfig):
                                     batch_size=int(cfg.optim.batch_size))
 
     counters = {"frames": 0, "updates": 0, "episodes": 0}
+    learn_from = int(cfg.collector.init_random_frames)  # frames collected before the first gradient step
     if cfg.checkpoint.init_from:
         load_weights(loss_module, load_checkpoint(cfg.checkpoint.init_from)["loss"], "the loss module",
                      cfg.checkpoint.init_from)
@@ -76,6 +77,8 @@ def main(cfg: DictConfig):
         set_rng_state(ckpt["rng"])
         if (run_dir / "buffer").exists():
             buffer.loads(run_dir / "buffer")
+        else:  # refill the empty buffer (with the current policy) before learning again
+            learn_from = counters["frames"] + int(cfg.collector.init_random_frames)
         print(f"resumed from {ckpt_path} at {counters['frames']} frames, {counters['updates']} updates")
     # a resumed run re-seeds the env from its progress, so it is still a function of the seed
     env.set_seed(seed + counters["frames"])
@@ -121,7 +124,7 @@ def main(cfg: DictConfig):
         for k in term_keys:
             window[f"term_{k}"].append(float(data["next", "reward_terms", k].mean()))
 
-        if counters["frames"] >= int(cfg.collector.init_random_frames):
+        if counters["frames"] >= learn_from:
             for _ in range(int(cfg.optim.updates_per_batch)):
                 loss = gradient_step(loss_module, optimizer, target_updater, buffer.sample(),
                                      cfg.optim.max_grad_norm)

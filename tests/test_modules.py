@@ -332,3 +332,21 @@ def test_shift_gradcheck(mode):
     shift = TemporalShift(mode, fold_div=4)
     assert torch.autograd.gradcheck(shift, (x,))
     assert torch.autograd.gradgradcheck(shift, (x,))
+
+
+def test_qvalue_actor_breaks_exact_ties_to_one_action():
+    """TorchRL's one-hot QValueModule marks every maximum; ours must give exactly one action."""
+    from tensordict import TensorDict
+    from torchrl.data import OneHot
+
+    class Tied(torch.nn.Module):
+        num_actions = 5
+
+        def forward(self, pixels):
+            q = torch.tensor([0.1, 0.7, 0.7, -1.0, 0.7])
+            return q.expand(*pixels.shape[:-3], 5)
+
+    actor = make_qvalue_actor(Tied(), OneHot(5))
+    td = actor(TensorDict({"pixels": torch.zeros(3, 6, 4, 4)}, batch_size=[3]))
+    assert td["action"].sum(-1).tolist() == [1, 1, 1]
+    assert td["action"].argmax(-1).tolist() == [1, 1, 1]
