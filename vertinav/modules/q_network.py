@@ -335,15 +335,18 @@ def make_qvalue_actor(net: nn.Module, action_spec, in_key="pixels"):
         raise ValueError(
             f"net.num_actions={n_net} does not match action_spec.space.n={n_spec}"
         )
-    from tensordict.nn import TensorDictSequential
+    from torchrl.modules.tensordict_module.actors import QValueModule
 
     module = TensorDictModule(net, in_keys=[in_key], out_keys=["action_value"])
     actor = QValueActor(module, spec=action_spec, in_keys=[in_key])
     # TorchRL's one-hot QValueModule marks *every* maximal entry: exactly tied Q-values give a
     # multi-hot "action" (seen in training: [0, 0, 1, 1, 0, ...]), which the env rejects and which
-    # DQNLoss's double-DQN target would sum over. Break ties towards the lowest index.
-    tie_break = TensorDictModule(_first_argmax_one_hot, in_keys=["action_value"], out_keys=["action"])
-    return TensorDictSequential(actor, tie_break)
+    # DQNLoss's double-DQN target would sum over. Break ties towards the lowest index. (Swapping the
+    # function keeps the module tree, so checkpoints keep their keys.)
+    for m in actor.modules():
+        if isinstance(m, QValueModule):
+            m.action_func_mapping["one_hot"] = _first_argmax_one_hot
+    return actor
 
 
 def _first_argmax_one_hot(action_value: torch.Tensor) -> torch.Tensor:
