@@ -102,6 +102,7 @@ def main(cfg: DictConfig):
     next_log, next_eval, next_ckpt = (counters["frames"] // n * n + n for n in (
         int(cfg.logger.log_interval), int(cfg.logger.eval_interval) or 10**12, int(cfg.checkpoint.interval)))
     bar = tqdm.tqdm(total=total, initial=counters["frames"], unit="frame", dynamic_ncols=True)
+    start = dict(counters)  # rates count this process's work only (a resumed run starts mid-way)
     t_last = time.perf_counter()
     for data in collector:
         t0 = time.perf_counter()
@@ -139,8 +140,9 @@ def main(cfg: DictConfig):
             next_log += int(cfg.logger.log_interval)
             elapsed = sum(timers.values())
             metrics = {"eps": float(policy[-1].eps), "episodes": counters["episodes"],
-                       "updates": counters["updates"], "updates_per_s": counters["updates"] / max(elapsed, 1e-9),
-                       "frames_per_s": frames / max(elapsed, 1e-9)}
+                       "updates": counters["updates"],
+                       "updates_per_s": (counters["updates"] - start["updates"]) / max(elapsed, 1e-9),
+                       "frames_per_s": (frames - start["frames"]) / max(elapsed, 1e-9)}
             for key, values in window.items():
                 if values:
                     metrics[{"return": "episode_return", "td": "episode_travel_distance"}.get(key, key)] = \
