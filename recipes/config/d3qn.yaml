@@ -40,7 +40,7 @@ optim:
   updates_per_batch: 8     # gradient steps per 16-frame batch: update-to-data ratio 0.5
 
 collector:
-  total_frames: 200000
+  total_frames: 150000
   frames_per_batch: 16
   init_random_frames: 2000
   eps_init: 1.0

@@ -26,7 +26,7 @@ class ProposedRewardConfig:
     turning_distance: float = 1.7  # m, §IV-C1: closer obstacles are in the turning zone
     collision_distance: float = 0.8  # m, §IV-C4: min distance that counts as a collision
     vertical_clearance: float = 0.4  # m, §IV-C4: L4/L5 ground/ceiling clearance
-    lam: float = 1.0  # lambda, Eq. 7/8 weight of |v_z| (not given in the paper)
+    lam: float = 2.0  # lambda, Eq. 7/8 weight of |v_z| (not given): = beta, so no altitude cycle pays
     alpha: float = 0.1  # Eq. 8 temporal discount of consecutive yaws (not given)
     beta: float = 2.0  # Eq. 9, given in the paper
     equal_tolerance: float = 0.15  # m, "min_x2 equals min_x3" (Turning condition 2)

@@ -175,14 +175,14 @@ class NavSimulator:
         ticks = self.physics_per_step // self.decimation
         dt_ctrl = self.decimation * m.opt.timestep
         qpos, qvel = d.qpos, d.qvel
-        last = qpos[:3].copy()
+        last = qpos[:2].copy()
         for _ in range(ticks):
             if self.cfg["dynamics"] == "quadrotor":
                 d.ctrl[:] = self.controller(qpos[:7].tolist(), qvel[:6].tolist(), act.vx, act.wz, act.vz, dt_ctrl)
                 mujoco.mj_step(m, d, self.decimation)
             else:
                 self._kinematic_tick(act, dt_ctrl)
-            now = qpos[:3]
+            now = qpos[:2]  # horizontal path length: climbing or bobbing in place is no travel
             self.travel_distance += math.dist(now.tolist(), last.tolist())
             last[:] = now
             if d.ncon:
