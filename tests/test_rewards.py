@@ -63,9 +63,9 @@ def _one_term(terms: dict, name: str, value: float):
     (0.4, 0.0, 0.0, 0.4),
     (0.0, 0.5, 0.0, -0.5),
     (0.0, -0.25, 0.0, -0.25),
-    (0.0, 0.0, 0.4, -0.4),  # lambda = 1
-    (0.0, 0.0, -0.2, -0.2),
-    (0.5, -0.1, 0.2, 0.5 - 0.1 - 0.2),
+    (0.0, 0.0, 0.4, -0.8),  # lambda = 2 (= beta)
+    (0.0, 0.0, -0.2, -0.4),
+    (0.5, -0.1, 0.1, 0.5 - 0.1 - 2 * 0.1),
 ])
 def test_eq7_high_speed(proposed, vx, wz, vz, expected):
     assert proposed.high_speed(vx, wz, vz) == pytest.approx(expected)
@@ -92,8 +92,8 @@ def test_eq7_lambda_weights_vertical_speed():
     (0.0, 0.5, 0.0, 11, 0.0),  # 1 - 0.1 * 10 = 0
     (0.0, 0.5, 0.0, 21, -0.5),  # excessive yawing turns negative
     (0.8, 0.0, 0.0, 0, -0.8),  # moving forward towards the wall is penalised
-    (0.0, 0.0, 0.4, 0, -0.4),
-    (0.0, 0.0, -0.2, 0, -0.2),
+    (0.0, 0.0, 0.4, 0, -0.8),  # lambda = 2
+    (0.0, 0.0, -0.2, 0, -0.4),
 ])
 def test_eq8_turning(proposed, vx, wz, vz, n_yaw, expected):
     assert proposed.turning(vx, wz, vz, n_yaw) == pytest.approx(expected)
@@ -323,3 +323,13 @@ def test_make_reward_unknown_param():
         make_reward("proposed", {"gamma_x": 1.0})
     with pytest.raises(ValueError, match="beta"):  # beta is not a baseline parameter
         make_reward("baseline", {"beta": 2.0})
+
+
+def test_no_altitude_cycle_pays(proposed):
+    """lambda = beta: climbing in the up zone earns exactly what descending in the clear costs."""
+    cfg = proposed.cfg
+    assert cfg.lam == cfg.beta
+    for up, down in ((0.4, -0.4), (0.4, -0.2), (0.2, -0.4)):
+        gain = proposed.up_down(0.0, 0.0, up, lower=True) / up  # reward per metre climbed
+        cost = proposed.high_speed(0.0, 0.0, down) / abs(down)  # reward per metre descended
+        assert gain + cost == pytest.approx(0.0)
