@@ -16,20 +16,18 @@ import argparse
 import csv
 import json
 import math
+import multiprocessing
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-import tqdm
 import yaml
 from scipy import stats
-from torchrl.envs.utils import step_mdp
 
-from vertinav.envs import make_env
 from vertinav.envs.maps import load_map
-from vertinav.modules import make_qvalue_actor
+from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.training.checkpoint import load_q_network
 
 PAPER_TABLE1 = {  # TD (m), T (s)
@@ -40,7 +38,7 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
 KNOWN_KEYS = {"seed", "trials", "maps", "flight_time_cap", "start_noise", "methods", "generalisation", "out_dir",
-              "record", "threads", "depth_noise"}
+              "record", "threads", "depth_noise", "jobs"}
 
 
 def load_config(path, overrides) -> dict:
@@ -61,80 +59,6 @@ def load_config(path, overrides) -> dict:
     if unknown:
         raise SystemExit(f"unknown config key(s) {sorted(unknown)}; known: {sorted(KNOWN_KEYS)}")
     return cfg
-
-
-def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None):
-    """A batched env with one drone per trial; the network-facing pipeline of training."""
-    step_time = 0.2
-    sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
-           "start_noise": start_noise}
-    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
-                    "depth_noise": depth_noise})
-    n_starts = len(load_map(map_name).starts)
-    env.base_env.assign_starts([i % n_starts for i in range(trials)])  # trial i: start pose i mod n
-    return env
-
-
-class RandomPolicy:
-    def __init__(self, n_actions, seed):
-        self.n, self.gen = n_actions, torch.Generator().manual_seed(seed)
-
-    def __call__(self, td):
-        idx = torch.randint(self.n, td.batch_size, generator=self.gen)
-        td["action"] = torch.nn.functional.one_hot(idx, self.n).bool()
-        return td
-
-
-@torch.no_grad()
-def fly_trials(env, policy, trials, seed, desc, recorder=None) -> tuple[list[dict], list[np.ndarray]]:
-    """Fly every trial once, in lockstep; returns per-trial results and xy trajectories."""
-    env.set_seed(seed)
-    td = env.reset()
-    n_act = env.action_spec.shape[-1]
-    active = np.ones(trials, bool)
-    counts = np.zeros((trials, n_act), np.int64)
-    results: list[dict | None] = [None] * trials
-    paths = [[td["pose"][i, :3].numpy().copy()] for i in range(trials)]
-    names = env.base_env.action_names
-    bar = tqdm.tqdm(desc=desc, unit="step", leave=False, dynamic_ncols=True, disable=None, mininterval=1.0)
-    while active.any():
-        td = policy(td)
-        a = td["action"].float().argmax(-1).numpy()
-        counts[active, a[active]] += 1
-        td = env.step(td)
-        nxt = td["next"]
-        done = nxt["done"].squeeze(-1).numpy()
-        pose = nxt["pose"].numpy()
-        if recorder is not None:
-            recorder(td, active)
-        for i in np.flatnonzero(active):
-            paths[i].append(pose[i, :3].copy())
-            if done[i]:
-                active[i] = False
-                results[i] = {
-                    "travel_distance": float(nxt["travel_distance"][i]), "flight_time": float(nxt["flight_time"][i]),
-                    "end": "collision" if bool(nxt["terminated"][i]) else "time cap",
-                    **{f"n_{k}": int(v) for k, v in _action_groups(names, counts[i]).items()},
-                }
-        bar.update(1)
-        bar.set_postfix(flying=int(active.sum()))
-        # finished drones are reset by step_and_maybe_reset's logic; they no longer count
-        td = step_mdp(td)
-        if done.any():
-            reset = td.empty()
-            reset["_reset"] = torch.from_numpy(done).unsqueeze(-1)
-            td.update(env.reset(td.clone().update(reset)))
-    bar.close()
-    return results, [np.array(p) for p in paths]
-
-
-def _action_groups(names, counts):
-    groups = {"forward": 0, "turn": 0, "climb": 0, "descend": 0}
-    for name, c in zip(names, counts):
-        key = ("forward" if name.startswith("forward") else "turn" if name.startswith("yaw") else
-               "climb" if name.startswith("climb") else "descend")
-        groups[key] += int(c)
-    return groups
 
 
 def summarise(values) -> dict:
@@ -165,11 +89,7 @@ def main(argv=None):
 
     agents = {}
     for method, path in cfg["methods"].items():
-        if path is None:
-            agents[method] = None
-            continue
-        net, info = load_q_network(path)
-        agents[method] = (net, info, path)
+        agents[method] = None if path is None else load_q_network(path)  # fails early on a bad checkpoint
     infos = [a[1] for a in agents.values() if a is not None]
     frames = infos[0]["frames"] if infos else 6
     image = infos[0]["image"] if infos else {"min_depth": 0.1, "max_depth": 6.0, "mode": "scale"}
@@ -178,26 +98,31 @@ def main(argv=None):
                 (infos[0]["height"], infos[0]["width"]):
             raise SystemExit("the agents were trained with different observation pipelines; evaluate them separately")
 
-    recorder_factory = _recorder_factory(cfg)
     all_rows, summary, paths_by_map = [], {}, {}
     t_start = time.perf_counter()
     eval_maps = [(m, cfg["trials"]) for m in cfg["maps"]]
     if not args.no_generalisation and cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
+    # one job per (map, method); agents first, since they fly longest
+    jobs = [(m, method, trials, cfg, image, frames) for m, trials in eval_maps for method in agents]
+    jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
+    n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
+    if n_jobs == 1:
+        done = map(evaluate_job, jobs)
+    else:  # separate processes (spawned: no forked torch / MuJoCo state), each on one thread
+        pool = multiprocessing.get_context("spawn").Pool(n_jobs)
+        done = pool.imap_unordered(evaluate_job, jobs)
+    results_by_job = {}
+    for map_name, method, results, paths, line in done:
+        results_by_job[(map_name, method)] = (results, paths)
+        print(line, flush=True)
+    if n_jobs > 1:
+        pool.close()
+        pool.join()
     for map_name, trials in eval_maps:
-        env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
-                        cfg.get("depth_noise"))
-        summary[map_name] = {}
-        paths_by_map[map_name] = {}
-        for method, agent in agents.items():
-            if agent is None:
-                policy = RandomPolicy(env.action_spec.shape[-1], cfg["seed"])
-            else:
-                policy = make_qvalue_actor(agent[0], env.action_spec)
-            rec = recorder_factory(map_name, method) if agent is not None else None
-            results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec)
-            if rec is not None:
-                rec.close()
+        summary[map_name], paths_by_map[map_name] = {}, {}
+        for method in agents:
+            results, paths = results_by_job[(map_name, method)]
             for i, r in enumerate(results):
                 all_rows.append({"map": map_name, "method": method, "trial": i, **r})
             td = summarise([r["travel_distance"] for r in results])
@@ -207,35 +132,20 @@ def main(argv=None):
                                          "trials": trials,
                                          "collisions": sum(r["end"] == "collision" for r in results)}
             paths_by_map[map_name][method] = paths
-            print(f"{map_name:16s} {method:9s} TD {td['mean']:7.1f} +- {td['std']:6.1f} m   "
-                  f"T {tt['mean']:7.1f} +- {tt['std']:6.1f} s   collisions {summary[map_name][method]['collisions']}/{trials}")
         if "proposed" in agents and "baseline" in agents:
             a = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "proposed"]
             b = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "baseline"]
-            if np.std(a) + np.std(b) > 0:
-                summary[map_name]["proposed_vs_baseline"] = {
-                    "welch_t_p": float(stats.ttest_ind(a, b, equal_var=False).pvalue),
-                    "mann_whitney_p": float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue),
-                    "td_ratio": float(np.mean(a) / max(np.mean(b), 1e-9)),
-                }
-        env.close()
+            varied = np.std(a) + np.std(b) > 0  # the tests are undefined for two constant samples
+            summary[map_name]["proposed_vs_baseline"] = {
+                "welch_t_p": float(stats.ttest_ind(a, b, equal_var=False).pvalue) if varied else math.nan,
+                "mann_whitney_p": float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+                if varied else math.nan,
+                "td_ratio": float(np.mean(a) / np.mean(b)) if np.mean(b) > 0 else math.inf,
+            }
     elapsed = time.perf_counter() - t_start
     write_outputs(out, cfg, summary, all_rows, paths_by_map, elapsed)
     print(f"evaluation took {elapsed:.0f} s; results in {out}/")
     return summary
-
-
-def _recorder_factory(cfg):
-    n = int((cfg.get("record") or {}).get("trials", 0))
-    if n <= 0:
-        return lambda map_name, method: None
-    from vertinav.envs.simulator import parse_actions
-    from vertinav.envs.config import DEFAULT_ACTIONS
-    from vertinav.eval.trial_recorder import TrialRecorder
-
-    rec_dir = Path(cfg["record"]["dir"])
-    return lambda map_name, method: TrialRecorder(rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name,
-                                                  parse_actions(DEFAULT_ACTIONS))
 
 
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):

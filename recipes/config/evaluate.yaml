@@ -17,4 +17,5 @@ record:                         # MCAP recordings of a few trials (runs/ is git-
   dir: runs/recordings
   trials: 1                     # the first N trials of each agent on each map; 0: none
 depth_noise: null               # DepthNoise arguments: fly on monocular-estimator-like depth (sim-to-real check)
-threads: 2
+threads: 2                      # torch threads when jobs = 1
+jobs: 2                         # (map, method) jobs flown in parallel processes

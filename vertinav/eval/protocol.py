@@ -1,0 +1,129 @@
+"""The Table I protocol's flying part: batched trials, the random policy, one (map, method) job.
+
+Kept in the library (not in ``recipes/evaluate.py``) so evaluation jobs can run
+in spawned worker processes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import tqdm
+from torchrl.envs.utils import step_mdp
+
+from vertinav.envs import make_env
+from vertinav.envs.maps import load_map
+from vertinav.modules import make_qvalue_actor
+from vertinav.training.checkpoint import load_q_network
+
+
+def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None):
+    """A batched env with one drone per trial; the network-facing pipeline of training."""
+    step_time = 0.2
+    sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
+           "start_noise": start_noise}
+    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
+                    "depth_noise": depth_noise})
+    n_starts = len(load_map(map_name).starts)
+    env.base_env.assign_starts([i % n_starts for i in range(trials)])  # trial i: start pose i mod n
+    return env
+
+
+class RandomPolicy:
+    def __init__(self, n_actions, seed):
+        self.n, self.gen = n_actions, torch.Generator().manual_seed(seed)
+
+    def __call__(self, td):
+        idx = torch.randint(self.n, td.batch_size, generator=self.gen)
+        td["action"] = torch.nn.functional.one_hot(idx, self.n).bool()
+        return td
+
+
+@torch.no_grad()
+def fly_trials(env, policy, trials, seed, desc, recorder=None) -> tuple[list[dict], list[np.ndarray]]:
+    """Fly every trial once, in lockstep; returns per-trial results and xy trajectories."""
+    env.set_seed(seed)
+    td = env.reset()
+    n_act = env.action_spec.shape[-1]
+    active = np.ones(trials, bool)
+    counts = np.zeros((trials, n_act), np.int64)
+    results: list[dict | None] = [None] * trials
+    paths = [[td["pose"][i, :3].numpy().copy()] for i in range(trials)]
+    names = env.base_env.action_names
+    bar = tqdm.tqdm(desc=desc, unit="step", leave=False, dynamic_ncols=True, disable=None, mininterval=1.0)
+    while active.any():
+        td = policy(td)
+        a = td["action"].float().argmax(-1).numpy()
+        counts[active, a[active]] += 1
+        td = env.step(td)
+        nxt = td["next"]
+        done = nxt["done"].squeeze(-1).numpy()
+        pose = nxt["pose"].numpy()
+        if recorder is not None:
+            recorder(td, active)
+        for i in np.flatnonzero(active):
+            paths[i].append(pose[i, :3].copy())
+            if done[i]:
+                active[i] = False
+                results[i] = {
+                    "travel_distance": float(nxt["travel_distance"][i]), "flight_time": float(nxt["flight_time"][i]),
+                    "end": "collision" if bool(nxt["terminated"][i]) else "time cap",
+                    **{f"n_{k}": int(v) for k, v in _action_groups(names, counts[i]).items()},
+                }
+        bar.update(1)
+        bar.set_postfix(flying=int(active.sum()))
+        # finished drones are reset by step_and_maybe_reset's logic; they no longer count
+        td = step_mdp(td)
+        if done.any():
+            reset = td.empty()
+            reset["_reset"] = torch.from_numpy(done).unsqueeze(-1)
+            td.update(env.reset(td.clone().update(reset)))
+    bar.close()
+    return results, [np.array(p) for p in paths]
+
+
+def _action_groups(names, counts):
+    groups = {"forward": 0, "turn": 0, "climb": 0, "descend": 0}
+    for name, c in zip(names, counts):
+        key = ("forward" if name.startswith("forward") else "turn" if name.startswith("yaw") else
+               "climb" if name.startswith("climb") else "descend")
+        groups[key] += int(c)
+    return groups
+
+
+def evaluate_job(job):
+    """Fly one method's trials on one map (runs in a worker process when jobs > 1)."""
+    map_name, method, trials, cfg, image, frames = job
+    torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
+    env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
+                    cfg.get("depth_noise"))
+    path = cfg["methods"][method]
+    if path is None:
+        policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
+    else:
+        policy = make_qvalue_actor(load_q_network(path)[0], env.action_spec)
+        rec = _recorder_factory(cfg)(map_name, method)
+    results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec)
+    if rec is not None:
+        rec.close()
+    env.close()
+    td = np.mean([r["travel_distance"] for r in results])
+    tt = np.mean([r["flight_time"] for r in results])
+    n_col = sum(r["end"] == "collision" for r in results)
+    line = f"{map_name:16s} {method:9s} TD {td:7.1f} m   T {tt:7.1f} s   collisions {n_col}/{trials}"
+    return map_name, method, results, paths, line
+
+
+def _recorder_factory(cfg):
+    n = int((cfg.get("record") or {}).get("trials", 0))
+    if n <= 0:
+        return lambda map_name, method: None
+    from vertinav.envs.simulator import parse_actions
+    from vertinav.envs.config import DEFAULT_ACTIONS
+    from vertinav.eval.trial_recorder import TrialRecorder
+
+    rec_dir = Path(cfg["record"]["dir"])
+    return lambda map_name, method: TrialRecorder(rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name,
+                                                  parse_actions(DEFAULT_ACTIONS))
