@@ -18,7 +18,6 @@ import torch
 from hydra import compose, initialize_config_dir
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import RewardSum
-from torchrl.envs.utils import step_mdp
 
 from vertinav.training.builders import make_exploration, make_loss, make_model, make_train_env
 from vertinav.training.learner import gradient_step

@@ -17,7 +17,6 @@ import numpy as np
 import torch
 import tqdm
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import MultiStepTransform, RewardSum

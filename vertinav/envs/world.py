@@ -113,8 +113,8 @@ def add_human(spec, name, ob: Obstacle, height):
     body = spec.worldbody.add_body(name=name, pos=[ob.xy[0], ob.xy[1], 0.0], quat=_yaw_quat(yaw))
     cap = mujoco.mjtGeom.mjGEOM_CAPSULE
     for side, dy in (("l", 0.1), ("r", -0.1)):
-        g = _static_geom(body, f"{name}_leg_{side}", "human", cap, [0.07 * k, 0.4 * k], [0, dy * k, 0.45 * k])
-        g = _static_geom(body, f"{name}_arm_{side}", "human", cap, [0.05 * k, 0.3 * k], [0, 2.3 * dy * k, 1.15 * k])
+        _static_geom(body, f"{name}_leg_{side}", "human", cap, [0.07 * k, 0.4 * k], [0, dy * k, 0.45 * k])
+        _static_geom(body, f"{name}_arm_{side}", "human", cap, [0.05 * k, 0.3 * k], [0, 2.3 * dy * k, 1.15 * k])
     _static_geom(body, f"{name}_torso", "human", cap, [0.16 * k, 0.25 * k], [0, 0, 1.2 * k])
     _static_geom(body, f"{name}_head", "human", mujoco.mjtGeom.mjGEOM_SPHERE, [0.11 * k], [0, 0, 1.62 * k])
 
