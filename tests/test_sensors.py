@@ -272,3 +272,20 @@ def test_hull_inside_corridor_near_inner_corner_is_free(sim):
     sim.set_pose(28.4, 1.25, 1.2, 0.0)  # hull spans y 1.085 .. 1.415 < 1.5, x 28.235 .. 28.565
     mujoco.mj_forward(sim.model, sim.data)
     assert sim.data.ncon == 0
+
+
+def test_rgb_render_from_the_drone_camera():
+    """RGB pictures through mujoco.Renderer (needs GL: MUJOCO_GL=egl headless, set by .ci/run)."""
+    import os
+
+    if os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
+        pytest.skip("set MUJOCO_GL=egl (or osmesa) for headless RGB rendering")
+    from vertinav.envs import NavSimulator
+
+    sim = NavSimulator({"start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}})
+    sim.reset(start_index=1)  # a low bar 2 m ahead fills the lower half of the view
+    img = sim.render_rgb(60, 80)
+    assert img.shape == (60, 80, 3) and img.dtype.name == "uint8"
+    lower, upper = img[40:].astype(float), img[:15].astype(float)
+    assert lower[..., 0].mean() > lower[..., 2].mean() + 40  # the red bar
+    assert abs(upper[..., 0].mean() - upper[..., 2].mean()) < 30  # grey walls / ceiling
