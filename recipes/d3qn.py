@@ -23,7 +23,8 @@ from torchrl.envs import MultiStepTransform, RewardSum
 from torchrl.record.loggers import get_logger
 
 from vertinav.training.builders import make_eval_env, make_exploration, make_loss, make_model, make_train_env
-from vertinav.training.checkpoint import CheckpointError, load_checkpoint, rng_state, save_atomic, set_rng_state
+from vertinav.training.checkpoint import (CheckpointError, export_policy, load_checkpoint, rng_state, save_atomic,
+                                         set_rng_state)
 from vertinav.training.evaluation import fly_greedy
 from vertinav.training.learner import gradient_step
 
@@ -161,6 +162,8 @@ def main(cfg: DictConfig):
         if frames >= next_ckpt or frames >= total:
             next_ckpt += int(cfg.checkpoint.interval)
             save_checkpoint(ckpt_path, cfg, net, loss_module, policy, optimizer, counters)
+            if cfg.checkpoint.snapshots:  # slim weights per interval, to compare stages of a run afterwards
+                export_policy(ckpt_path, run_dir / "snapshots" / f"frames_{frames:07d}.pt")
             if cfg.checkpoint.save_buffer:
                 buffer.dumps(run_dir / "buffer")
     bar.close()

@@ -37,7 +37,7 @@ def test_check_env_specs_base():
     assert env.batch_size == torch.Size([])
     assert env.action_spec.shape == (10,)
     assert env.observation_spec["depth"].shape == (H, W)
-    assert set(env.observation_spec["reward_terms"].keys()) == {"high_speed", "turning", "up_down", "collision"}
+    assert set(env.observation_spec["reward_terms"].keys()) == {"high_speed", "turning", "up_down", "altitude", "collision"}
     assert len(env.action_names) == 10 and env.action_names[0] == "forward_fast"
 
 
@@ -80,8 +80,11 @@ def test_step_contents():
     td["action"] = a
     out = env.step(td)["next"]
     assert out["reward"].shape == (1,)
-    assert out["reward"].item() == pytest.approx(0.8)  # high-speed zone, commanded v_x
+    # high-speed zone: Eq. 7 with the commanded v_x, plus the cruise-altitude term
+    altitude_term = -0.5 * abs(out["pose"][2].item() - 1.2)
     assert out["reward_terms", "high_speed"].item() == pytest.approx(0.8)
+    assert out["reward_terms", "altitude"].item() == pytest.approx(altitude_term, abs=1e-6)
+    assert out["reward"].item() == pytest.approx(0.8 + altitude_term, abs=1e-6)
     assert out["reward_terms", "turning"].item() == 0.0
     assert out["flight_time"].item() == pytest.approx(0.2)
     assert out["travel_distance"].item() > 0.0
@@ -341,9 +344,9 @@ def test_gymnasium_make_and_check_env():
     assert obs.shape == (12, 16) and obs.dtype == np.float32
     assert env.observation_space.contains(obs)
     obs, reward, terminated, truncated, info = env.step(0)
-    for term in ("high_speed", "turning", "up_down", "collision"):
+    for term in ("high_speed", "turning", "up_down", "altitude", "collision"):
         assert f"reward_{term}" in info
-    assert sum(info[f"reward_{t}"] for t in ("high_speed", "turning", "up_down", "collision")) == \
+    assert sum(info[f"reward_{t}"] for t in ("high_speed", "turning", "up_down", "altitude", "collision")) == \
         pytest.approx(reward)
     for key in ("pose", "velocity", "lidar", "travel_distance", "flight_time", "zone", "contact"):
         assert key in info

@@ -51,6 +51,17 @@ def test_smoke_trains_and_logs(smoke_run):
     assert not list(run_dir.glob("*.tmp")), "atomic write left a temp file"
 
 
+def test_snapshots_keep_every_interval(smoke_run):
+    run_dir, _ = smoke_run
+    snaps = sorted(p.name for p in (run_dir / "snapshots").glob("*.pt"))
+    assert snaps == ["frames_0000160.pt", "frames_0000320.pt"]  # checkpoint.interval = 160, 320 frames
+    net, info = load_q_network(run_dir / "snapshots" / snaps[-1])
+    final = load_checkpoint(run_dir / "checkpoint.pt")
+    for k, v in net.state_dict().items():
+        assert torch.equal(v, final["model"][k]), k
+    assert info["counters"]["frames"] == 320
+
+
 def test_checkpoint_rebuilds_network(smoke_run):
     run_dir, _ = smoke_run
     net, info = load_q_network(run_dir / "checkpoint.pt")

@@ -333,3 +333,56 @@ def test_no_altitude_cycle_pays(proposed):
         gain = proposed.up_down(0.0, 0.0, up, lower=True) / up  # reward per metre climbed
         cost = proposed.high_speed(0.0, 0.0, down) / abs(down)  # reward per metre descended
         assert gain + cost == pytest.approx(0.0)
+
+
+# ------------------------------------------------------ cruise-altitude term
+
+
+@pytest.mark.parametrize("lidar, zone, base", [
+    (OPEN, ZONE_HIGH_SPEED, 0.8),  # Eq. 7 with v_x = 0.8
+    (NEAR_WALL, ZONE_TURNING, -0.8),  # Eq. 8: flying at a wall costs v_x
+])
+def test_altitude_term_outside_the_up_down_zones(proposed, lidar, zone, base):
+    for z in (1.2, 1.9, 0.5):
+        r, terms, got = proposed(0.8, 0.0, 0.0, lidar, contact=False, n_yaw=0, altitude=z)
+        assert got == zone
+        assert terms["altitude"] == pytest.approx(-0.5 * abs(z - 1.2))
+        assert r == pytest.approx(base - 0.5 * abs(z - 1.2))
+
+
+@pytest.mark.parametrize("lidar", [LOWER, UPPER])
+def test_altitude_term_not_in_up_down_zone(proposed, lidar):
+    """The vertical manoeuvre of Eq. 9 is what leaves the cruise altitude: it is not charged."""
+    r, terms, zone = proposed(0.0, 0.0, 0.4, lidar, contact=False, n_yaw=0, altitude=1.6)
+    assert zone in (ZONE_UP, ZONE_DOWN)
+    assert terms["altitude"] == 0.0
+    assert r == pytest.approx(proposed.up_down(0.0, 0.0, 0.4, lower=zone == ZONE_UP))
+
+
+def test_altitude_term_not_on_collision(proposed):
+    r, terms, zone = proposed(0.8, 0.0, 0.0, OPEN, contact=True, n_yaw=0, altitude=2.5)
+    assert (r, zone, terms["altitude"]) == (-1.0, ZONE_COLLISION, 0.0)
+
+
+def test_altitude_term_disabled_or_without_altitude():
+    literal = ProposedReward(ProposedRewardConfig(cruise_altitude=None))
+    r, terms, _ = literal(0.8, 0.0, 0.0, OPEN, contact=False, n_yaw=0, altitude=2.5)
+    assert r == pytest.approx(0.8) and terms["altitude"] == 0.0
+    r, terms, _ = ProposedReward()(0.8, 0.0, 0.0, OPEN, contact=False, n_yaw=0)  # altitude unknown
+    assert r == pytest.approx(0.8) and terms["altitude"] == 0.0
+    heavy = ProposedReward(ProposedRewardConfig(cruise_altitude=1.0, altitude_weight=2.0))
+    assert heavy(0.0, 0.0, 0.0, OPEN, contact=False, n_yaw=0, altitude=1.5)[0] == pytest.approx(-1.0)
+
+
+def test_altitude_term_makes_every_bob_cost(proposed):
+    """Climb 0.6 m in the up zone, then descend back in the clear: with the altitude
+    term the cycle loses (without it, lambda = beta makes it exactly zero-sum)."""
+    step_z, total, z = 0.4 * 0.2, 0.0, 1.2
+    for _ in range(8):  # climb_fast in front of a low bar
+        total += proposed(0.0, 0.0, 0.4, LOWER, contact=False, n_yaw=0, altitude=z)[0]
+        z += step_z
+    for _ in range(8):  # descend_fast back, the bar no longer in the gated band
+        total += proposed(0.0, 0.0, -0.4, OPEN, contact=False, n_yaw=0, altitude=z)[0]
+        z -= step_z
+    assert z == pytest.approx(1.2)
+    assert total < 0.0

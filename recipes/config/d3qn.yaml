@@ -60,6 +60,7 @@ logger:
 
 checkpoint:
   interval: 10000          # frames
+  snapshots: true          # also keep slim weights of every interval in run_dir/snapshots (1.5 MB each)
   save_buffer: false       # also dump the replay buffer (large) for an exact resume
   resume: true             # continue from run_dir/checkpoint.pt when it exists
   init_from: null          # start from another run's weights (fine-tuning)

@@ -35,12 +35,19 @@ class ProposedRewardConfig:
     # the flight level (closes the climb-and-bob loophole); "literal": all hits.
     zone_gating: str = "clearance"
     hull_half_height: float = 0.05  # m, added to the margin of the clearance gating
+    # Cruise-altitude term (not in the paper, docs/interpretations.md): in the
+    # high-speed and turning zones, -altitude_weight * |z - cruise_altitude| per
+    # step. The zones of Eq. 9 only tell "lower" from "upper" bars near the flight
+    # level the paper's drone keeps; without it an agent that climbed over one bar
+    # stays high and sees the next high bar as a wall. None disables it (literal).
+    cruise_altitude: float | None = 1.2  # m, the maps' start altitude
+    altitude_weight: float = 0.5  # per metre of altitude error, per step
 
 
 class ProposedReward:
     """Lidar-zone reward, Eqs. 7-9 plus the collision reward of §IV-C4."""
 
-    TERMS = ("high_speed", "turning", "up_down", "collision")
+    TERMS = ("high_speed", "turning", "up_down", "altitude", "collision")
 
     def __init__(self, cfg: ProposedRewardConfig | None = None):
         self.cfg = cfg or ProposedRewardConfig()
@@ -65,6 +72,10 @@ class ProposedReward:
         """
         sign = 1.0 if lower else -1.0
         return sign * self.cfg.beta * vz - vx - abs(wz)
+
+    def altitude(self, z: float) -> float:
+        """Cruise-altitude term (our addition): -mu |z - z_cruise|, applied outside the up/down zones."""
+        return -self.cfg.altitude_weight * abs(z - self.cfg.cruise_altitude)
 
     # -- zones --------------------------------------------------------------
     def zone_inputs(self, lidar: LidarReading) -> tuple[float, float, float]:
@@ -94,8 +105,12 @@ class ProposedReward:
         c = self.cfg
         return lidar.d1 < c.collision_distance or lidar.up < c.vertical_clearance or lidar.down < c.vertical_clearance
 
-    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int):
-        """Returns (reward, per-term dict, zone id)."""
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None):
+        """Returns (reward, per-term dict, zone id).
+
+        ``altitude`` (m) feeds the cruise-altitude term; without it (or with
+        ``cruise_altitude=None``) the reward is the paper's Eqs. 7-9.
+        """
         terms = dict.fromkeys(self.TERMS, 0.0)
         if contact or self.lidar_collision(lidar):
             terms["collision"] = self.cfg.collision_reward
@@ -107,6 +122,9 @@ class ProposedReward:
             r = terms["turning"] = self.turning(vx, wz, vz, n_yaw)
         else:
             r = terms["up_down"] = self.up_down(vx, wz, vz, lower=zone == ZONE_UP)
+        if zone in (ZONE_HIGH_SPEED, ZONE_TURNING) and altitude is not None and self.cfg.cruise_altitude is not None:
+            terms["altitude"] = self.altitude(altitude)
+            r += terms["altitude"]
         return r, terms, zone
 
 
@@ -128,7 +146,7 @@ class BaselineReward:
     def lidar_collision(self, lidar: LidarReading) -> bool:
         return False  # the baseline uses no Lidar (§IV-D)
 
-    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int):
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None):
         terms = dict.fromkeys(self.TERMS, 0.0)
         if contact:
             terms["collision"] = self.cfg.collision_reward

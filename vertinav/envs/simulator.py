@@ -161,7 +161,8 @@ class NavSimulator:
         else:
             v = obs["velocity"]
             vx, wz, vz = float(v[0]), float(v[3]), float(v[2])
-        reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw)
+        reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw,
+                                             altitude=float(obs["pose"][2]))
         terminated = contact or (self.cfg["terminate_on_lidar"] and self.reward_fn.lidar_collision(self._lidar))
         truncated = (not terminated) and self.steps >= self.cfg["max_steps"]
         self._needs_reset = terminated or truncated
