@@ -1,0 +1,87 @@
+"""Where does a trained policy stop making progress? Greedy trials, one line each.
+
+    python recipes/diagnose.py checkpoints/d3qn_proposed.pt --map map_c --trials 8 --steps 1000
+
+For each trial: how it ended, the final pose, the travel distance, the altitude
+range, and the reward zones and actions of its last ``--window`` steps. A drone
+yawing in the turning zone at a bar for hundreds of steps shows up as
+``zones {turning: 100}`` with yaw actions and no progress in the window.
+The trials are those of the Table I protocol (``vertinav.eval.protocol.trial_env``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+
+import numpy as np
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from vertinav.envs.rewards import ZONE_NAMES
+from vertinav.eval.protocol import trial_env
+from vertinav.modules import make_qvalue_actor
+from vertinav.training.checkpoint import load_q_network
+
+
+@torch.no_grad()
+def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: int, seed: int) -> list[dict]:
+    net, info = load_q_network(checkpoint)
+    image = dict(info["image"], size=(info["height"], info["width"]))
+    env = trial_env(map_name, trials, steps * 0.2, {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image, info["frames"])
+    actor = make_qvalue_actor(net, env.action_spec)
+    names = env.base_env.action_names
+    env.set_seed(seed)
+    td = env.reset()
+    poses, zones, actions, dists = [], [], [], []
+    ended = np.full(trials, steps)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for t in range(steps):
+            td = actor(td)
+            actions.append(td["action"].float().argmax(-1).numpy())
+            td, nxt = env.step_and_maybe_reset(td)
+            poses.append(td["next", "pose"].numpy().copy())
+            zones.append(td["next", "zone"].numpy().reshape(trials).copy())
+            dists.append(td["next", "travel_distance"].numpy().reshape(trials).copy())
+            done = td["next", "done"].numpy().reshape(trials)
+            ended[(ended == steps) & done] = t + 1
+            td = nxt
+            if (ended < steps).all():
+                break
+    out = []
+    for i in range(trials):
+        n = int(ended[i])
+        lo = max(0, n - window)
+        z = [p[i][2] for p in poses[:n]]
+        out.append({
+            "trial": i, "steps": n, "collided": n < steps, "pose": [round(float(v), 2) for v in poses[n - 1][i]],
+            "travel_distance": round(float(dists[n - 1][i]), 1),
+            "progress_in_window": round(float(dists[n - 1][i] - (dists[lo - 1][i] if lo else 0.0)), 2),
+            "altitude_range": (round(float(min(z)), 2), round(float(max(z)), 2)),
+            "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[lo:n]).most_common()),
+            "actions": dict(collections.Counter(names[int(a[i])] for a in actions[lo:n]).most_common(4)),
+        })
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("checkpoint")
+    ap.add_argument("--map", default="map_c")
+    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=1000, help="control steps per trial (5 per simulated second)")
+    ap.add_argument("--window", type=int, default=100, help="last steps summarised per trial")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    rows = diagnose(args.checkpoint, args.map, args.trials, args.steps, args.window, args.seed)
+    for r in rows:
+        print(f"trial {r['trial']}: {'collided at step ' + str(r['steps']) if r['collided'] else 'flew all steps'}, "
+              f"TD {r['travel_distance']} m ({r['progress_in_window']} m in the last {args.window} steps), "
+              f"pose {r['pose']}, altitude {r['altitude_range'][0]}-{r['altitude_range'][1]} m")
+        print(f"    zones {r['zones']}\n    actions {r['actions']}")
+    stalled = sum(not r["collided"] and r["progress_in_window"] < 1.0 for r in rows)
+    print(f"stalled (< 1 m in the last {args.window} steps, no collision): {stalled}/{len(rows)}")
+
+
+if __name__ == "__main__":
+    main()
