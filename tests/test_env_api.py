@@ -15,6 +15,8 @@ from torchrl.envs.utils import check_env_specs
 import vertinav.envs  # noqa: F401  (registers vertinav/DroneNav-v0)
 from vertinav.envs import DepthNoise, DepthToImage, DroneNavEnv, make_env
 from vertinav.envs.gym_env import DroneNavGymEnv
+from vertinav.envs.maps import load_map
+from vertinav.envs.simulator import NavSimulator
 
 torch.set_num_threads(1)
 
@@ -222,6 +224,17 @@ def test_native_batch_matches_single_envs():
     for i, e in enumerate(singles):
         e.set_seed(5 + i)
         assert torch.equal(e.reset()["pose"], tdb["pose"][i])
+
+
+def test_one_map_per_drone():
+    env = DroneNavEnv({**SMALL_CAM, "map": ["train", "map_a", "procedural:7"]}, num_envs=4)
+    assert [sim.map.name for sim in env.sims][:3] == ["train", "map_a", load_map("procedural:7").name]
+    assert env.sims[3].map.name == "train"  # cycled
+    check_env_specs(env, seed=0)
+    with pytest.raises(ValueError, match="empty list"):
+        DroneNavEnv({**SMALL_CAM, "map": []}, num_envs=2)
+    with pytest.raises(ValueError, match="num_envs"):
+        NavSimulator({**SMALL_CAM, "map": ["train", "map_a"]})
 
 
 # ------------------------------------------------------------------ transforms

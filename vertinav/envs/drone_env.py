@@ -24,7 +24,11 @@ from vertinav.envs.simulator import NavSimulator
 
 
 class DroneNavEnv(EnvBase):
-    """Quadrotor(s) in one map. ``num_envs=None``: one drone, batch size []."""
+    """Quadrotor(s) in one map. ``num_envs=None``: one drone, batch size [].
+
+    ``cfg["map"]`` may be a list of maps: drone ``i`` then flies ``map[i % len(map)]``
+    (e.g. the training maze plus procedural maps), all with the same specs.
+    """
 
     batch_locked = True
 
@@ -34,7 +38,13 @@ class DroneNavEnv(EnvBase):
         n = 1 if num_envs is None else int(num_envs)
         if n < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.sims = [NavSimulator(cfg) for _ in range(n)]
+        maps = (cfg or {}).get("map")
+        if isinstance(maps, (list, tuple)):  # one map per drone, cycled: training over several worlds
+            if not maps:
+                raise ValueError("env.map: an empty list; give a map name or a list of map names")
+            self.sims = [NavSimulator({**cfg, "map": maps[i % len(maps)]}) for i in range(n)]
+        else:
+            self.sims = [NavSimulator(cfg) for _ in range(n)]
         self.sim = self.sims[0]
         self._last: list[dict | None] = [None] * n
         cam = self.sim.camera

@@ -51,6 +51,9 @@ class NavSimulator:
 
     def __init__(self, cfg: dict | None = None):
         self.cfg = cfg = env_config(cfg)
+        if isinstance(cfg["map"], (list, tuple)):
+            raise ValueError(f"env.map: one simulator flies one map, got the list {list(cfg['map'])}; "
+                             "a list of maps needs DroneNavEnv(cfg, num_envs=N) (one map per drone)")
         self.map = load_map(cfg["map"])
         self.drone_params = QuadrotorParams()
         if cfg["dynamics"] not in ("quadrotor", "kinematic"):
