@@ -2,8 +2,10 @@
 
     python recipes/diagnose.py checkpoints/d3qn_proposed.pt --map map_c --trials 8 --steps 1000
 
-For each trial: how it ended, the final pose, the travel distance, the altitude
-range, and the reward zones and actions of its last ``--window`` steps. A drone
+For each trial: how it ended, the final pose, the travel distance, the net
+progress along the circuit (a drone shuttling between two bars travels far but
+makes none), the bars it crossed, the altitude range, and the reward zones and
+actions of its last ``--window`` steps. A drone
 yawing in the turning zone at a bar for hundreds of steps shows up as
 ``zones {turning: 100}`` with yaw actions and no progress in the window.
 The trials are those of the Table I protocol (``vertinav.eval.protocol.trial_env``).
@@ -18,7 +20,9 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from vertinav.envs.maps import load_map
 from vertinav.envs.rewards import ZONE_NAMES
+from vertinav.eval.progress import circuit_progress
 from vertinav.eval.protocol import trial_env
 from vertinav.modules import make_qvalue_actor
 from vertinav.training.checkpoint import load_q_network
@@ -48,6 +52,8 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
             td = nxt
             if (ended < steps).all():
                 break
+    spec = load_map(map_name)
+    bars = [spec.corridor.project(o.xy)[0] for o in spec.obstacles if o.kind == "bar"]
     out = []
     for i in range(trials):
         n = int(ended[i])
@@ -56,6 +62,8 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
         out.append({
             "trial": i, "steps": n, "collided": n < steps, "pose": [round(float(v), 2) for v in poses[n - 1][i]],
             "travel_distance": round(float(dists[n - 1][i]), 1),
+            **dict(zip(("net_progress", "bars_crossed"),
+                       circuit_progress(spec.corridor, np.array([p[i][:2] for p in poses[:n]]), bars))),
             "progress_in_window": round(float(dists[n - 1][i] - (dists[lo - 1][i] if lo else 0.0)), 2),
             "altitude_range": (round(float(min(z)), 2), round(float(max(z)), 2)),
             "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[lo:n]).most_common()),
@@ -78,9 +86,13 @@ def main():
         print(f"trial {r['trial']}: {'collided at step ' + str(r['steps']) if r['collided'] else 'flew all steps'}, "
               f"TD {r['travel_distance']} m ({r['progress_in_window']} m in the last {args.window} steps), "
               f"pose {r['pose']}, altitude {r['altitude_range'][0]}-{r['altitude_range'][1]} m")
+        print(f"    net progress along the circuit {r['net_progress']:+.1f} m, bars crossed {r['bars_crossed']}")
         print(f"    zones {r['zones']}\n    actions {r['actions']}")
     stalled = sum(not r["collided"] and r["progress_in_window"] < 1.0 for r in rows)
     print(f"stalled (< 1 m in the last {args.window} steps, no collision): {stalled}/{len(rows)}")
+    print(f"mean TD {np.mean([r['travel_distance'] for r in rows]):.1f} m, "
+          f"mean |net progress| {np.mean([abs(r['net_progress']) for r in rows]):.1f} m, "
+          f"bars crossed per trial {np.mean([r['bars_crossed'] for r in rows]):.1f}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,42 @@
+"""Net progress along a circuit and bar crossings (vertinav.eval.progress)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vertinav.envs.maps import load_map
+from vertinav.eval.progress import circuit_progress
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    return load_map("map_a").corridor  # 112 m rectangle (0,0)-(36,0)-(36,20)-(0,20)
+
+
+def _along(corridor, arcs):
+    return np.array([corridor.point(s)[0] for s in arcs])
+
+
+def test_one_lap_forward_crosses_every_bar(corridor):
+    arcs = np.linspace(1.0, 1.0 + corridor.length, 600)
+    progress, crossings = circuit_progress(corridor, _along(corridor, arcs), [12.0, 25.0, 47.0])
+    assert progress == pytest.approx(corridor.length, rel=1e-3)
+    assert crossings == 3
+
+
+def test_shuttling_between_bars_makes_no_progress(corridor):
+    there = np.linspace(13.0, 24.0, 100)
+    arcs = np.concatenate([there, there[::-1], there, there[::-1]])  # 44 m flown, back where it started
+    xy = _along(corridor, arcs)
+    progress, crossings = circuit_progress(corridor, xy, [12.0, 25.0])
+    assert abs(progress) < 1e-6
+    assert crossings == 0
+    assert np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)) > 40.0  # yet TD would be ~44 m
+
+
+def test_backwards_across_the_wrap(corridor):
+    arcs = np.linspace(3.0, -3.0, 50) % corridor.length  # flies backwards through s = 0
+    progress, crossings = circuit_progress(corridor, _along(corridor, arcs), [1.0])
+    assert progress == pytest.approx(-6.0, abs=1e-6)
+    assert crossings == 1
