@@ -130,7 +130,10 @@ def main(argv=None):
             summary[map_name][method] = {"td_mean": td["mean"], "td_std": td["std"], "td_ci95": td["ci95"],
                                          "t_mean": tt["mean"], "t_std": tt["std"], "t_ci95": tt["ci95"],
                                          "trials": trials,
-                                         "collisions": sum(r["end"] == "collision" for r in results)}
+                                         "collisions": sum(r["end"] == "collision" for r in results),
+                                         "net_progress_mean": float(np.mean([abs(r["net_progress"])
+                                                                             for r in results])),
+                                         "bars_crossed_mean": float(np.mean([r["bars_crossed"] for r in results]))}
             paths_by_map[map_name][method] = paths
         if "proposed" in agents and "baseline" in agents:
             a = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "proposed"]
@@ -160,8 +163,9 @@ def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    lines = ["| Map | Method | TD (m) ours | T (s) ours | TD (m) paper | T (s) paper | collisions |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| Map | Method | TD (m) ours | T (s) ours | TD (m) paper | T (s) paper | collisions "
+             "| net progress (m) | bars crossed |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for m in summary:
         for method, s in summary[m].items():
             if method == "proposed_vs_baseline":
@@ -169,7 +173,8 @@ def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
             paper = PAPER_TABLE1.get(m, {}).get(method)
             p_td, p_t = (f"{paper[0]:.2f}", f"{paper[1]:.2f}") if paper else ("-", "-")
             lines.append(f"| {MAP_KEYS.get(m, m)} | {method} | {s['td_mean']:.2f} +- {s['td_std']:.2f} | "
-                         f"{s['t_mean']:.1f} +- {s['t_std']:.1f} | {p_td} | {p_t} | {s['collisions']}/{s['trials']} |")
+                         f"{s['t_mean']:.1f} +- {s['t_std']:.1f} | {p_td} | {p_t} | {s['collisions']}/{s['trials']} | "
+                         f"{s['net_progress_mean']:.1f} | {s['bars_crossed_mean']:.1f} |")
     lines += ["", "| Map | Proposed/Baseline TD ratio (ours) | paper | Welch t-test p | Mann-Whitney p |",
               "|---|---|---|---|---|"]
     for m in summary:

@@ -114,6 +114,13 @@ def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
     assert (out / "table1.md").read_text().count("| A |") == 3 + 1  # three methods + the ratio row
     rows = (out / "trials.csv").read_text().splitlines()
     assert len(rows) == 1 + 3 * 3 * 2 + 3 * 2  # header + 2 maps x 3 methods x 3 trials + generalisation
+    import csv
+
+    for r in csv.DictReader((out / "trials.csv").open()):
+        # net progress along the circuit can never exceed the distance flown
+        assert abs(float(r["net_progress"])) <= float(r["travel_distance"]) + 1e-3
+        assert int(r["bars_crossed"]) >= 0
+    assert "net progress (m)" in (out / "table1.md").read_text()
     for pic in ("td_distributions.png", "trajectories_map_a.png"):
         assert (out / pic).stat().st_size > 5000
     rec = read_recording(tmp_path / "rec" / "proposed_map_a_trial0.mcap")

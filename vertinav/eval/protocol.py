@@ -15,6 +15,7 @@ from torchrl.envs.utils import step_mdp
 
 from vertinav.envs import make_env
 from vertinav.envs.maps import load_map
+from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
 from vertinav.training.checkpoint import load_q_network
 
@@ -106,6 +107,7 @@ def evaluate_job(job):
         policy = make_qvalue_actor(load_q_network(path)[0], env.action_spec)
         rec = _recorder_factory(cfg)(map_name, method)
     results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec)
+    add_circuit_progress(map_name, results, paths)
     if rec is not None:
         rec.close()
     env.close()
@@ -114,6 +116,19 @@ def evaluate_job(job):
     n_col = sum(r["end"] == "collision" for r in results)
     line = f"{map_name:16s} {method:9s} TD {td:7.1f} m   T {tt:7.1f} s   collisions {n_col}/{trials}"
     return map_name, method, results, paths, line
+
+
+def add_circuit_progress(map_name, results, paths):
+    """Add each trial's net progress along the circuit and its bar crossings (``vertinav.eval.progress``).
+
+    TD counts the way back too: a drone shuttling between two bars travels far
+    and gets nowhere. These two columns tell the cases apart.
+    """
+    spec = load_map(map_name)
+    bars = [spec.corridor.project(o.xy)[0] for o in spec.obstacles if o.kind == "bar"]
+    for r, p in zip(results, paths):
+        progress, crossed = circuit_progress(spec.corridor, p[:, :2], bars)
+        r["net_progress"], r["bars_crossed"] = float(progress), int(crossed)
 
 
 def _recorder_factory(cfg):
