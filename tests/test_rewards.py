@@ -386,3 +386,63 @@ def test_altitude_term_makes_every_bob_cost(proposed):
         z -= step_z
     assert z == pytest.approx(1.2)
     assert total < 0.0
+
+
+# ------------------------------------------------------ yaw-reversal penalty
+
+
+def test_reversal_penalty_is_off_by_default(proposed):
+    """The literal Eq. 8 pays a reversed yaw like any other."""
+    plain = proposed(0.0, 0.5, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2)[0]
+    flagged = proposed(0.0, 0.5, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2, reversed_yaw=True)[0]
+    assert plain == flagged == pytest.approx(0.5)
+
+
+def test_reversal_penalty_replaces_the_yaw_term_in_the_turning_zone():
+    r = ProposedReward(ProposedRewardConfig(reversal_penalty=1.0))
+    got, terms, zone = r(0.0, -0.5, 0.0, NEAR_WALL, contact=False, n_yaw=3, altitude=1.2, reversed_yaw=True)
+    assert zone == ZONE_TURNING and got == pytest.approx(-0.5) and terms["turning"] == pytest.approx(-0.5)
+    # the same yaw, not reversed: Eq. 8 with n_yaw = 3 and alpha = 0.1
+    assert r(0.0, -0.5, 0.0, NEAR_WALL, contact=False, n_yaw=3, altitude=1.2)[0] == pytest.approx(0.5 * 0.8)
+    # outside the turning zone the flag changes nothing (Eq. 7 already charges |omega|)
+    assert r(0.0, 0.5, 0.0, OPEN, contact=False, n_yaw=1, reversed_yaw=True)[0] == pytest.approx(-0.5)
+
+
+def test_dithering_never_pays_with_the_reversal_penalty():
+    """Left-right-left in front of a wall: positive under the literal Eq. 8 when
+    interleaved so n_yaw stays small, negative with the penalty."""
+    def total(reward):
+        s, last = 0.0, 0.0
+        for k in range(20):
+            wz = 0.5 if k % 2 == 0 else -0.5
+            s += reward(0.0, wz, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2, reversed_yaw=wz * last < 0)[0]
+            last = wz
+        return s
+    assert total(ProposedReward()) > 0.0
+    assert total(ProposedReward(ProposedRewardConfig(reversal_penalty=1.0))) < 0.0
+
+
+def test_simulator_flags_reversed_yaws():
+    from vertinav.envs.simulator import NavSimulator
+
+    sim = NavSimulator({"camera": {"height": 12, "width": 16}, "reward_params": {"reversal_penalty": 1.0}})
+    flags = []
+
+    class Spy:  # the real reward, recording the flag it is given
+        def __init__(self, real):
+            self.real = real
+
+        def __getattr__(self, name):
+            return getattr(self.real, name)
+
+        def __call__(self, *args, **kw):
+            flags.append(kw["reversed_yaw"])
+            return self.real(*args, **kw)
+
+    sim.reward_fn = Spy(sim.reward_fn)
+    sim.reset(0)
+    names = [a.name for a in sim.actions]
+    for name in ("yaw_left_fast", "yaw_right_slow", "yaw_right_fast", "forward_slow", "yaw_left_fast",
+                 "yaw_right_fast"):
+        sim.step(names.index(name))
+    assert flags == [False, True, False, False, False, True]

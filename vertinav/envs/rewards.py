@@ -42,6 +42,12 @@ class ProposedRewardConfig:
     # stays high and sees the next high bar as a wall. None disables it (literal).
     cruise_altitude: float | None = 1.2  # m, the maps' start altitude
     altitude_weight: float = 0.5  # per metre of altitude error, per step
+    # Yaw-reversal penalty (not in the paper, docs/interpretations.md): Eq. 8's
+    # n_yaw is not observable beyond the 6-frame window, and an agent facing a
+    # wall learned to yaw left-right-left in place (recipes/diagnose.py). With a
+    # value w, a yaw that reverses the previous step's yaw earns -w |omega| in
+    # place of Eq. 8's yaw term; the reversal is visible in the frames. None: literal.
+    reversal_penalty: float | None = None
 
 
 class ProposedReward:
@@ -59,9 +65,17 @@ class ProposedReward:
         """Eq. 7, high-speed reward: R = v_x - |omega| - lambda |v_z|."""
         return vx - abs(wz) - self.cfg.lam * abs(vz)
 
-    def turning(self, vx, wz, vz, n_yaw):
-        """Eq. 8, turning reward: R = |omega| (1 - alpha (n_yaw - 1)) - v_x - lambda |v_z|."""
-        return abs(wz) * (1.0 - self.cfg.alpha * (n_yaw - 1)) - vx - self.cfg.lam * abs(vz)
+    def turning(self, vx, wz, vz, n_yaw, reversed_yaw: bool = False):
+        """Eq. 8, turning reward: R = |omega| (1 - alpha (n_yaw - 1)) - v_x - lambda |v_z|.
+
+        With ``reversal_penalty`` w set, a yaw that reverses the previous one earns
+        ``-w |omega|`` in place of the first term (our addition: no pay for dithering).
+        """
+        if reversed_yaw and self.cfg.reversal_penalty is not None:
+            yaw_term = -self.cfg.reversal_penalty * abs(wz)
+        else:
+            yaw_term = abs(wz) * (1.0 - self.cfg.alpha * (n_yaw - 1))
+        return yaw_term - vx - self.cfg.lam * abs(vz)
 
     def up_down(self, vx, wz, vz, lower: bool):
         """Eq. 9, up/down reward: R = +-beta v_z - v_x - |omega|.
@@ -105,11 +119,13 @@ class ProposedReward:
         c = self.cfg
         return lidar.d1 < c.collision_distance or lidar.up < c.vertical_clearance or lidar.down < c.vertical_clearance
 
-    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None):
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None,
+                 reversed_yaw: bool = False):
         """Returns (reward, per-term dict, zone id).
 
         ``altitude`` (m) feeds the cruise-altitude term; without it (or with
         ``cruise_altitude=None``) the reward is the paper's Eqs. 7-9.
+        ``reversed_yaw``: this step's yaw command has the opposite sign of the last one's.
         """
         terms = dict.fromkeys(self.TERMS, 0.0)
         if contact or self.lidar_collision(lidar):
@@ -119,7 +135,7 @@ class ProposedReward:
         if zone == ZONE_HIGH_SPEED:
             r = terms["high_speed"] = self.high_speed(vx, wz, vz)
         elif zone == ZONE_TURNING:
-            r = terms["turning"] = self.turning(vx, wz, vz, n_yaw)
+            r = terms["turning"] = self.turning(vx, wz, vz, n_yaw, reversed_yaw)
         else:
             r = terms["up_down"] = self.up_down(vx, wz, vz, lower=zone == ZONE_UP)
         if zone in (ZONE_HIGH_SPEED, ZONE_TURNING) and altitude is not None and self.cfg.cruise_altitude is not None:
@@ -146,7 +162,8 @@ class BaselineReward:
     def lidar_collision(self, lidar: LidarReading) -> bool:
         return False  # the baseline uses no Lidar (§IV-D)
 
-    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None):
+    def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None,
+                 reversed_yaw: bool = False):
         terms = dict.fromkeys(self.TERMS, 0.0)
         if contact:
             terms["collision"] = self.cfg.collision_reward

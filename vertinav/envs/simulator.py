@@ -135,7 +135,7 @@ class NavSimulator:
         z += self.rng.uniform(-n["z"], n["z"])
         yaw += math.radians(self.rng.uniform(-n["yaw_deg"], n["yaw_deg"]))
         self.set_pose(x, y, z, yaw)
-        self.steps, self.n_yaw = 0, 0
+        self.steps, self.n_yaw, self.last_yaw = 0, 0, 0.0
         self.travel_distance, self.flight_time = 0.0, 0.0
         self.start_index = i
         self._needs_reset = False
@@ -155,6 +155,8 @@ class NavSimulator:
             raise ValueError(f"invalid action {action_index!r}: expected an integer in [0, {len(self.actions)})")
         act = self.actions[int(action_index)]
         self.n_yaw = self.n_yaw + 1 if act.wz != 0.0 else 0
+        reversed_yaw = act.wz * self.last_yaw < 0.0  # yaw right right after yaw left, or back
+        self.last_yaw = act.wz
         contact = self._advance(act)
         self.steps += 1
         self.flight_time += self.step_time
@@ -165,7 +167,7 @@ class NavSimulator:
             v = obs["velocity"]
             vx, wz, vz = float(v[0]), float(v[3]), float(v[2])
         reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw,
-                                             altitude=float(obs["pose"][2]))
+                                             altitude=float(obs["pose"][2]), reversed_yaw=reversed_yaw)
         terminated = contact or (self.cfg["terminate_on_lidar"] and self.reward_fn.lidar_collision(self._lidar))
         truncated = (not terminated) and self.steps >= self.cfg["max_steps"]
         self._needs_reset = terminated or truncated
