@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import csv
 import json
 import shutil
 from pathlib import Path
@@ -73,3 +74,26 @@ def test_recipe_writes_selection_and_exports_the_winner(run_dir, tmp_path):
     assert "selected from" in exported["note"]
     for k, v in winner["model"].items():
         torch.testing.assert_close(exported["model"][k], v)
+
+
+def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
+    spec = importlib.util.spec_from_file_location("compare_seeds", ROOT / "recipes" / "compare_seeds.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    rows = []
+    tds = {"proposed_s0": [10, 30], "proposed_s1": [4, 6], "baseline_s0": [5, 5], "baseline_s1": [8, 12], "random": [1, 1]}
+    for method, values in tds.items():
+        rows += [{"map": "map_a", "method": method, "trial": i, "travel_distance": v} for i, v in enumerate(values)]
+    path = tmp_path / "trials.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    table = recipe.seed_table(list(csv.DictReader(open(path))))
+    assert table["map_a"]["proposed"] == {0: 20.0, 1: 5.0} and table["map_a"]["baseline"] == {0: 5.0, 1: 10.0}
+    assert "random" not in table["map_a"]  # not a <group>_s<seed> name
+    text = recipe.main([str(path), "--out", str(tmp_path / "seeds.md")])
+    assert "| map_a | 1.67 | 1/2 |" in text  # (20 + 5) / 2 over (5 + 10) / 2; s0 wins, s1 loses
+    assert (tmp_path / "seeds.md").read_text() == text
+    with pytest.raises(SystemExit, match="_s<seed>"):
+        recipe.seed_table([{"map": "map_a", "method": "random", "travel_distance": "1"}])

@@ -1,0 +1,76 @@
+"""Seed-level comparison of training runs from one evaluation's trials.csv.
+
+    python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
+        'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
+    python recipes/compare_seeds.py runs/eval_seeds/trials.csv [--out runs/eval_seeds/seeds.md]
+
+Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
+``proposed``). For each map: every run's mean TD, the group's mean and std over
+its runs (a seed is one sample: the trials of one run are not independent draws
+of the method), the ratio of the proposed and baseline group means, and in how
+many seed pairs proposed beats baseline. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+
+_NAME = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
+
+
+def seed_table(rows: list[dict]) -> dict:
+    """``{map: {group: {seed: mean TD}}}`` from trials.csv rows."""
+    td = collections.defaultdict(lambda: collections.defaultdict(dict))
+    per_run = collections.defaultdict(list)
+    for r in rows:
+        m = _NAME.match(r["method"])
+        if m is None:
+            continue
+        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(r["travel_distance"]))
+    if not per_run:
+        raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
+    for (map_name, group, seed), v in per_run.items():
+        td[map_name][group][seed] = float(np.mean(v))
+    return td
+
+
+def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
+    lines = ["| map | group | TD per seed (m) | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
+    ratios = []
+    for map_name, groups in td.items():
+        for group, by_seed in sorted(groups.items()):
+            v = np.array([by_seed[s] for s in sorted(by_seed)])
+            per = ", ".join(f"s{s} {by_seed[s]:.1f}" for s in sorted(by_seed))
+            lines.append(f"| {map_name} | {group} | {per} | {v.mean():.1f} | {v.std(ddof=1) if len(v) > 1 else 0:.1f} |")
+        if a in groups and b in groups:
+            pa, pb = groups[a], groups[b]
+            common = sorted(set(pa) & set(pb))
+            wins = sum(pa[s] > pb[s] for s in common)
+            ratio = np.mean(list(pa.values())) / np.mean(list(pb.values()))
+            ratios.append(f"| {map_name} | {ratio:.2f} | {wins}/{len(common)} |")
+    if ratios:
+        lines += ["", f"| map | {a}/{b} ratio of seed means | seeds where {a} > {b} |", "|---|---|---|", *ratios]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("trials_csv")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    with open(args.trials_csv, newline="") as f:
+        text = render(seed_table(list(csv.DictReader(f))))
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
