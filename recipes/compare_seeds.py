@@ -2,13 +2,19 @@
 
     python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
-    python recipes/compare_seeds.py runs/eval_seeds/trials.csv [--out runs/eval_seeds/seeds.md]
+    python recipes/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
+        [--trials 12] [--out runs/eval_seeds/seeds.md]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
 its runs (a seed is one sample: the trials of one run are not independent draws
 of the method), the ratio of the proposed and baseline group means, and in how
 many seed pairs proposed beats baseline. Prints a Markdown table.
+
+Several CSVs can be merged (the same protocol seed flies the same trials), with
+``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
+35-trial Table I run to ``proposed_s0``) and ``--trials N`` keeping trials 0..N-1
+(the first N trials of a 35-trial run are those of an N-trial run).
 """
 
 from __future__ import annotations
@@ -61,11 +67,24 @@ def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("trials_csv")
+    ap.add_argument("trials_csv", nargs="+")
+    ap.add_argument("--alias", action="append", default=[], help="OLD=NEW method rename")
+    ap.add_argument("--trials", type=int, default=None, help="keep trials 0..N-1 of every run")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    with open(args.trials_csv, newline="") as f:
-        text = render(seed_table(list(csv.DictReader(f))))
+    alias = {}
+    for item in args.alias:
+        if "=" not in item:
+            raise SystemExit(f"--alias {item!r} is not OLD=NEW")
+        old, new = item.split("=", 1)
+        alias[old] = new
+    rows = []
+    for path in args.trials_csv:
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                if args.trials is None or int(r["trial"]) < args.trials:
+                    rows.append({**r, "method": alias.get(r["method"], r["method"])})
+    text = render(seed_table(rows))
     print(text)
     if args.out:
         Path(args.out).write_text(text)

@@ -95,5 +95,9 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     text = recipe.main([str(path), "--out", str(tmp_path / "seeds.md")])
     assert "| map_a | 1.67 | 1/2 |" in text  # (20 + 5) / 2 over (5 + 10) / 2; s0 wins, s1 loses
     assert (tmp_path / "seeds.md").read_text() == text
+    # merging: "random" renamed into a run of its own group, and only the first trial of each run kept
+    merged = recipe.main([str(path), str(path), "--alias", "random=random_s7", "--trials", "1"])
+    assert "| map_a | random | s7 1.0 |" in merged
+    assert "| map_a | proposed | s0 10.0, s1 4.0 |" in merged
     with pytest.raises(SystemExit, match="_s<seed>"):
         recipe.seed_table([{"map": "map_a", "method": "random", "travel_distance": "1"}])
