@@ -11,7 +11,10 @@ import pytest
 from vertinav.envs import NavSimulator, available_maps, load_map
 from vertinav.envs.config import DEFAULT_ACTIONS
 from vertinav.envs.mapviz import save_map_picture
+from vertinav.envs.maps import Obstacle
 from vertinav.envs.procedural import generate_map
+from vertinav.envs.quadrotor import QuadrotorParams
+from vertinav.envs.world import build_world
 
 SHIPPED = ["map_a", "map_b", "map_c", "train"]
 HOVER = len(DEFAULT_ACTIONS)  # index of the zero action appended below
@@ -98,6 +101,43 @@ def test_bar_heights(maps):
             assert (m.height - top >= 2 * 0.4 + 0.09) or (bottom >= 2 * 0.4 + 0.09)
 
 
+HULL_HEIGHT = 2 * QuadrotorParams().body_size[2]
+
+
+@pytest.mark.parametrize("name", SHIPPED + ["procedural:80001", "procedural:90002", "procedural:5"])
+def test_every_bar_leaves_exactly_one_passage(name):
+    """A low bar can only be climbed over and a high bar only ducked under: no sneaking round the other side.
+
+    (Session 3 found a baseline agent lapping map C at 2.8-2.9 m, above 2.6 m
+    high bars under a 3.0 m ceiling; the bars now reach the ceiling / floor.)
+    """
+    m = load_map(name)
+    bars = [ob for ob in m.obstacles if ob.kind == "bar"]
+    assert bars or name.startswith("procedural")
+    for ob in bars:
+        below, above = m.bar_gaps(ob)
+        open_gaps = [g for g in (below, above) if g > HULL_HEIGHT]
+        assert len(open_gaps) == 1, (name, ob.params, below, above)
+        assert open_gaps[0] >= 2 * 0.4 + HULL_HEIGHT  # the one passage fits the hull plus the clearance
+
+
+def test_bar_gaps_match_the_built_world():
+    """bar_gaps reads the same geometry MuJoCo builds (the builder clamps a bar into the room)."""
+    m = load_map({"name": "gaps", "height": 3.0, "corridor": {"loop": [[0, 0], [20, 0], [20, 10], [0, 10]], "width": 3.0},
+                  "obstacles": [{"type": "bar", "s": 5.0, "z": 0.5, "thickness": 1.4},
+                                {"type": "bar", "s": 12.0, "z": 2.9, "thickness": 0.6}],
+                  "starts": [{"s": 1.0, "z": 1.2}]})
+    assert m.bar_gaps(m.obstacles[0]) == pytest.approx((0.0, 1.6))
+    assert m.bar_gaps(m.obstacles[1]) == pytest.approx((2.4, 0.0))  # clamped to the ceiling
+    model = build_world(m, QuadrotorParams())
+    for i, ob in enumerate(m.obstacles):
+        geom = model.geom(f"bar_{i}")
+        bottom, top = geom.pos[2] - geom.size[2], geom.pos[2] + geom.size[2]
+        assert (bottom, m.height - top) == pytest.approx(m.bar_gaps(ob))
+    with pytest.raises(ValueError, match="needs a bar"):
+        m.bar_gaps(Obstacle("pillar", np.zeros(2), 0.0, {"radius": 0.2}))
+
+
 def _check_closed(m):
     cor = m.corridor
     assert cor.length > 0
@@ -167,7 +207,7 @@ def test_procedural_mix():
     m = generate_map(1, mix={"pillar": 1.0})
     assert m["obstacles"] and all(o["type"] == "pillar" for o in m["obstacles"])
     m = generate_map(1, mix={"low_bar": 1.0})
-    assert all(o["type"] == "bar" and o["z"] == 0.875 for o in m["obstacles"])
+    assert all(o["type"] == "bar" and o["z"] == 0.675 for o in m["obstacles"])
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -123,6 +123,18 @@ class MapSpec:
     starts: list[np.ndarray] = field(default_factory=list)  # [x, y, z, yaw]
     source: str = "<dict>"
 
+    def bar_gaps(self, bar: Obstacle) -> tuple[float, float]:
+        """Free height (m) below and above a bar: between the floor and its bottom, its top and the ceiling.
+
+        A gap lower than the drone's hull is closed; a bar meant to be ducked
+        under or climbed over should leave exactly one gap open.
+        """
+        if bar.kind != "bar":
+            raise ValueError(f"bar_gaps needs a bar, got a {bar.kind}")
+        half = bar.params["thickness"] / 2
+        z = min(max(bar.params["z"], half), self.height - half)  # as the world builder clamps it
+        return z - half, self.height - (z + half)
+
 
 def _fail(source: str, where: str, why: str):
     raise MapError(f"{source}: field '{where}': {why}")

@@ -8,6 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+# Bar templates shared with the shipped maps: a low bar stands on the floor
+# (0-1.35 m, climb over), a high bar hangs from the 3.0 m ceiling (1.15-3.0 m,
+# duck under), so each leaves exactly one passage (docs/interpretations.md).
+LOW_BAR = {"z": 0.675, "thickness": 1.35}
+HIGH_BAR = {"z": 2.075, "thickness": 1.85}
+
 DEFAULT_MIX = {"pillar": 0.25, "low_bar": 0.2, "high_bar": 0.15, "human": 0.15, "panel": 0.1, "column": 0.1,
                "cylinder": 0.05}
 
@@ -46,9 +52,9 @@ def generate_map(seed: int, mix: dict[str, float] | None = None, spacing: float 
             kind = str(rng.choice(kinds, p=probs))
             d = round(float(rng.uniform(-0.8, 0.8)), 2)
             if kind == "low_bar":
-                obstacles.append({"type": "bar", "s": round(s, 2), "z": 0.875, "thickness": 0.95})
+                obstacles.append({"type": "bar", "s": round(s, 2), **LOW_BAR})
             elif kind == "high_bar":
-                obstacles.append({"type": "bar", "s": round(s, 2), "z": 1.875, "thickness": 1.45})
+                obstacles.append({"type": "bar", "s": round(s, 2), **HIGH_BAR})
             elif kind == "panel":
                 obstacles.append({"type": "panel", "s": round(s, 2), "d": 0.8 if d > 0 else -0.8, "length": 1.4,
                                   "yaw": 90})

@@ -7,17 +7,17 @@ corridor:
   width: 3.0
 obstacles:
   - {type: pillar, s: 6.0, d: 0.7, radius: 0.25}
-  - {type: bar, s: 12.0, z: 0.875, thickness: 0.95}
+  - {type: bar, s: 12.0, z: 0.675, thickness: 1.35}
   - {type: pillar, s: 18.0, d: -0.7, radius: 0.3}
-  - {type: bar, s: 25.0, z: 1.875, thickness: 1.45}
+  - {type: bar, s: 25.0, z: 2.075, thickness: 1.85}
   - {type: pillar, s: 31.0, d: 0.6, radius: 0.25}
   - {type: pillar, s: 42.0, d: -0.6, radius: 0.25}
-  - {type: bar, s: 47.0, z: 0.875, thickness: 0.95}
+  - {type: bar, s: 47.0, z: 0.675, thickness: 1.35}
   - {type: pillar, s: 62.0, d: 0.0, radius: 0.3}
-  - {type: bar, s: 70.0, z: 1.875, thickness: 1.45}
+  - {type: bar, s: 70.0, z: 2.075, thickness: 1.85}
   - {type: pillar, s: 80.0, d: 0.7, radius: 0.25}
   - {type: pillar, s: 96.0, d: -0.7, radius: 0.25}
-  - {type: bar, s: 102.0, z: 0.875, thickness: 0.95}
+  - {type: bar, s: 102.0, z: 0.675, thickness: 1.35}
 starts:
   - {s: 1.0, z: 1.2}
   - {s: 29.0, z: 1.2}
