@@ -422,27 +422,84 @@ def test_dithering_never_pays_with_the_reversal_penalty():
     assert total(ProposedReward(ProposedRewardConfig(reversal_penalty=1.0))) < 0.0
 
 
+class _RewardSpy:
+    """The real reward, recording the arguments the simulator gives it."""
+
+    def __init__(self, real):
+        self.real, self.calls = real, []
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def __call__(self, *args, **kw):
+        self.calls.append((args, kw))
+        return self.real(*args, **kw)
+
+
 def test_simulator_flags_reversed_yaws():
     from vertinav.envs.simulator import NavSimulator
 
     sim = NavSimulator({"camera": {"height": 12, "width": 16}, "reward_params": {"reversal_penalty": 1.0}})
-    flags = []
-
-    class Spy:  # the real reward, recording the flag it is given
-        def __init__(self, real):
-            self.real = real
-
-        def __getattr__(self, name):
-            return getattr(self.real, name)
-
-        def __call__(self, *args, **kw):
-            flags.append(kw["reversed_yaw"])
-            return self.real(*args, **kw)
-
-    sim.reward_fn = Spy(sim.reward_fn)
+    sim.reward_fn = spy = _RewardSpy(sim.reward_fn)
     sim.reset(0)
     names = [a.name for a in sim.actions]
     for name in ("yaw_left_fast", "yaw_right_slow", "yaw_right_fast", "forward_slow", "yaw_left_fast",
                  "yaw_right_fast"):
         sim.step(names.index(name))
-    assert flags == [False, True, False, False, False, True]
+    assert [kw["reversed_yaw"] for _, kw in spy.calls] == [False, True, False, False, False, True]
+
+
+# ------------------------------------------------- what ends a run of yaws (n_yaw)
+
+
+@pytest.mark.parametrize("reset, expected", [("any", [1, 2, 0, 1, 0, 1]), ("forward", [1, 2, 2, 3, 0, 1])])
+def test_count_yaws(reset, expected):
+    """yaw, yaw, climb, yaw, forward, yaw: under "forward" a climb does not end the run."""
+    r = ProposedReward(ProposedRewardConfig(yaw_count_reset=reset))
+    n, got = 0, []
+    for vx, wz in [(0.0, 0.5), (0.0, -0.25), (0.0, 0.0), (0.0, 0.5), (0.4, 0.0), (0.0, -0.5)]:
+        n = r.count_yaws(n, vx, wz)
+        got.append(n)
+    assert got == expected
+
+
+def test_unknown_yaw_count_reset_is_an_error():
+    with pytest.raises(ValueError, match="yaw_count_reset"):
+        make_reward("proposed", {"yaw_count_reset": "never"})
+
+
+def test_hovering_at_a_wall_pays_only_under_the_literal_count():
+    """Nine yaws then one slow climb, over and over, in the turning zone (the seed-2
+    agent's hover at a bar): each cycle pays +2.35 under "any"; under "forward" the
+    decay carries on through the climbs and the hover turns negative."""
+    climb_slow_vz = 0.2
+
+    def total(reward, cycles=10):
+        s, n = 0.0, 0
+        for _ in range(cycles):
+            for k in range(9):
+                wz = 0.5 if k % 2 == 0 else -0.5
+                n = reward.count_yaws(n, 0.0, wz)
+                s += reward(0.0, wz, 0.0, NEAR_WALL, contact=False, n_yaw=n, altitude=1.2)[0]
+            n = reward.count_yaws(n, 0.0, 0.0)
+            s += reward(0.0, 0.0, climb_slow_vz, NEAR_WALL, contact=False, n_yaw=n, altitude=1.2)[0]
+        return s
+
+    literal = total(ProposedReward())
+    assert literal == pytest.approx(10 * (0.5 * sum(1 - 0.1 * k for k in range(9)) - 2.0 * climb_slow_vz))
+    assert literal > 0.0
+    assert total(ProposedReward(ProposedRewardConfig(yaw_count_reset="forward"))) < 0.0
+
+
+@pytest.mark.parametrize("reset, expected", [("any", [1, 2, 0, 1, 0, 1]), ("forward", [1, 2, 2, 3, 0, 1])])
+def test_simulator_counts_yaws_with_the_rewards_rule(reset, expected):
+    from vertinav.envs.simulator import NavSimulator
+
+    sim = NavSimulator({"camera": {"height": 12, "width": 16}, "reward_params": {"yaw_count_reset": reset},
+                        "terminate_on_lidar": False})
+    sim.reward_fn = spy = _RewardSpy(sim.reward_fn)
+    sim.reset(0)
+    names = [a.name for a in sim.actions]
+    for name in ("yaw_left_fast", "yaw_right_slow", "climb_slow", "yaw_left_fast", "forward_slow", "yaw_right_fast"):
+        sim.step(names.index(name))
+    assert [args[5] for args, _ in spy.calls] == expected  # the n_yaw argument

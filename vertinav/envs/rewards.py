@@ -48,6 +48,13 @@ class ProposedRewardConfig:
     # value w, a yaw that reverses the previous step's yaw earns -w |omega| in
     # place of Eq. 8's yaw term; the reversal is visible in the frames. None: literal.
     reversal_penalty: float | None = None
+    # What ends a run of "consecutive yawing actions" (Eq. 8's n_yaw). "any": any
+    # action without yaw (literal). "forward": only a forward action; climbs and
+    # descends leave the count as it is. The paper's stated purpose is "preventing
+    # it from hovering or circling near obstacles"; under "any" one slow climb
+    # between yaws restarts the decay, and a seed-2 agent hovered at a bar that way
+    # (docs/interpretations.md, "what n_yaw counts").
+    yaw_count_reset: str = "any"
 
 
 class ProposedReward:
@@ -59,6 +66,16 @@ class ProposedReward:
         self.cfg = cfg or ProposedRewardConfig()
         if self.cfg.zone_gating not in ("clearance", "literal"):
             raise ValueError(f"zone_gating must be 'clearance' or 'literal', got {self.cfg.zone_gating!r}")
+        if self.cfg.yaw_count_reset not in ("any", "forward"):
+            raise ValueError(f"yaw_count_reset must be 'any' or 'forward', got {self.cfg.yaw_count_reset!r}")
+
+    def count_yaws(self, n_yaw: int, vx: float, wz: float) -> int:
+        """Eq. 8's n_yaw after an action: +1 for a yaw; a reset per ``yaw_count_reset``."""
+        if wz != 0.0:
+            return n_yaw + 1
+        if self.cfg.yaw_count_reset == "forward" and vx <= 0.0:
+            return n_yaw
+        return 0
 
     # -- the four equations -------------------------------------------------
     def high_speed(self, vx, wz, vz):
@@ -161,6 +178,10 @@ class BaselineReward:
 
     def lidar_collision(self, lidar: LidarReading) -> bool:
         return False  # the baseline uses no Lidar (§IV-D)
+
+    def count_yaws(self, n_yaw: int, vx: float, wz: float) -> int:
+        """Consecutive yaws (unused by Eq. 10, kept for the env's reporting)."""
+        return n_yaw + 1 if wz != 0.0 else 0
 
     def __call__(self, vx, wz, vz, lidar: LidarReading, contact: bool, n_yaw: int, altitude: float | None = None,
                  reversed_yaw: bool = False):

@@ -154,7 +154,7 @@ class NavSimulator:
                 or not 0 <= action_index < len(self.actions):
             raise ValueError(f"invalid action {action_index!r}: expected an integer in [0, {len(self.actions)})")
         act = self.actions[int(action_index)]
-        self.n_yaw = self.n_yaw + 1 if act.wz != 0.0 else 0
+        self.n_yaw = self.reward_fn.count_yaws(self.n_yaw, act.vx, act.wz)
         reversed_yaw = act.wz * self.last_yaw < 0.0  # yaw right right after yaw left, or back
         self.last_yaw = act.wz
         contact = self._advance(act)
