@@ -3,13 +3,13 @@
     python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
     python recipes/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
-        [--trials 12] [--out runs/eval_seeds/seeds.md]
+        [--trials 12] [--pair proposed baseline] [--out runs/eval_seeds/seeds.md]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
 its runs (a seed is one sample: the trials of one run are not independent draws
-of the method), the ratio of the proposed and baseline group means, and in how
-many seed pairs proposed beats baseline. Prints a Markdown table.
+of the method), the ratio of the proposed and baseline group means over the
+seeds both have, and in how many of those seed pairs proposed beats baseline. Prints a Markdown table.
 
 Several CSVs can be merged (the same protocol seed flies the same trials), with
 ``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
@@ -54,11 +54,11 @@ def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
             v = np.array([by_seed[s] for s in sorted(by_seed)])
             per = ", ".join(f"s{s} {by_seed[s]:.1f}" for s in sorted(by_seed))
             lines.append(f"| {map_name} | {group} | {per} | {v.mean():.1f} | {v.std(ddof=1) if len(v) > 1 else 0:.1f} |")
-        if a in groups and b in groups:
-            pa, pb = groups[a], groups[b]
-            common = sorted(set(pa) & set(pb))
+        pa, pb = groups.get(a, {}), groups.get(b, {})
+        common = sorted(set(pa) & set(pb))
+        if common:
             wins = sum(pa[s] > pb[s] for s in common)
-            ratio = np.mean(list(pa.values())) / np.mean(list(pb.values()))
+            ratio = np.mean([pa[s] for s in common]) / np.mean([pb[s] for s in common])  # paired seeds only
             ratios.append(f"| {map_name} | {ratio:.2f} | {wins}/{len(common)} |")
     if ratios:
         lines += ["", f"| map | {a}/{b} ratio of seed means | seeds where {a} > {b} |", "|---|---|---|", *ratios]
@@ -70,6 +70,8 @@ def main(argv=None):
     ap.add_argument("trials_csv", nargs="+")
     ap.add_argument("--alias", action="append", default=[], help="OLD=NEW method rename")
     ap.add_argument("--trials", type=int, default=None, help="keep trials 0..N-1 of every run")
+    ap.add_argument("--pair", nargs=2, default=("proposed", "baseline"), metavar=("A", "B"),
+                    help="the two groups whose ratio of seed means is reported (A / B)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     alias = {}
@@ -84,7 +86,7 @@ def main(argv=None):
             for r in csv.DictReader(f):
                 if args.trials is None or int(r["trial"]) < args.trials:
                     rows.append({**r, "method": alias.get(r["method"], r["method"])})
-    text = render(seed_table(rows))
+    text = render(seed_table(rows), *args.pair)
     print(text)
     if args.out:
         Path(args.out).write_text(text)

@@ -95,6 +95,11 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     text = recipe.main([str(path), "--out", str(tmp_path / "seeds.md")])
     assert "| map_a | 1.67 | 1/2 |" in text  # (20 + 5) / 2 over (5 + 10) / 2; s0 wins, s1 loses
     assert (tmp_path / "seeds.md").read_text() == text
+    # a seed only one group has stays out of the ratio and the win count
+    unpaired = [{"map": "map_a", "method": "proposed_s2", "trial": 0, "travel_distance": "1000"}]
+    assert "| map_a | 1.67 | 1/2 |" in recipe.render(recipe.seed_table(list(csv.DictReader(open(path))) + unpaired))
+    # any two groups: baseline over proposed is the inverse ratio, and s1 is now the win
+    assert "| map_a | 0.60 | 1/2 |" in recipe.main([str(path), "--pair", "baseline", "proposed"])
     # merging: "random" renamed into a run of its own group, and only the first trial of each run kept
     merged = recipe.main([str(path), str(path), "--alias", "random=random_s7", "--trials", "1"])
     assert "| map_a | random | s7 1.0 |" in merged
