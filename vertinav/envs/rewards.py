@@ -52,8 +52,8 @@ class ProposedRewardConfig:
     # action without yaw (literal). "forward": only a forward action; climbs and
     # descends leave the count as it is. The paper's stated purpose is "preventing
     # it from hovering or circling near obstacles"; under "any" one slow climb
-    # between yaws restarts the decay, and a seed-2 agent hovered at a bar that way
-    # (docs/interpretations.md, "what n_yaw counts").
+    # between yaws restarts the decay, and a seed-2 agent hovered at a bar that way.
+    # Retrained with "forward", seeds 1-2 were no better (docs/results.md, "A fix tried").
     yaw_count_reset: str = "any"
 
 
