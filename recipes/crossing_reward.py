@@ -1,0 +1,75 @@
+"""What the reward pays for a scripted crossing of a low bar, zone by zone.
+
+    python recipes/crossing_reward.py [--reward proposed] [--param key=value ...]
+
+Start 1 of the training maze faces a low bar (top 1.35 m) 2 m ahead. Scripted
+flights: climb to a height, fly over the bar, descend back to the 1.2 m
+cruise altitude; and a climb that stops at 1.7 m, where a trained agent
+(proposed seed 2 with ``yaw_count_reset=forward``) hovered. For each: steps, the reward summed
+per zone, and the total. A learned hover is worth comparing against these sums.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+
+from vertinav.envs import NavSimulator
+from vertinav.envs.rewards import ZONE_NAMES
+
+START, BAR_X = 1, 9.5
+
+
+def fly(sim: NavSimulator, plan: list[tuple[str, callable]], max_steps: int = 200) -> dict:
+    """Fly ``plan`` (action name, stop-when(obs)) from start 1; rewards summed per zone."""
+    index = {a.name: i for i, a in enumerate(sim.actions)}
+    obs = sim.reset(START)
+    per_zone, steps = collections.Counter(), 0
+    for name, done in plan:
+        while not done(obs) and steps < max_steps and not obs["terminated"]:
+            obs = sim.step(index[name])
+            steps += 1
+            per_zone[ZONE_NAMES[obs["zone"]]] += obs["reward"]
+    return {"steps": steps, "total": sum(per_zone.values()), "per_zone": dict(per_zone),
+            "x": float(obs["pose"][0]), "z": float(obs["pose"][2]), "contact": bool(obs["contact"])}
+
+
+def crossing_plan(height: float) -> list:
+    return [("forward_fast", lambda o: o["pose"][0] > BAR_X - 1.6),
+            ("climb_fast", lambda o: o["pose"][2] > height),
+            ("forward_fast", lambda o: o["pose"][0] > BAR_X + 1.5),
+            ("descend_fast", lambda o: o["pose"][2] < 1.25)]
+
+
+HOVER_PLAN = [("forward_fast", lambda o: o["pose"][0] > BAR_X - 1.6), ("climb_fast", lambda o: o["pose"][2] > 1.7)]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--reward", default="proposed")
+    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    args = ap.parse_args(argv)
+    params = {}
+    for item in args.param:
+        if "=" not in item:
+            raise SystemExit(f"--param {item!r} is not key=value")
+        key, value = item.split("=", 1)
+        try:
+            params[key] = float(value)
+        except ValueError:
+            params[key] = value
+    sim = NavSimulator({"map": "train", "reward": args.reward, "reward_params": params,
+                        "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    flights = {f"cross at {h} m and descend to 1.2 m": crossing_plan(h) for h in (1.85, 2.0, 2.2)}
+    flights["climb to 1.7 m and stop"] = HOVER_PLAN
+    results = {}
+    for label, plan in flights.items():
+        r = results[label] = fly(sim, plan)
+        zones = ", ".join(f"{k} {v:+.2f}" for k, v in r["per_zone"].items())
+        print(f"{label}: {r['steps']} steps, total {r['total']:+.2f} ({zones}); "
+              f"end x {r['x']:.2f} z {r['z']:.2f}, contact {r['contact']}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

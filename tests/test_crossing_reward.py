@@ -1,0 +1,47 @@
+"""recipes/crossing_reward.py: scripted flights over a low bar, their reward summed per zone."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def results():
+    spec = importlib.util.spec_from_file_location("crossing_reward", ROOT / "recipes" / "crossing_reward.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    return recipe.main([])
+
+
+def test_every_crossing_clears_the_bar_and_returns_to_cruise(results):
+    crossings = {k: v for k, v in results.items() if k.startswith("cross")}
+    assert len(crossings) == 3
+    for r in crossings.values():
+        assert not r["contact"] and r["x"] > 11.0 and r["z"] < 1.3  # past the bar (x = 9.5), back down
+        assert r["total"] == pytest.approx(sum(r["per_zone"].values()))
+        assert r["per_zone"]["up"] > 0.0  # Eq. 9 pays the climb in front of the bar
+
+
+def test_higher_crossings_pay_less_and_stopping_after_the_climb_pays_most(results):
+    """lambda = beta makes the descent cost what the climb earned, and the cruise-altitude
+    term charges every step spent high: the 1.85 m crossing nets about zero."""
+    totals = [results[f"cross at {h} m and descend to 1.2 m"]["total"] for h in (1.85, 2.0, 2.2)]
+    assert totals[0] > totals[1] > totals[2]
+    assert abs(totals[0]) < 1.0
+    assert results["climb to 1.7 m and stop"]["total"] > totals[0] + 2.0
+
+
+def test_params_reach_the_reward():
+    spec = importlib.util.spec_from_file_location("crossing_reward", ROOT / "recipes" / "crossing_reward.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    # without the cruise-altitude term, flying high costs nothing: the 2.2 m crossing nets more
+    flat = recipe.main(["--param", "altitude_weight=0", "--param", "yaw_count_reset=forward"])
+    assert flat["cross at 2.2 m and descend to 1.2 m"]["total"] > -5.0
+    with pytest.raises(SystemExit, match="key=value"):
+        recipe.main(["--param", "altitude_weight"])
