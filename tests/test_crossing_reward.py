@@ -11,10 +11,15 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
-def results():
+def recipe():
     spec = importlib.util.spec_from_file_location("crossing_reward", ROOT / "recipes" / "crossing_reward.py")
-    recipe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(recipe)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def results(recipe):
     return recipe.main([])
 
 
@@ -27,19 +32,26 @@ def test_every_crossing_clears_the_bar_and_returns_to_cruise(results):
         assert r["per_zone"]["up"] > 0.0  # Eq. 9 pays the climb in front of the bar
 
 
-def test_higher_crossings_pay_less_and_stopping_after_the_climb_pays_most(results):
-    """lambda = beta makes the descent cost what the climb earned, and the cruise-altitude
-    term charges every step spent high: the 1.85 m crossing nets about zero."""
+def test_with_the_default_weight_a_clean_crossing_pays_more_than_stopping(results):
+    """mu = 0.1: the low crossing nets clearly more than climbing and stopping, and each
+    extra metre of height still costs (higher crossings pay less)."""
     totals = [results[f"cross at {h} m and descend to 1.2 m"]["total"] for h in (1.85, 2.0, 2.2)]
     assert totals[0] > totals[1] > totals[2]
+    assert totals[0] > results["climb to 1.7 m and stop"]["total"] + 2.0
+
+
+def test_with_the_old_weight_stopping_after_the_climb_pays_most(recipe):
+    """mu = 0.5 (the default until session 6): lambda = beta makes the descent cost what the
+    climb earned, and the cruise-altitude term charges every step spent high, so the
+    1.85 m crossing nets about zero and stopping after the climb pays most."""
+    old = recipe.main(["--param", "altitude_weight=0.5"])
+    totals = [old[f"cross at {h} m and descend to 1.2 m"]["total"] for h in (1.85, 2.0, 2.2)]
+    assert totals[0] > totals[1] > totals[2]
     assert abs(totals[0]) < 1.0
-    assert results["climb to 1.7 m and stop"]["total"] > totals[0] + 2.0
+    assert old["climb to 1.7 m and stop"]["total"] > totals[0] + 2.0
 
 
-def test_params_reach_the_reward():
-    spec = importlib.util.spec_from_file_location("crossing_reward", ROOT / "recipes" / "crossing_reward.py")
-    recipe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(recipe)
+def test_params_reach_the_reward(recipe):
     # without the cruise-altitude term, flying high costs nothing: the 2.2 m crossing nets more
     flat = recipe.main(["--param", "altitude_weight=0", "--param", "yaw_count_reset=forward"])
     assert flat["cross at 2.2 m and descend to 1.2 m"]["total"] > -5.0

@@ -343,11 +343,13 @@ def test_no_altitude_cycle_pays(proposed):
     (NEAR_WALL, ZONE_TURNING, -0.8),  # Eq. 8: flying at a wall costs v_x
 ])
 def test_altitude_term_outside_the_up_down_zones(proposed, lidar, zone, base):
+    mu = proposed.cfg.altitude_weight
+    assert mu == 0.1  # the default (docs/interpretations.md)
     for z in (1.2, 1.9, 0.5):
         r, terms, got = proposed(0.8, 0.0, 0.0, lidar, contact=False, n_yaw=0, altitude=z)
         assert got == zone
-        assert terms["altitude"] == pytest.approx(-0.5 * abs(z - 1.2))
-        assert r == pytest.approx(base - 0.5 * abs(z - 1.2))
+        assert terms["altitude"] == pytest.approx(-mu * abs(z - 1.2))
+        assert r == pytest.approx(base - mu * abs(z - 1.2))
 
 
 @pytest.mark.parametrize("lidar", [LOWER, UPPER])

@@ -41,7 +41,9 @@ class ProposedRewardConfig:
     # level the paper's drone keeps; without it an agent that climbed over one bar
     # stays high and sees the next high bar as a wall. None disables it (literal).
     cruise_altitude: float | None = 1.2  # m, the maps' start altitude
-    altitude_weight: float = 0.5  # per metre of altitude error, per step
+    # 0.1 since session 6: at 0.5 a clean crossing of a low bar netted about zero and
+    # climbing then stopping paid most (recipes/crossing_reward.py; docs/results.md)
+    altitude_weight: float = 0.1  # per metre of altitude error, per step
     # Yaw-reversal penalty (not in the paper, docs/interpretations.md): Eq. 8's
     # n_yaw is not observable beyond the 6-frame window, and an agent facing a
     # wall learned to yaw left-right-left in place (recipes/diagnose.py). With a
