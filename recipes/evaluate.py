@@ -38,7 +38,7 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
 KNOWN_KEYS = {"seed", "trials", "maps", "flight_time_cap", "start_noise", "methods", "generalisation", "out_dir",
-              "record", "threads", "depth_noise", "jobs"}
+              "record", "threads", "depth_noise", "jobs", "epsilon"}
 
 
 def load_config(path, overrides) -> dict:

@@ -146,3 +146,30 @@ def test_unknown_map_and_key_are_refused(tiny_checkpoint):
         EVALUATE.main(["--maps", "nowhere", "methods.baseline=null", "methods.proposed=null"])
     with pytest.raises(SystemExit, match="bogus"):
         EVALUATE.main(["bogus=1"])
+
+
+def _job(checkpoint, epsilon, trials=3):
+    from vertinav.eval.protocol import evaluate_job
+
+    cfg = yaml.safe_load(EVALUATE.CONFIG.read_text())
+    cfg.update(methods={"agent": str(checkpoint)}, flight_time_cap=8.0, epsilon=epsilon, jobs=1, threads=1,
+               record={"dir": "unused", "trials": 0})
+    image = {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}
+    return evaluate_job(("map_a", "agent", trials, cfg, image, 6))[2]
+
+
+def test_eval_epsilon_is_seeded_and_changes_the_actions(tiny_checkpoint):
+    greedy = _job(tiny_checkpoint, 0.0)
+    explore = _job(tiny_checkpoint, 1.0)
+    assert _job(tiny_checkpoint, 1.0) == explore  # the same seed gives the same epsilon draws
+    assert _job(tiny_checkpoint, 0.0) == greedy
+    counts = lambda rs: [(r["n_forward"], r["n_turn"], r["n_climb"], r["n_descend"]) for r in rs]
+    # a greedy net picks one action per input, so its trials' counts differ from uniform-random ones
+    assert counts(greedy) != counts(explore)
+    # epsilon = 1: every action group gets used (4 climb/descend of 10 actions, 40 steps per trial)
+    assert all(min(c) > 0 for c in counts(explore))
+
+
+def test_eval_epsilon_out_of_range_is_refused(tiny_checkpoint):
+    with pytest.raises(ValueError, match="epsilon"):
+        _job(tiny_checkpoint, 1.5)

@@ -16,6 +16,7 @@ out_dir: docs/results
 record:                         # MCAP recordings of a few trials (runs/ is git-ignored)
   dir: runs/recordings
   trials: 1                     # the first N trials of each agent on each map; 0: none
+epsilon: 0.0                    # agents act epsilon-greedy (0: greedy). DQN's own protocol (Mnih 2015) used 0.05
 depth_noise: null               # DepthNoise arguments: fly on monocular-estimator-like depth (sim-to-real check)
 threads: 2                      # torch threads when jobs = 1
 jobs: 2                         # (map, method) jobs flown in parallel processes

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import tqdm
-from torchrl.envs.utils import step_mdp
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from vertinav.envs import make_env
 from vertinav.envs.maps import load_map
@@ -94,6 +94,32 @@ def _action_groups(names, counts):
     return groups
 
 
+def with_eval_epsilon(actor, action_spec, epsilon: float):
+    """The agent's evaluation policy: greedy (``epsilon = 0``, the default) or epsilon-greedy.
+
+    A greedy DQN policy can loop for ever in a state where two actions tie (our
+    agents yaw left-right-left in front of a wall, ``recipes/diagnose.py``); DQN's
+    own evaluation (Mnih et al. 2015) acts epsilon-greedy with 0.05 for this
+    reason. TorchRL's ``EGreedyModule`` with a constant epsilon; its draws come
+    from torch's global generator, which ``evaluate_job`` seeds.
+    """
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
+    if epsilon == 0.0:
+        return actor
+    from tensordict.nn import TensorDictSequential
+    from torchrl.modules import EGreedyModule
+
+    explore = EGreedyModule(action_spec, eps_init=epsilon, eps_end=epsilon, annealing_num_steps=1)
+    policy = TensorDictSequential(actor, explore)
+
+    def act(td):
+        with set_exploration_type(ExplorationType.RANDOM):
+            return policy(td)
+
+    return act
+
+
 def evaluate_job(job):
     """Fly one method's trials on one map (runs in a worker process when jobs > 1)."""
     map_name, method, trials, cfg, image, frames = job
@@ -105,7 +131,9 @@ def evaluate_job(job):
         policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
     else:
         policy = make_qvalue_actor(load_q_network(path)[0], env.action_spec)
+        policy = with_eval_epsilon(policy, env.action_spec, float(cfg.get("epsilon") or 0.0))
         rec = _recorder_factory(cfg)(map_name, method)
+    torch.manual_seed(int(cfg["seed"]))  # the epsilon draws: the same for every method and run
     results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec)
     add_circuit_progress(map_name, results, paths)
     if rec is not None:
