@@ -9,7 +9,9 @@ Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` 
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
 its runs (a seed is one sample: the trials of one run are not independent draws
 of the method), the ratio of the proposed and baseline group means over the
-seeds both have, and in how many of those seed pairs proposed beats baseline. Prints a Markdown table.
+seeds both have with a 95% seed-bootstrap interval (seed pairs resampled with
+replacement), and in how many of those seed pairs proposed beats baseline.
+Prints a Markdown table.
 
 Several CSVs can be merged (the same protocol seed flies the same trials), with
 ``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
@@ -46,6 +48,14 @@ def seed_table(rows: list[dict]) -> dict:
     return td
 
 
+def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
+    idx = np.random.default_rng(seed).integers(0, len(a), size=(n, len(a)))
+    ratios = a[idx].mean(1) / b[idx].mean(1)
+    lo, hi = np.percentile(ratios, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
 def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
     lines = ["| map | group | TD per seed (m) | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
     ratios = []
@@ -58,10 +68,12 @@ def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
         common = sorted(set(pa) & set(pb))
         if common:
             wins = sum(pa[s] > pb[s] for s in common)
-            ratio = np.mean([pa[s] for s in common]) / np.mean([pb[s] for s in common])  # paired seeds only
-            ratios.append(f"| {map_name} | {ratio:.2f} | {wins}/{len(common)} |")
+            va, vb = np.array([pa[s] for s in common]), np.array([pb[s] for s in common])  # paired seeds only
+            lo, hi = bootstrap_ratio_ci(va, vb)
+            ratios.append(f"| {map_name} | {va.mean() / vb.mean():.2f} | {wins}/{len(common)} | {lo:.2f}-{hi:.2f} |")
     if ratios:
-        lines += ["", f"| map | {a}/{b} ratio of seed means | seeds where {a} > {b} |", "|---|---|---|", *ratios]
+        lines += ["", f"| map | {a}/{b} ratio of seed means | seeds where {a} > {b} | 95% seed-bootstrap interval |",
+                  "|---|---|---|---|", *ratios]
     return "\n".join(lines) + "\n"
 
 

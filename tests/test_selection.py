@@ -94,6 +94,8 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     assert "random" not in table["map_a"]  # not a <group>_s<seed> name
     text = recipe.main([str(path), "--out", str(tmp_path / "seeds.md")])
     assert "| map_a | 1.67 | 1/2 |" in text  # (20 + 5) / 2 over (5 + 10) / 2; s0 wins, s1 loses
+    # two seeds resample to {s0, s0} (ratio 4), {s1, s1} (0.5) or both (1.67): each extreme a quarter of the time
+    assert "| map_a | 1.67 | 1/2 | 0.50-4.00 |" in text
     assert (tmp_path / "seeds.md").read_text() == text
     # a seed only one group has stays out of the ratio and the win count
     unpaired = [{"map": "map_a", "method": "proposed_s2", "trial": 0, "travel_distance": "1000"}]
