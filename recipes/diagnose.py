@@ -8,6 +8,8 @@ makes none), the bars it crossed, the altitude range, and the reward zones and
 actions of its last ``--window`` steps. A drone
 yawing in the turning zone at a bar for hundreds of steps shows up as
 ``zones {turning: 100}`` with yaw actions and no progress in the window.
+With ``--turn-backs``, every point where a trial reversed its direction along
+the circuit: the step, the altitude, and the zones of the 40 steps before it.
 The trials are those of the Table I protocol (``vertinav.eval.protocol.trial_env``).
 """
 
@@ -22,7 +24,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from vertinav.envs.maps import load_map
 from vertinav.envs.rewards import ZONE_NAMES
-from vertinav.eval.progress import circuit_progress
+from vertinav.eval.progress import circuit_progress, turn_backs
 from vertinav.eval.protocol import trial_env
 from vertinav.modules import make_qvalue_actor
 from vertinav.training.checkpoint import load_q_network
@@ -68,6 +70,10 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
             "altitude_range": (round(float(min(z)), 2), round(float(max(z)), 2)),
             "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[lo:n]).most_common()),
             "actions": dict(collections.Counter(names[int(a[i])] for a in actions[lo:n]).most_common(4)),
+            "turn_backs": [
+                {"step": k, "arc": round(arc, 1), "altitude": round(float(poses[k][i][2]), 2),
+                 "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[max(0, k - 40):k + 1]))}
+                for k, arc in turn_backs(spec.corridor, np.array([p[i][:2] for p in poses[:n]]))],
         })
     return out
 
@@ -80,6 +86,7 @@ def main():
     ap.add_argument("--steps", type=int, default=1000, help="control steps per trial (5 per simulated second)")
     ap.add_argument("--window", type=int, default=100, help="last steps summarised per trial")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--turn-backs", action="store_true", help="list where each trial reversed along the circuit")
     args = ap.parse_args()
     rows = diagnose(args.checkpoint, args.map, args.trials, args.steps, args.window, args.seed)
     for r in rows:
@@ -88,8 +95,15 @@ def main():
               f"pose {r['pose']}, altitude {r['altitude_range'][0]}-{r['altitude_range'][1]} m")
         print(f"    net progress along the circuit {r['net_progress']:+.1f} m, bars crossed {r['bars_crossed']}")
         print(f"    zones {r['zones']}\n    actions {r['actions']}")
+        if args.turn_backs:
+            for t in r["turn_backs"]:
+                print(f"    turned back at step {t['step']}, arc {t['arc']} m, altitude {t['altitude']} m, "
+                      f"zones of the 40 steps before {t['zones']}")
     stalled = sum(not r["collided"] and r["progress_in_window"] < 1.0 for r in rows)
     print(f"stalled (< 1 m in the last {args.window} steps, no collision): {stalled}/{len(rows)}")
+    if args.turn_backs:
+        alts = [t["altitude"] for r in rows for t in r["turn_backs"]]
+        print(f"turn-backs: {len(alts)} in {len(rows)} trials" + (f", altitude {min(alts)}-{max(alts)} m" if alts else ""))
     print(f"mean TD {np.mean([r['travel_distance'] for r in rows]):.1f} m, "
           f"mean |net progress| {np.mean([abs(r['net_progress']) for r in rows]):.1f} m, "
           f"bars crossed per trial {np.mean([r['bars_crossed'] for r in rows]):.1f}")

@@ -40,3 +40,15 @@ def test_backwards_across_the_wrap(corridor):
     progress, crossings = circuit_progress(corridor, _along(corridor, arcs), [1.0])
     assert progress == pytest.approx(-6.0, abs=1e-6)
     assert crossings == 1
+
+
+def test_turn_backs_are_found_where_the_direction_flips(corridor):
+    from vertinav.eval.progress import turn_backs
+
+    there = np.linspace(13.0, 24.0, 100)
+    hover = np.full(20, 24.0)  # yawing on the spot: no direction, the turn counts once
+    arcs = np.concatenate([there, hover, there[::-1], there])
+    flips = turn_backs(corridor, _along(corridor, arcs))
+    assert [s for _, s in flips] == pytest.approx([24.0, 13.0], abs=0.2)
+    assert flips[0][0] == 120  # the first step flown back starts at point 120, after the 20-step hover
+    assert turn_backs(corridor, _along(corridor, np.linspace(1.0, 1.0 + corridor.length, 600))) == []

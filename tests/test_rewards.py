@@ -505,3 +505,41 @@ def test_simulator_counts_yaws_with_the_rewards_rule(reset, expected):
     for name in ("yaw_left_fast", "yaw_right_slow", "climb_slow", "yaw_left_fast", "forward_slow", "yaw_right_fast"):
         sim.step(names.index(name))
     assert [args[5] for args, _ in spy.calls] == expected  # the n_yaw argument
+
+
+# ------------------------------------------- vertical penalty: free return to cruise
+
+
+def test_vertical_penalty_literal_by_default(proposed):
+    assert proposed.cfg.vertical_penalty == "any"
+    r = proposed(0.0, 0.0, -0.4, OPEN, contact=False, n_yaw=0, altitude=2.0)[0]
+    assert r == pytest.approx(-proposed.cfg.lam * 0.4 - proposed.cfg.altitude_weight * 0.8)
+
+
+@pytest.mark.parametrize("lidar", [OPEN, NEAR_WALL])
+def test_vertical_penalty_away_from_cruise_frees_the_return_only(lidar):
+    reward = ProposedReward(ProposedRewardConfig(vertical_penalty="away_from_cruise"))
+    lam, mu = reward.cfg.lam, reward.cfg.altitude_weight
+    # above cruise: descending is a return (free), climbing moves away (charged); below: the mirror
+    for z, vz, charged in ((2.0, -0.4, False), (2.0, 0.4, True), (0.6, 0.2, False), (0.6, -0.2, True)):
+        r, terms, _ = reward(0.0, 0.0, vz, lidar, contact=False, n_yaw=0, altitude=z)
+        term = terms["high_speed"] if lidar is OPEN else terms["turning"]
+        assert term == pytest.approx(-lam * abs(vz) if charged else 0.0)
+        assert r == pytest.approx(term - mu * abs(z - 1.2))
+    # without an altitude (or a cruise altitude) nothing tells a return: literal Eq. 7
+    assert reward(0.0, 0.0, -0.4, OPEN, contact=False, n_yaw=0)[0] == pytest.approx(-lam * 0.4)
+
+
+def test_vertical_penalty_keeps_bobbing_at_a_bar_zero_sum():
+    """In front of a low bar the descent is in the up zone too, which Eq. 9 charges."""
+    reward = ProposedReward(ProposedRewardConfig(vertical_penalty="away_from_cruise"))
+    total, z = 0.0, 1.2
+    for vz in [0.4] * 8 + [-0.4] * 8:
+        total += reward(0.0, 0.0, vz, LOWER, contact=False, n_yaw=0, altitude=z)[0]
+        z += vz * 0.2
+    assert total == pytest.approx(0.0)
+
+
+def test_vertical_penalty_unknown_value_rejected():
+    with pytest.raises(ValueError, match="vertical_penalty"):
+        ProposedReward(ProposedRewardConfig(vertical_penalty="sometimes"))

@@ -57,6 +57,16 @@ class ProposedRewardConfig:
     # between yaws restarts the decay, and a seed-2 agent hovered at a bar that way.
     # Retrained with "forward", seeds 1-2 were no better (docs/results.md, "A fix tried").
     yaw_count_reset: str = "any"
+    # Which vertical motion Eqs. 7-8's lambda |v_z| charges (not in the paper's words
+    # beyond "without need", docs/interpretations.md). "any": all of it (literal).
+    # "away_from_cruise": not a climb or descent back toward ``cruise_altitude``.
+    # Under "any" with mu = 0.1 an agent that climbed over a bar stays high: going
+    # back down costs lambda |v_z| per step and the altitude term repays it too slowly,
+    # and from up there a high bar fills both L2 and L3, so Eq. 8 says turn back
+    # (docs/results.md, session 7). Bobbing in front of a bar stays zero-sum: there the
+    # descent is in the up zone, which Eq. 9 charges; only yawing away to descend in
+    # the clear is cheaper, and that pays the yaw terms twice.
+    vertical_penalty: str = "any"
 
 
 class ProposedReward:
@@ -70,6 +80,8 @@ class ProposedReward:
             raise ValueError(f"zone_gating must be 'clearance' or 'literal', got {self.cfg.zone_gating!r}")
         if self.cfg.yaw_count_reset not in ("any", "forward"):
             raise ValueError(f"yaw_count_reset must be 'any' or 'forward', got {self.cfg.yaw_count_reset!r}")
+        if self.cfg.vertical_penalty not in ("any", "away_from_cruise"):
+            raise ValueError(f"vertical_penalty must be 'any' or 'away_from_cruise', got {self.cfg.vertical_penalty!r}")
 
     def count_yaws(self, n_yaw: int, vx: float, wz: float) -> int:
         """Eq. 8's n_yaw after an action: +1 for a yaw; a reset per ``yaw_count_reset``."""
@@ -109,6 +121,13 @@ class ProposedReward:
     def altitude(self, z: float) -> float:
         """Cruise-altitude term (our addition): -mu |z - z_cruise|, applied outside the up/down zones."""
         return -self.cfg.altitude_weight * abs(z - self.cfg.cruise_altitude)
+
+    def charged_vz(self, vz: float, altitude: float | None) -> float:
+        """The v_z that Eqs. 7-8's lambda |v_z| charges: all of it, or (``away_from_cruise``) none of a return."""
+        if (self.cfg.vertical_penalty == "away_from_cruise" and altitude is not None
+                and self.cfg.cruise_altitude is not None and vz * (altitude - self.cfg.cruise_altitude) < 0):
+            return 0.0
+        return vz
 
     # -- zones --------------------------------------------------------------
     def zone_inputs(self, lidar: LidarReading) -> tuple[float, float, float]:
@@ -152,9 +171,9 @@ class ProposedReward:
             return self.cfg.collision_reward, terms, ZONE_COLLISION
         zone = self.zone(lidar)
         if zone == ZONE_HIGH_SPEED:
-            r = terms["high_speed"] = self.high_speed(vx, wz, vz)
+            r = terms["high_speed"] = self.high_speed(vx, wz, self.charged_vz(vz, altitude))
         elif zone == ZONE_TURNING:
-            r = terms["turning"] = self.turning(vx, wz, vz, n_yaw, reversed_yaw)
+            r = terms["turning"] = self.turning(vx, wz, self.charged_vz(vz, altitude), n_yaw, reversed_yaw)
         else:
             r = terms["up_down"] = self.up_down(vx, wz, vz, lower=zone == ZONE_UP)
         if zone in (ZONE_HIGH_SPEED, ZONE_TURNING) and altitude is not None and self.cfg.cruise_altitude is not None:

@@ -22,3 +22,17 @@ def circuit_progress(corridor, xy: np.ndarray, bar_s: list[float]) -> tuple[floa
             rel = (b - a + half) % corridor.length - half  # where the bar lies relative to the drone
             crossings += bool((0 < rel <= d) or (d <= rel < 0))
     return float(steps.sum()), crossings
+
+
+def turn_backs(corridor, xy: np.ndarray, min_step: float = 0.05) -> list[tuple[int, float]]:
+    """Where a flight reverses its direction along the circuit: ``[(step, arc length), ...]``.
+
+    Steps shorter than ``min_step`` (m) along the centre line (hovering, yawing in
+    place) carry no direction and are skipped, so a turn on the spot counts once.
+    """
+    arc = np.array([corridor.project(p)[0] for p in xy])
+    half = corridor.length / 2
+    steps = (np.diff(arc) + half) % corridor.length - half
+    moving = np.flatnonzero(np.abs(steps) > min_step)
+    flips = moving[1:][np.diff(np.sign(steps[moving])) != 0]
+    return [(int(i), float(arc[i])) for i in flips]
