@@ -46,9 +46,13 @@ def test_turn_backs_are_found_where_the_direction_flips(corridor):
     from vertinav.eval.progress import turn_backs
 
     there = np.linspace(13.0, 24.0, 100)
-    hover = np.full(20, 24.0)  # yawing on the spot: no direction, the turn counts once
-    arcs = np.concatenate([there, hover, there[::-1], there])
+    hover = np.full(20, 24.0)  # yawing on the spot
+    jitter = 24.0 - 0.3 * (np.arange(10) % 2)  # back and forth by 0.3 m: under the 1 m margin
+    arcs = np.concatenate([there, hover, jitter, there[::-1], there])
     flips = turn_backs(corridor, _along(corridor, arcs))
-    assert [s for _, s in flips] == pytest.approx([24.0, 13.0], abs=0.2)
-    assert flips[0][0] == 120  # the first step flown back starts at point 120, after the 20-step hover
+    assert [s for _, s in flips] == pytest.approx([24.0, 13.0], abs=1e-6)
+    assert [t for t, _ in flips] == [99, 229]  # the farthest points: end of the first run, end of the way back
     assert turn_backs(corridor, _along(corridor, np.linspace(1.0, 1.0 + corridor.length, 600))) == []
+    # across the wrap: 108 -> 4 (through s = 0) and back to 108 turns once, at s = 4
+    wrap = np.concatenate([np.linspace(108.0, 116.0, 40), np.linspace(116.0, 108.0, 40)]) % corridor.length
+    assert [s for _, s in turn_backs(corridor, _along(corridor, wrap))] == pytest.approx([4.0], abs=1e-6)

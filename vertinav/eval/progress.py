@@ -24,15 +24,30 @@ def circuit_progress(corridor, xy: np.ndarray, bar_s: list[float]) -> tuple[floa
     return float(steps.sum()), crossings
 
 
-def turn_backs(corridor, xy: np.ndarray, min_step: float = 0.05) -> list[tuple[int, float]]:
+def turn_backs(corridor, xy: np.ndarray, min_back: float = 1.0) -> list[tuple[int, float]]:
     """Where a flight reverses its direction along the circuit: ``[(step, arc length), ...]``.
 
-    Steps shorter than ``min_step`` (m) along the centre line (hovering, yawing in
-    place) carry no direction and are skipped, so a turn on the spot counts once.
+    A turn-back is the farthest point of a run in one direction, counted once the
+    drone has come back ``min_back`` metres from it. The margin ignores the jitter
+    of the nearest-segment projection where a drone cuts a corner, and hovering.
     """
     arc = np.array([corridor.project(p)[0] for p in xy])
     half = corridor.length / 2
-    steps = (np.diff(arc) + half) % corridor.length - half
-    moving = np.flatnonzero(np.abs(steps) > min_step)
-    flips = moving[1:][np.diff(np.sign(steps[moving])) != 0]
-    return [(int(i), float(arc[i])) for i in flips]
+    along = np.concatenate([[0.0], np.cumsum((np.diff(arc) + half) % corridor.length - half)])  # unwrapped
+    flips, direction = [], 0
+    hi = lo = along[0]
+    hi_t = lo_t = 0
+    for t, v in enumerate(along):
+        if v > hi:
+            hi, hi_t = v, t
+        if v < lo:
+            lo, lo_t = v, t
+        if direction >= 0 and hi - v > min_back:
+            if direction > 0:
+                flips.append(hi_t)
+            direction, lo, lo_t = -1, v, t
+        elif direction <= 0 and v - lo > min_back:
+            if direction < 0:
+                flips.append(lo_t)
+            direction, hi, hi_t = 1, v, t
+    return [(int(t), float(arc[t])) for t in flips]
