@@ -98,10 +98,11 @@ def with_eval_epsilon(actor, action_spec, epsilon: float):
     """The agent's evaluation policy: greedy (``epsilon = 0``, the default) or epsilon-greedy.
 
     A greedy DQN policy can loop for ever in a state where two actions tie (our
-    agents yaw left-right-left in front of a wall, ``recipes/diagnose.py``); DQN's
-    own evaluation (Mnih et al. 2015) acts epsilon-greedy with 0.05 for this
-    reason. TorchRL's ``EGreedyModule`` with a constant epsilon; its draws come
-    from torch's global generator, which ``evaluate_job`` seeds.
+    agents yaw left-right-left in front of a wall, ``recipes/diagnose.py``), and
+    our simulator never perturbs it out. DQN's own evaluation (Mnih et al. 2015)
+    acts epsilon-greedy with 0.05, "to minimize the possibility of overfitting".
+    TorchRL's ``EGreedyModule`` with a constant epsilon; its draws come from
+    torch's global generator, which ``evaluate_job`` seeds.
     """
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
