@@ -57,3 +57,17 @@ def test_params_reach_the_reward(recipe):
     assert flat["cross at 2.2 m and descend to 1.2 m"]["total"] > -5.0
     with pytest.raises(SystemExit, match="key=value"):
         recipe.main(["--param", "altitude_weight"])
+
+
+def test_a_free_return_to_cruise_pays_every_crossing(recipe, results):
+    """vertical_penalty=away_from_cruise: the descent after the bar is no longer charged, so
+    every crossing nets more than under the literal reading and more than stopping; the
+    stop (no return) pays the same."""
+    free = recipe.main(["--param", "vertical_penalty=away_from_cruise"])
+    stop = "climb to 1.7 m and stop"
+    assert free[stop]["total"] == pytest.approx(results[stop]["total"])
+    for h in (1.85, 2.0, 2.2):
+        key = f"cross at {h} m and descend to 1.2 m"
+        assert free[key]["total"] > results[key]["total"]
+        assert free[key]["total"] > free[stop]["total"] + 5.0
+        assert free[key]["per_zone"]["up"] == pytest.approx(results[key]["per_zone"]["up"])  # Eq. 9 unchanged
