@@ -3,7 +3,7 @@
     python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
     python recipes/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
-        [--trials 12] [--pair proposed baseline] [--out runs/eval_seeds/seeds.md]
+        [--trials 12] [--pair proposed baseline] [--metric flight_time] [--out runs/eval_seeds/seeds.md]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
@@ -11,7 +11,8 @@ its runs (a seed is one sample: the trials of one run are not independent draws
 of the method), the ratio of the proposed and baseline group means over the
 seeds both have with a 95% seed-bootstrap interval (seed pairs resampled with
 replacement), and in how many of those seed pairs proposed beats baseline.
-Prints a Markdown table.
+Prints a Markdown table. ``--metric`` picks the trials.csv column compared
+(default ``travel_distance``, TD; ``flight_time`` is Table I's T).
 
 Several CSVs can be merged (the same protocol seed flies the same trials), with
 ``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
@@ -32,15 +33,18 @@ import numpy as np
 _NAME = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
 
 
-def seed_table(rows: list[dict]) -> dict:
-    """``{map: {group: {seed: mean TD}}}`` from trials.csv rows."""
+def seed_table(rows: list[dict], metric: str = "travel_distance") -> dict:
+    """``{map: {group: {seed: mean of metric}}}`` from trials.csv rows (metric: a numeric column)."""
+    if rows and metric not in rows[0]:
+        numeric = [k for k in rows[0] if k not in ("map", "method", "trial", "end")]
+        raise SystemExit(f"--metric {metric!r} is not a column of trials.csv; columns: {', '.join(numeric)}")
     td = collections.defaultdict(lambda: collections.defaultdict(dict))
     per_run = collections.defaultdict(list)
     for r in rows:
         m = _NAME.match(r["method"])
         if m is None:
             continue
-        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(r["travel_distance"]))
+        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(r[metric]))
     if not per_run:
         raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
     for (map_name, group, seed), v in per_run.items():
@@ -56,8 +60,9 @@ def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, n: int = 10000, seed: int =
     return float(lo), float(hi)
 
 
-def render(td: dict, a: str = "proposed", b: str = "baseline") -> str:
-    lines = ["| map | group | TD per seed (m) | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
+def render(td: dict, a: str = "proposed", b: str = "baseline", metric: str = "travel_distance") -> str:
+    label = {"travel_distance": "TD per seed (m)", "flight_time": "T per seed (s)"}.get(metric, f"{metric} per seed")
+    lines = [f"| map | group | {label} | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
     ratios = []
     for map_name, groups in td.items():
         for group, by_seed in sorted(groups.items()):
@@ -84,6 +89,8 @@ def main(argv=None):
     ap.add_argument("--trials", type=int, default=None, help="keep trials 0..N-1 of every run")
     ap.add_argument("--pair", nargs=2, default=("proposed", "baseline"), metavar=("A", "B"),
                     help="the two groups whose ratio of seed means is reported (A / B)")
+    ap.add_argument("--metric", default="travel_distance",
+                    help="trials.csv column to compare: travel_distance (TD, default), flight_time (T), ...")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     alias = {}
@@ -98,7 +105,7 @@ def main(argv=None):
             for r in csv.DictReader(f):
                 if args.trials is None or int(r["trial"]) < args.trials:
                     rows.append({**r, "method": alias.get(r["method"], r["method"])})
-    text = render(seed_table(rows), *args.pair)
+    text = render(seed_table(rows, args.metric), *args.pair, metric=args.metric)
     print(text)
     if args.out:
         Path(args.out).write_text(text)

@@ -108,3 +108,10 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     assert "| map_a | proposed | s0 10.0, s1 4.0 |" in merged
     with pytest.raises(SystemExit, match="_s<seed>"):
         recipe.seed_table([{"map": "map_a", "method": "random", "travel_distance": "1"}])
+    # another column: flight time, where s1 is the proposed win; a column that is not there is named
+    rows_t = [{"map": "map_a", "method": m, "trial": 0, "travel_distance": "1", "flight_time": t}
+              for m, t in {"proposed_s0": "100", "proposed_s1": "900", "baseline_s0": "200", "baseline_s1": "300"}.items()]
+    text_t = recipe.render(recipe.seed_table(rows_t, "flight_time"), metric="flight_time")
+    assert "T per seed (s)" in text_t and "| map_a | 2.00 | 1/2 |" in text_t  # (100 + 900) / (200 + 300)
+    with pytest.raises(SystemExit, match="'flightime' is not a column.*flight_time"):
+        recipe.seed_table(rows_t, "flightime")
