@@ -26,6 +26,7 @@ import torch
 import yaml
 from scipy import stats
 
+from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.training.checkpoint import load_q_network
@@ -38,7 +39,7 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
 KNOWN_KEYS = {"seed", "trials", "maps", "flight_time_cap", "start_noise", "methods", "generalisation", "out_dir",
-              "record", "threads", "depth_noise", "jobs", "epsilon"}
+              "record", "threads", "depth_noise", "jobs", "epsilon", "disturbance"}
 
 
 def load_config(path, overrides) -> dict:
@@ -86,6 +87,10 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     for m in cfg["maps"]:
         load_map(m)  # unknown map -> MapError listing the known ones, before any flying
+    try:
+        AirDisturbance.from_config(cfg.get("disturbance"))  # a malformed disturbance fails before any flying
+    except ValueError as err:
+        raise SystemExit(str(err)) from None
 
     agents = {}
     for method, path in cfg["methods"].items():

@@ -148,12 +148,12 @@ def test_unknown_map_and_key_are_refused(tiny_checkpoint):
         EVALUATE.main(["bogus=1"])
 
 
-def _job(checkpoint, epsilon, trials=3):
+def _job(checkpoint, epsilon, trials=3, disturbance=None):
     from vertinav.eval.protocol import evaluate_job
 
     cfg = yaml.safe_load(EVALUATE.CONFIG.read_text())
     cfg.update(methods={"agent": str(checkpoint)}, flight_time_cap=8.0, epsilon=epsilon, jobs=1, threads=1,
-               record={"dir": "unused", "trials": 0})
+               record={"dir": "unused", "trials": 0}, disturbance=disturbance)
     image = {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}
     return evaluate_job(("map_a", "agent", trials, cfg, image, 6))[2]
 
@@ -168,6 +168,18 @@ def test_eval_epsilon_is_seeded_and_changes_the_actions(tiny_checkpoint):
     assert counts(greedy) != counts(explore)
     # epsilon = 1: every action group gets used (4 climb/descend of 10 actions, 40 steps per trial)
     assert all(min(c) > 0 for c in counts(explore))
+
+
+def test_eval_disturbance_is_seeded_and_changes_the_flights(tiny_checkpoint):
+    push = {"force_std": 0.1, "time_constant": 1.0}
+    calm, pushed = _job(tiny_checkpoint, 0.0), _job(tiny_checkpoint, 0.0, disturbance=push)
+    assert _job(tiny_checkpoint, 0.0, disturbance=push) == pushed  # the same trials for every method and run
+    assert [r["travel_distance"] for r in pushed] != [r["travel_distance"] for r in calm]
+
+
+def test_malformed_eval_disturbance_is_refused_before_flying(tiny_checkpoint):
+    with pytest.raises(SystemExit, match="time_constant"):
+        EVALUATE.main(["methods.baseline=null", "methods.proposed=null", "disturbance={force_std: 0.1}"])
 
 
 def test_eval_epsilon_out_of_range_is_refused(tiny_checkpoint):

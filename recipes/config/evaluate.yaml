@@ -18,5 +18,6 @@ record:                         # MCAP recordings of a few trials (runs/ is git-
   trials: 1                     # the first N trials of each agent on each map; 0: none
 epsilon: 0.0                    # agents act epsilon-greedy (0: greedy). DQN's own protocol (Mnih 2015) used 0.05
 depth_noise: null               # DepthNoise arguments: fly on monocular-estimator-like depth (sim-to-real check)
+disturbance: null               # in-flight air disturbance, e.g. {force_std: 0.05, time_constant: 1.0} (N, s); null: deterministic
 threads: 2                      # torch threads when jobs = 1
 jobs: 2                         # (map, method) jobs flown in parallel processes

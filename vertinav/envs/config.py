@@ -36,6 +36,9 @@ DEFAULT_ENV_CONFIG: dict[str, Any] = {
     "start_indices": None,  # subset of the map's start poses (None: all)
     "start_noise": {"xy": 0.15, "z": 0.1, "yaw_deg": 8.0},
     "velocity_source": "command",  # rewards from commanded ("command") or measured velocities
+    # In-flight air disturbance on the drone (disturbance.AirDisturbance): None (off, a deterministic
+    # flight) or {force_std: N, time_constant: s}, a seeded random force at the centre of mass
+    "disturbance": None,
 }
 
 

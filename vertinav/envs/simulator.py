@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from vertinav.envs.config import env_config
+from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import load_map
 from vertinav.envs.quadrotor import QuadrotorParams, VelocityController
 from vertinav.envs.rewards import make_reward
@@ -60,6 +61,9 @@ class NavSimulator:
             raise ValueError(f"env.dynamics must be 'quadrotor' or 'kinematic', got {cfg['dynamics']!r}")
         if cfg["velocity_source"] not in ("command", "measured"):
             raise ValueError(f"env.velocity_source must be 'command' or 'measured', got {cfg['velocity_source']!r}")
+        self.disturbance = AirDisturbance.from_config(cfg["disturbance"])
+        if self.disturbance is not None and cfg["dynamics"] == "kinematic":
+            raise ValueError("env.disturbance needs dynamics 'quadrotor': a kinematic point has no forces to disturb")
         self.model = build_world(self.map, self.drone_params, timestep=cfg["physics_dt"])
         self.data = mujoco.MjData(self.model)
         self.drone_body = self.model.body("drone").id
@@ -94,6 +98,8 @@ class NavSimulator:
 
     def seed(self, seed: int | None):
         self.rng = np.random.default_rng(seed)
+        if self.disturbance is not None:
+            self.disturbance.seed(seed)
 
     # ------------------------------------------------------------------ state
     def pose(self) -> np.ndarray:
@@ -135,6 +141,8 @@ class NavSimulator:
         z += self.rng.uniform(-n["z"], n["z"])
         yaw += math.radians(self.rng.uniform(-n["yaw_deg"], n["yaw_deg"]))
         self.set_pose(x, y, z, yaw)
+        if self.disturbance is not None:
+            self.disturbance.reset()
         self.steps, self.n_yaw, self.last_yaw = 0, 0, 0.0
         self.travel_distance, self.flight_time = 0.0, 0.0
         self.start_index = i
@@ -182,7 +190,10 @@ class NavSimulator:
         dt_ctrl = self.decimation * m.opt.timestep
         qpos, qvel = d.qpos, d.qvel
         last = qpos[:2].copy()
-        for _ in range(ticks):
+        push = None if self.disturbance is None else self.disturbance.forces(ticks, dt_ctrl)
+        for k in range(ticks):
+            if push is not None:
+                d.xfrc_applied[self.drone_body, :3] = push[k]
             if self.cfg["dynamics"] == "quadrotor":
                 d.ctrl[:] = self.controller(qpos[:7].tolist(), qvel[:6].tolist(), act.vx, act.wz, act.vz, dt_ctrl)
                 mujoco.mj_step(m, d, self.decimation)

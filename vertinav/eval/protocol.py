@@ -20,11 +20,14 @@ from vertinav.modules import make_qvalue_actor
 from vertinav.training.checkpoint import load_q_network
 
 
-def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None):
-    """A batched env with one drone per trial; the network-facing pipeline of training."""
+def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None):
+    """A batched env with one drone per trial; the network-facing pipeline of training.
+
+    ``disturbance``: the simulator's in-flight air disturbance (None: a deterministic flight).
+    """
     step_time = 0.2
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
-           "start_noise": start_noise}
+           "start_noise": start_noise, "disturbance": disturbance}
     env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
                     "depth_noise": depth_noise})
     n_starts = len(load_map(map_name).starts)
@@ -126,7 +129,7 @@ def evaluate_job(job):
     map_name, method, trials, cfg, image, frames = job
     torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
     env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
-                    cfg.get("depth_noise"))
+                    cfg.get("depth_noise"), cfg.get("disturbance"))
     path = cfg["methods"][method]
     if path is None:
         policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
