@@ -4,7 +4,7 @@
 
 Prints, for the default camera resolution and for 128x160: the simulator core
 (`NavSimulator.step`), the TorchRL env (`DroneNavEnv.step`), and 2 workers
-(`ParallelEnv`, aggregate steps/s); and the floor, i.e. the same rays through raw
+(`ParallelEnv`, aggregate steps/s); the core with the in-flight air disturbance on; and the floor, i.e. the same rays through raw
 `mj_multiRay` plus the same number of raw `mj_step` calls. Last line:
 ``steps_per_s=<default-res single-process TorchRL env> floor_ratio=<env time / floor time>``.
 """
@@ -115,6 +115,9 @@ def main():
         print(f"    env time / floor time: simulator core {floor / core:.2f}, TorchRL 1 drone {floor / env:.2f}, "
               f"TorchRL 8 drones {floor / batched:.2f}")
         results[label] = (batched, floor / batched)
+        if label == "default":  # what the in-flight disturbance (20 OU draws per step) costs the core
+            pushed, _ = sim_rate({**cfg, "disturbance": {"force_std": 0.05, "time_constant": 1.0}}, steps)
+            print(f"    with the air disturbance: simulator core {pushed:7.0f} steps/s ({pushed / core:.2f}x without)")
     rate, ratio = results["default"]
     # the single-process figure: one DroneNavEnv process, its natively batched drones (drone-steps/s)
     print(f"steps_per_s={rate:.0f} floor_ratio={ratio:.2f}")
