@@ -1,0 +1,61 @@
+"""recipes/trial_detail.py: per-run means of a trials.csv."""
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+spec = importlib.util.spec_from_file_location("trial_detail", ROOT / "recipes" / "trial_detail.py")
+DETAIL = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(DETAIL)
+
+HEADER = ["map", "method", "trial", "travel_distance", "flight_time", "end", "n_forward", "n_turn", "n_climb",
+          "n_descend", "net_progress", "bars_crossed"]
+
+
+def write(path, rows):
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(HEADER)
+        w.writerows(rows)
+    return path
+
+
+def test_means_collisions_and_trial_filter(tmp_path, capsys):
+    p = write(tmp_path / "trials.csv", [
+        ["map_a", "proposed", 0, 10.0, 100.0, "collision", 1, 1, 1, 1, -4.0, 1],
+        ["map_a", "proposed", 1, 30.0, 300.0, "time cap", 1, 1, 1, 1, 2.0, 3],
+        ["map_a", "proposed", 2, 500.0, 900.0, "time cap", 1, 1, 1, 1, 9.0, 9],
+        ["map_b", "baseline", 0, 7.0, 70.0, "collision", 1, 1, 1, 1, 7.0, 0],
+    ])
+    lines = DETAIL.detail(DETAIL.read_trials([p], trials=2))
+    a, b = lines
+    assert (a["map"], a["method"], a["trials"]) == ("map_a", "proposed", 2)
+    assert a["td"] == pytest.approx(20.0) and a["t"] == pytest.approx(200.0)
+    assert a["net"] == pytest.approx(3.0)  # |net progress|: a shuttle backwards is no progress either
+    assert a["bars"] == pytest.approx(2.0) and a["collisions"] == 1
+    assert (b["map"], b["collisions"], b["trials"]) == ("map_b", 1, 1)
+    DETAIL.main([str(p), "--maps", "map_b"])
+    out = capsys.readouterr().out
+    assert "| map_b | baseline | 7.0 | 70 | 7.0 | 0.0 | 1/1 |" in out and "map_a" not in out
+
+
+def test_committed_table_matches_its_summary():
+    import json
+
+    lines = DETAIL.detail(DETAIL.read_trials([ROOT / "docs" / "results" / "trials.csv"], maps=["map_a"]))
+    table = json.loads((ROOT / "docs" / "results" / "table1.json").read_text())
+    for d in lines:
+        assert d["td"] == pytest.approx(table["A"][d["method"]]["td_mean"], rel=1e-6)
+
+
+def test_foreign_csv_and_empty_selection_are_clear_errors(tmp_path):
+    bad = tmp_path / "other.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(SystemExit, match="not a trials.csv"):
+        DETAIL.main([str(bad)])
+    good = write(tmp_path / "trials.csv", [["map_a", "proposed", 0, 1.0, 1.0, "time cap", 1, 1, 1, 1, 0.0, 0]])
+    with pytest.raises(SystemExit, match="no trials left"):
+        DETAIL.main([str(good), "--maps", "map_z"])
