@@ -4,6 +4,7 @@
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
     python recipes/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
         [--trials 12] [--pair proposed baseline] [--metric flight_time] [--out runs/eval_seeds/seeds.md]
+        [--seed-means docs/results/seeds/greedy_td_s0-4.json]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
@@ -18,6 +19,11 @@ Several CSVs can be merged (the same protocol seed flies the same trials), with
 ``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
 35-trial Table I run to ``proposed_s0``) and ``--trials N`` keeping trials 0..N-1
 (the first N trials of a 35-trial run are those of an N-trial run).
+
+``--seed-means FILE`` adds runs whose trials are no longer at hand, from a JSON
+``{"metric": ..., "trials": N, "means": {map: {group: {seed: mean}}}}`` of their
+per-seed means (e.g. a table of an earlier session); a seed that a CSV also
+has is an error, and so is a file made for another metric or trial count.
 """
 
 from __future__ import annotations
@@ -49,6 +55,28 @@ def seed_table(rows: list[dict], metric: str = "travel_distance") -> dict:
         raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
     for (map_name, group, seed), v in per_run.items():
         td[map_name][group][seed] = float(np.mean(v))
+    return td
+
+
+def merge_seed_means(td: dict, path: str, metric: str, trials: int | None) -> dict:
+    """Add the per-seed means of a ``--seed-means`` JSON file to a ``seed_table``."""
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text())
+        means, file_metric, file_trials = data["means"], data["metric"], data["trials"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SystemExit(f"--seed-means {path}: not a seed-means file ({err})") from None
+    if file_metric != metric or (trials is not None and file_trials != trials):
+        raise SystemExit(f"--seed-means {path} holds {file_metric} over {file_trials} trials, "
+                         f"not {metric} over {trials} trials")
+    for map_name, groups in means.items():
+        for group, by_seed in groups.items():
+            for seed, value in by_seed.items():
+                have = td[map_name][group]
+                if int(seed) in have:
+                    raise SystemExit(f"--seed-means {path}: {map_name} {group}_s{seed} is already given (by a trials.csv or another --seed-means file)")
+                have[int(seed)] = float(value)
     return td
 
 
@@ -91,6 +119,7 @@ def main(argv=None):
                     help="the two groups whose ratio of seed means is reported (A / B)")
     ap.add_argument("--metric", default="travel_distance",
                     help="trials.csv column to compare: travel_distance (TD, default), flight_time (T), ...")
+    ap.add_argument("--seed-means", action="append", default=[], help="JSON of per-seed means to add")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     alias = {}
@@ -105,7 +134,10 @@ def main(argv=None):
             for r in csv.DictReader(f):
                 if args.trials is None or int(r["trial"]) < args.trials:
                     rows.append({**r, "method": alias.get(r["method"], r["method"])})
-    text = render(seed_table(rows, args.metric), *args.pair, metric=args.metric)
+    td = seed_table(rows, args.metric)
+    for path in args.seed_means:
+        td = merge_seed_means(td, path, args.metric, args.trials)
+    text = render(td, *args.pair, metric=args.metric)
     print(text)
     if args.out:
         Path(args.out).write_text(text)

@@ -115,3 +115,33 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     assert "T per seed (s)" in text_t and "| map_a | 2.00 | 1/2 |" in text_t  # (100 + 900) / (200 + 300)
     with pytest.raises(SystemExit, match="'flightime' is not a column.*flight_time"):
         recipe.seed_table(rows_t, "flightime")
+
+
+def test_seed_means_file_adds_runs_and_refuses_clashes(tmp_path):
+    spec = importlib.util.spec_from_file_location("compare_seeds", ROOT / "recipes" / "compare_seeds.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    path = tmp_path / "trials.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["map", "method", "trial", "travel_distance"])
+        w.writeheader()
+        w.writerows([{"map": "map_a", "method": m, "trial": 0, "travel_distance": v}
+                     for m, v in (("proposed_s0", 20), ("baseline_s0", 5))])
+    means = tmp_path / "means.json"
+    means.write_text(json.dumps({"metric": "travel_distance", "trials": 1,
+                                 "means": {"map_a": {"proposed": {"1": 5}, "baseline": {"1": 10}}}}))
+    text = recipe.main([str(path), "--trials", "1", "--seed-means", str(means)])
+    assert "| map_a | proposed | s0 20.0, s1 5.0 |" in text and "| map_a | 1.67 | 1/2 |" in text
+    # the committed five-seed means reproduce the session-7 greedy ratios
+    five = recipe.main([str(ROOT / "docs" / "results" / "trials.csv"), "--alias", "proposed=mu01_s0",
+                        "--alias", "baseline=baseline_s0", "--trials", "12", "--pair", "mu01", "baseline",
+                        "--seed-means", str(ROOT / "docs" / "results" / "seeds" / "greedy_td_s1-4.json")])
+    assert "| map_a | 0.96 | 3/5 |" in five and "| map_b | 1.26 | 4/5 |" in five and "| map_c | 1.78 | 4/5 |" in five
+    with pytest.raises(SystemExit, match="already given"):
+        recipe.main([str(path), "--seed-means", str(means), "--seed-means", str(means)])
+    with pytest.raises(SystemExit, match="not travel_distance over 12 trials"):
+        recipe.main([str(path), "--trials", "12", "--seed-means", str(means)])
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    with pytest.raises(SystemExit, match="not a seed-means file"):
+        recipe.main([str(path), "--seed-means", str(broken)])
