@@ -2,7 +2,7 @@
 
     python recipes/trial_detail.py runs/eval_push_s0/trials.csv [more.csv ...] [--trials 12] [--maps map_a,map_b]
 
-For each (map, method), the means over its trials of ``travel_distance`` (TD),
+For each (file, map, method), the means over its trials of ``travel_distance`` (TD),
 ``flight_time`` (T), ``|net_progress|`` (progress along the circuit: a drone that
 shuttles travels far and makes none) and ``bars_crossed``, and the count of trials
 that ended in a collision. Prints a Markdown table. ``--trials N`` keeps trials
@@ -30,30 +30,33 @@ def read_trials(paths, trials: int | None = None, maps=None) -> list[dict]:
             missing -= set(reader.fieldnames or ())
             if missing:
                 raise SystemExit(f"{path}: not a trials.csv of recipes/evaluate.py (missing {sorted(missing)})")
-            rows += [r for r in reader if (trials is None or int(r["trial"]) < trials)
+            rows += [{**r, "source": str(path)} for r in reader if (trials is None or int(r["trial"]) < trials)
                      and (maps is None or r["map"] in maps)]
     return rows
 
 
 def detail(rows: list[dict]) -> list[dict]:
-    """One line per (map, method) in first-seen order: means and the collision count."""
+    """One line per (file, map, method) in first-seen order: means and the collision count."""
     groups = collections.defaultdict(list)
     for r in rows:
-        groups[(r["map"], r["method"])].append(r)
+        groups[(r.get("source", ""), r["map"], r["method"])].append(r)
     out = []
-    for (map_name, method), rs in groups.items():
+    for (source, map_name, method), rs in groups.items():
         col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
-        out.append({"map": map_name, "method": method, "trials": len(rs), "td": col("travel_distance").mean(),
+        out.append({"source": source, "map": map_name, "method": method, "trials": len(rs), "td": col("travel_distance").mean(),
                     "t": col("flight_time").mean(), "net": np.abs(col("net_progress")).mean(),
                     "bars": col("bars_crossed").mean(), "collisions": sum(r["end"] == "collision" for r in rs)})
     return out
 
 
 def markdown(lines: list[dict]) -> str:
-    text = ["| map | method | TD (m) | T (s) | mean abs net progress (m) | bars crossed | collisions |",
-            "|---|---|---|---|---|---|---|"]
-    for d in lines:
-        text.append(f"| {d['map']} | {d['method']} | {d['td']:.1f} | {d['t']:.0f} | {d['net']:.1f} | "
+    """A Markdown table; with a ``file`` column when the lines come from several files."""
+    several = len({d["source"] for d in lines}) > 1
+    head = "| map | method | TD (m) | T (s) | mean abs net progress (m) | bars crossed | collisions |"
+    text = [("| file " if several else "") + head, ("|---" if several else "") + "|---|---|---|---|---|---|---|"]
+    for d in sorted(lines, key=lambda d: d["map"]) if several else lines:
+        text.append((f"| {d['source']} " if several else "") +
+                    f"| {d['map']} | {d['method']} | {d['td']:.1f} | {d['t']:.0f} | {d['net']:.1f} | "
                     f"{d['bars']:.1f} | {d['collisions']}/{d['trials']} |")
     return "\n".join(text)
 

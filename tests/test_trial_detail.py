@@ -40,6 +40,11 @@ def test_means_collisions_and_trial_filter(tmp_path, capsys):
     DETAIL.main([str(p), "--maps", "map_b"])
     out = capsys.readouterr().out
     assert "| map_b | baseline | 7.0 | 70 | 7.0 | 0.0 | 1/1 |" in out and "map_a" not in out
+    # two files with the same method names stay apart, each named
+    q = write(tmp_path / "other.csv", [["map_b", "baseline", 0, 99.0, 70.0, "time cap", 1, 1, 1, 1, 7.0, 0]])
+    DETAIL.main([str(p), str(q), "--maps", "map_b"])
+    out = capsys.readouterr().out
+    assert f"| {p} | map_b | baseline | 7.0 |" in out and f"| {q} | map_b | baseline | 99.0 |" in out
 
 
 def test_committed_table_matches_its_summary():
