@@ -31,10 +31,12 @@ from vertinav.training.checkpoint import load_q_network
 
 
 @torch.no_grad()
-def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: int, seed: int) -> list[dict]:
+def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: int, seed: int,
+             disturbance: dict | None = None) -> list[dict]:
     net, info = load_q_network(checkpoint)
     image = dict(info["image"], size=(info["height"], info["width"]))
-    env = trial_env(map_name, trials, steps * 0.2, {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image, info["frames"])
+    env = trial_env(map_name, trials, steps * 0.2, {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image, info["frames"],
+                    disturbance=disturbance)
     actor = make_qvalue_actor(net, env.action_spec)
     names = env.base_env.action_names
     env.set_seed(seed)
@@ -69,6 +71,8 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
             "progress_in_window": round(float(dists[n - 1][i] - (dists[lo - 1][i] if lo else 0.0)), 2),
             "altitude_range": (round(float(min(z)), 2), round(float(max(z)), 2)),
             "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[lo:n]).most_common()),
+            "zones_before_end": [ZONE_NAMES[int(zz[i])] for zz in zones[max(0, n - 6):n - 1]],
+            "actions_before_end": [names[int(a[i])] for a in actions[max(0, n - 5):n]],
             "actions": dict(collections.Counter(names[int(a[i])] for a in actions[lo:n]).most_common(4)),
             "turn_backs": [
                 {"step": k, "arc": round(arc, 1), "altitude": round(float(poses[k][i][2]), 2),
@@ -87,14 +91,19 @@ def main():
     ap.add_argument("--window", type=int, default=100, help="last steps summarised per trial")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--turn-backs", action="store_true", help="list where each trial reversed along the circuit")
+    ap.add_argument("--disturbance", type=float, default=None, metavar="FORCE_STD",
+                    help="fly with the in-flight air disturbance of this std (N; time constant 1 s)")
     args = ap.parse_args()
-    rows = diagnose(args.checkpoint, args.map, args.trials, args.steps, args.window, args.seed)
+    push = None if args.disturbance is None else {"force_std": args.disturbance, "time_constant": 1.0}
+    rows = diagnose(args.checkpoint, args.map, args.trials, args.steps, args.window, args.seed, push)
     for r in rows:
         print(f"trial {r['trial']}: {'collided at step ' + str(r['steps']) if r['collided'] else 'flew all steps'}, "
               f"TD {r['travel_distance']} m ({r['progress_in_window']} m in the last {args.window} steps), "
               f"pose {r['pose']}, altitude {r['altitude_range'][0]}-{r['altitude_range'][1]} m")
         print(f"    net progress along the circuit {r['net_progress']:+.1f} m, bars crossed {r['bars_crossed']}")
         print(f"    zones {r['zones']}\n    actions {r['actions']}")
+        if r["collided"]:
+            print(f"    before the collision: zones {r['zones_before_end']}, actions {r['actions_before_end']}")
         if args.turn_backs:
             for t in r["turn_backs"]:
                 print(f"    turned back at step {t['step']}, arc {t['arc']} m, altitude {t['altitude']} m, "
