@@ -74,3 +74,21 @@ def test_malformed_disturbance_is_a_clear_error(bad, message):
 def test_kinematic_point_cannot_be_disturbed():
     with pytest.raises(ValueError, match="dynamics 'quadrotor'"):
         NavSimulator({"map": "map_a", "dynamics": "kinematic", "disturbance": PUSH})
+
+
+def test_unrolled_blocks_equal_the_plain_recursion():
+    d = AirDisturbance(force_std=0.2, time_constant=0.5)
+    d.seed(3)
+    d.reset()
+    f = d.force.copy()
+    out = np.vstack([d.forces(20, 0.01), d.forces(150, 0.01), d.forces(1, 0.01)])  # 150 > BLOCK
+    rng = np.random.default_rng([3, 0xD157])
+    rng.standard_normal(3)  # the reset's draw
+    decay = math.exp(-0.01 / 0.5)
+    kick = 0.2 * math.sqrt(1 - decay * decay)
+    ref = []
+    for n in (20, 64, 64, 22, 1):  # the blocks draw in this order
+        for xi in rng.standard_normal((n, 3)):
+            f = f * decay + kick * xi
+            ref.append(f)
+    np.testing.assert_allclose(out, np.array(ref), rtol=0, atol=1e-12)

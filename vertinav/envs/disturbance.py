@@ -29,6 +29,7 @@ class AirDisturbance:
     """Ornstein-Uhlenbeck force (N) on one body, drawn from its own generator."""
 
     KEYS = ("force_std", "time_constant")
+    BLOCK = 64  # ticks per unrolled block
 
     def __init__(self, force_std: float, time_constant: float):
         for name, value in (("force_std", force_std), ("time_constant", time_constant)):
@@ -41,6 +42,7 @@ class AirDisturbance:
         self.force_std, self.time_constant = float(force_std), float(time_constant)
         self.rng = np.random.default_rng()
         self.force = np.zeros(3)
+        self._unroll: dict = {}  # (ticks, dt) -> the unrolled recursion's two matrices
 
     @classmethod
     def from_config(cls, cfg) -> AirDisturbance | None:
@@ -64,14 +66,27 @@ class AirDisturbance:
         self.force = self.force_std * self.rng.standard_normal(3)
 
     def forces(self, ticks: int, dt: float) -> np.ndarray:
-        """The force (N, world frame) for each of the next ``ticks`` controller periods of ``dt`` s."""
-        decay = math.exp(-dt / self.time_constant)
-        kick = self.force_std * math.sqrt(1.0 - decay * decay)
-        xi = self.rng.standard_normal((ticks, 3))
+        """The force (N, world frame) for each of the next ``ticks`` controller periods of ``dt`` s.
+
+        The recursion unrolled: ``f_k = decay^k f_0 + kick sum_{j<=k} decay^(k-j) xi_j``, one
+        small matrix product per block of at most ``BLOCK`` ticks (an env step is 20) instead
+        of a Python loop over the ticks.
+        """
         out = np.empty((ticks, 3))
-        f = self.force
-        for k in range(ticks):
-            f = f * decay + kick * xi[k]
-            out[k] = f
-        self.force = f
+        for lo in range(0, ticks, self.BLOCK):
+            n = min(self.BLOCK, ticks - lo)
+            carry, mix = self._unrolled(n, dt)
+            out[lo:lo + n] = carry * self.force + mix @ self.rng.standard_normal((n, 3))
+            self.force = out[lo + n - 1].copy()
         return out
+
+    def _unrolled(self, n: int, dt: float):
+        key = (n, dt)
+        if key not in self._unroll:
+            decay = math.exp(-dt / self.time_constant)
+            k = np.arange(n)
+            lag = k[:, None] - k[None, :]
+            kick = self.force_std * math.sqrt(1.0 - decay * decay)
+            self._unroll[key] = ((decay ** (k + 1.0))[:, None],
+                                 np.where(lag >= 0, kick * decay ** np.maximum(lag, 0), 0.0))
+        return self._unroll[key]
