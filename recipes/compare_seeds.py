@@ -13,7 +13,9 @@ of the method), the ratio of the proposed and baseline group means over the
 seeds both have with a 95% seed-bootstrap interval (seed pairs resampled with
 replacement), and in how many of those seed pairs proposed beats baseline.
 Prints a Markdown table. ``--metric`` picks the trials.csv column compared
-(default ``travel_distance``, TD; ``flight_time`` is Table I's T).
+(default ``travel_distance``, TD; ``flight_time`` is Table I's T). ``abs_net_progress``,
+the absolute ``net_progress`` of each trial, tells laps from shuttles: TD counts a drone
+that flies back and forth between two bars as far as one that laps the circuit.
 
 Several CSVs can be merged (the same protocol seed flies the same trials), with
 ``--alias OLD=NEW`` renaming a method of them (e.g. the ``proposed`` of the
@@ -39,18 +41,24 @@ import numpy as np
 _NAME = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
 
 
+# derived metrics: name -> (trials.csv column, transform of its value)
+DERIVED = {"abs_net_progress": ("net_progress", abs)}
+
+
 def seed_table(rows: list[dict], metric: str = "travel_distance") -> dict:
-    """``{map: {group: {seed: mean of metric}}}`` from trials.csv rows (metric: a numeric column)."""
-    if rows and metric not in rows[0]:
+    """``{map: {group: {seed: mean of metric}}}`` from trials.csv rows (metric: a numeric column, or a DERIVED one)."""
+    column, transform = DERIVED.get(metric, (metric, float))
+    if rows and column not in rows[0]:
         numeric = [k for k in rows[0] if k not in ("map", "method", "trial", "end")]
-        raise SystemExit(f"--metric {metric!r} is not a column of trials.csv; columns: {', '.join(numeric)}")
+        raise SystemExit(f"--metric {metric!r} is not a column of trials.csv; columns: {', '.join(numeric)}"
+                         f"; derived: {', '.join(DERIVED)}")
     td = collections.defaultdict(lambda: collections.defaultdict(dict))
     per_run = collections.defaultdict(list)
     for r in rows:
         m = _NAME.match(r["method"])
         if m is None:
             continue
-        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(r[metric]))
+        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(transform(float(r[column]))))
     if not per_run:
         raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
     for (map_name, group, seed), v in per_run.items():
@@ -89,7 +97,8 @@ def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, n: int = 10000, seed: int =
 
 
 def render(td: dict, a: str = "proposed", b: str = "baseline", metric: str = "travel_distance") -> str:
-    label = {"travel_distance": "TD per seed (m)", "flight_time": "T per seed (s)"}.get(metric, f"{metric} per seed")
+    label = {"travel_distance": "TD per seed (m)", "flight_time": "T per seed (s)",
+             "abs_net_progress": "abs net progress per seed (m)"}.get(metric, f"{metric} per seed")
     lines = [f"| map | group | {label} | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
     ratios = []
     for map_name, groups in td.items():
@@ -118,7 +127,8 @@ def main(argv=None):
     ap.add_argument("--pair", nargs=2, default=("proposed", "baseline"), metavar=("A", "B"),
                     help="the two groups whose ratio of seed means is reported (A / B)")
     ap.add_argument("--metric", default="travel_distance",
-                    help="trials.csv column to compare: travel_distance (TD, default), flight_time (T), ...")
+                    help="trials.csv column to compare: travel_distance (TD, default), flight_time (T), ...; "
+                         "or abs_net_progress (|net_progress|)")
     ap.add_argument("--seed-means", action="append", default=[], help="JSON of per-seed means to add")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)

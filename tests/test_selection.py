@@ -115,6 +115,14 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     assert "T per seed (s)" in text_t and "| map_a | 2.00 | 1/2 |" in text_t  # (100 + 900) / (200 + 300)
     with pytest.raises(SystemExit, match="'flightime' is not a column.*flight_time"):
         recipe.seed_table(rows_t, "flightime")
+    # the absolute net progress: a shuttle that ends 8 m behind its start counts as 8 m, not -8 m
+    rows_p = [{"map": "map_a", "method": m, "trial": i, "net_progress": p}
+              for m, ps in {"proposed_s0": ("-8", "4"), "baseline_s0": ("3", "-1")}.items() for i, p in enumerate(ps)]
+    text_p = recipe.render(recipe.seed_table(rows_p, "abs_net_progress"), metric="abs_net_progress")
+    assert "abs net progress per seed (m)" in text_p and "| map_a | proposed | s0 6.0 |" in text_p
+    assert "| map_a | 3.00 | 1/1 |" in text_p  # 6 / 2
+    with pytest.raises(SystemExit, match="derived: abs_net_progress"):
+        recipe.seed_table([{"map": "map_a", "method": "proposed_s0", "flight_time": "1"}], "abs_net_progress")
 
 
 def test_seed_means_file_adds_runs_and_refuses_clashes(tmp_path):
