@@ -32,3 +32,36 @@ def test_retrained_seed_pairs_reproduce_the_session7_means(seed):
         for group, per_seed in groups.items():
             got = measured[(map_name, f"{group}_s{seed}")]
             assert round(got, 1) == per_seed[str(seed)], (map_name, group, got)
+
+
+def _compare_seeds():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_seeds", SEEDS.parents[2] / "recipes" / "compare_seeds.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    return recipe
+
+
+# the Summary table of docs/results.md: (trials files, pair, metric) -> ratios of seed means on A / B / C
+SUMMARY_ROWS = [
+    ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "travel_distance", "1.92 / 2.98 / 3.45"),
+    ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "flight_time", "1.79 / 3.77 / 4.41"),
+    ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "abs_net_progress", "1.54 / 1.70 / 1.64"),
+    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "travel_distance", "1.31 / 0.87 / 4.27"),
+    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "flight_time", "1.64 / 1.20 / 2.34"),
+    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "abs_net_progress", "1.16 / 0.71 / 5.93"),
+]
+
+
+@pytest.mark.parametrize("files,pair,metric,quoted", SUMMARY_ROWS)
+def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted):
+    recipe = _compare_seeds()
+    args = [str(SEEDS / f) for f in files] + ["--alias", "proposed=mu01_s0", "--alias", "baseline=baseline_s0",
+                                             "--pair", *pair, "--metric", metric]
+    text = recipe.main(args)
+    ratios = [line.split("|")[2].strip() for line in text.splitlines()
+              if line.startswith(("| map_a | ", "| map_b | ", "| map_c | ")) and line.split("|")[2].strip()[:1].isdigit()]
+    assert " / ".join(ratios) == quoted
+    report = (SEEDS.parents[1] / "results.md").read_text()
+    assert quoted in report  # the figure the report quotes is the one the kept trials give
