@@ -51,9 +51,9 @@ SUMMARY_ROWS = [
     (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "travel_distance", "1.31 / 0.87 / 4.27"),
     (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "flight_time", "1.64 / 1.20 / 2.34"),
     (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv"], ("pushmu01", "pushbase"), "abs_net_progress", "1.16 / 0.71 / 5.93"),
-    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv", "pushtrained_nolidarend_push_s0.csv", "pushtrained_nolidarend_push_s1.csv"], ("pushnl", "pushbase"), "travel_distance", "1.83 / 1.08 / 5.16"),
-    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv", "pushtrained_nolidarend_push_s0.csv", "pushtrained_nolidarend_push_s1.csv"], ("pushnl", "pushbase"), "flight_time", "2.35 / 1.58 / 3.23"),
-    (["pushtrained_push_s0.csv", "pushtrained_push_s1.csv", "pushtrained_nolidarend_push_s0.csv", "pushtrained_nolidarend_push_s1.csv"], ("pushnl", "pushbase"), "abs_net_progress", "0.44 / 0.32 / 0.90"),
+    ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "travel_distance", "2.21 / 1.68 / 5.57"),
+    ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "flight_time", "2.85 / 2.34 / 4.35"),
+    ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "abs_net_progress", "0.61 / 0.60 / 1.84"),
 ]
 
 
