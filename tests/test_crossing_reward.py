@@ -71,3 +71,29 @@ def test_a_free_return_to_cruise_pays_every_crossing(recipe, results):
         assert free[key]["total"] > results[key]["total"]
         assert free[key]["total"] > free[stop]["total"] + 5.0
         assert free[key]["per_zone"]["up"] == pytest.approx(results[key]["per_zone"]["up"])  # Eq. 9 unchanged
+
+
+HIGH_TURN = "at 2.2 m before a high bar: turn back"
+HIGH_UNDER = "at 2.2 m before a high bar: descend, pass under, climb to 1.2 m"
+
+
+def test_high_bar_flights_end_where_planned(results):
+    turn, under = results[HIGH_TURN], results[HIGH_UNDER]
+    assert not turn["contact"] and turn["x"] < 15.5 and turn["z"] > 2.1  # back the way it came, still high
+    assert not under["contact"] and under["x"] > 20.5 and 1.1 < under["z"] < 1.3  # past the bar (x = 19)
+
+
+def test_literal_reading_pays_turning_back_at_a_high_bar_from_above(results):
+    """Session 7's mechanism, scripted: from 2.2 m a high bar fills L2 and L3 alike, Eq. 8
+    reads it as a wall, and turning back nets more than going under it."""
+    assert results[HIGH_TURN]["total"] > results[HIGH_UNDER]["total"]
+    assert results[HIGH_UNDER]["per_zone"]["turning"] < -5.0  # the descent is charged as lambda |v_z|
+
+
+def test_toward_cruise_pays_going_under_and_leaves_low_bars_alone(recipe, results):
+    gated = recipe.main(["--param", "off_level_face=toward_cruise"])
+    assert gated[HIGH_UNDER]["total"] > gated[HIGH_TURN]["total"] + 10.0
+    assert gated[HIGH_UNDER]["per_zone"]["down"] > 5.0  # Eq. 9 pays the descent
+    for key, r in results.items():
+        if not key.startswith("at 2.2 m"):
+            assert gated[key]["total"] == pytest.approx(r["total"])  # low-bar flights: same reward

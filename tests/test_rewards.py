@@ -543,3 +543,54 @@ def test_vertical_penalty_keeps_bobbing_at_a_bar_zero_sum():
 def test_vertical_penalty_unknown_value_rejected():
     with pytest.raises(ValueError, match="vertical_penalty"):
         ProposedReward(ProposedRewardConfig(vertical_penalty="sometimes"))
+
+
+# ------------------------------------------- off the flight level: a face is not a wall
+
+# a flat face 1.2 m ahead, seen by both L2 and L3 (Turning condition 2), as a high bar
+# looks from 2.2 m or a low bar from 0.7 m
+FACE = reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])
+
+
+def test_off_level_face_literal_by_default(proposed):
+    assert proposed.cfg.off_level_face == "turn"
+    for z in (0.6, 1.2, 2.2, None):
+        assert proposed.zone(FACE, z) == ZONE_TURNING
+
+
+def test_off_level_face_toward_cruise_leads_back_to_the_flight_level():
+    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
+    band = reward.cfg.flight_level_band
+    assert reward.zone(FACE, 2.2) == ZONE_DOWN  # above: Eq. 9's upper zone, descending pays
+    assert reward.zone(FACE, 0.7) == ZONE_UP  # below: the lower zone, climbing pays
+    assert reward.zone(FACE, 1.2 + 0.9 * band) == ZONE_TURNING  # within the band: Eq. 8
+    assert reward.zone(FACE, 1.2 - 0.9 * band) == ZONE_TURNING
+    assert reward.zone(FACE) == ZONE_TURNING  # no altitude: literal
+    # nothing in L2/L3 (a pillar at the side of L1's wider fan) stays turning at any height
+    assert reward.zone(NEAR_WALL, 2.2) == ZONE_TURNING
+    # the reward follows the zone: at 2.2 m a descent earns +beta |v_z|, a yaw costs |omega|
+    r, terms, zone = reward(0.0, 0.0, -0.4, FACE, contact=False, n_yaw=0, altitude=2.2)
+    assert zone == ZONE_DOWN and r == pytest.approx(reward.cfg.beta * 0.4)
+    _one_term(terms, "up_down", reward.cfg.beta * 0.4)
+    r, _, _ = reward(0.0, 0.5, 0.0, FACE, contact=False, n_yaw=1, altitude=2.2)
+    assert r == pytest.approx(-0.5)
+
+
+def test_off_level_face_bobbing_is_not_paid():
+    """Climbing out of the band and back in front of a face sums to at most zero: outside
+    the band Eq. 9 charges the climb what it pays for the descent, inside Eq. 8 charges both."""
+    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
+    total, z = 0.0, 1.2
+    for vz in [0.4] * 8 + [-0.4] * 8:
+        total += reward(0.0, 0.0, vz, FACE, contact=False, n_yaw=0, altitude=z)[0]
+        z += vz * 0.2
+    assert total < -1.0
+
+
+def test_off_level_face_bad_values_rejected():
+    with pytest.raises(ValueError, match="off_level_face"):
+        ProposedReward(ProposedRewardConfig(off_level_face="descend"))
+    with pytest.raises(ValueError, match="cruise_altitude"):
+        ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise", cruise_altitude=None))
+    with pytest.raises(ValueError, match="flight_level_band"):
+        ProposedReward(ProposedRewardConfig(flight_level_band=0.0))

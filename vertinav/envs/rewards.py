@@ -67,6 +67,18 @@ class ProposedRewardConfig:
     # descent is in the up zone, which Eq. 9 charges; only yawing away to descend in
     # the clear is cheaper, and that pays the yaw terms twice.
     vertical_penalty: str = "any"
+    # What a wall-like reading (Turning condition 2, min_x2 == min_x3) means off the
+    # flight level (not in the paper, docs/interpretations.md). "turn": Eq. 8's turning
+    # zone at any altitude (literal). "toward_cruise": more than ``flight_level_band``
+    # above ``cruise_altitude`` it is Eq. 9's upper zone (descend), as far below it the
+    # lower zone (climb); within the band, turning. A bar that leaves a passage at the
+    # flight level only shows a gap in L2/L3 near that level: from 2.2 m a high bar
+    # (1.15-3.0 m) fills both, and agents turned back there (docs/results.md, session 7).
+    off_level_face: str = "turn"
+    # m. Wider than the altitude the velocity controller holds, narrower than the
+    # 0.45 m clearance band: below 1.4 m the -8 deg L3 ray passes under a high bar
+    # 1.5 m ahead, so the upper zone takes over where this band ends.
+    flight_level_band: float = 0.2
 
 
 class ProposedReward:
@@ -82,6 +94,12 @@ class ProposedReward:
             raise ValueError(f"yaw_count_reset must be 'any' or 'forward', got {self.cfg.yaw_count_reset!r}")
         if self.cfg.vertical_penalty not in ("any", "away_from_cruise"):
             raise ValueError(f"vertical_penalty must be 'any' or 'away_from_cruise', got {self.cfg.vertical_penalty!r}")
+        if self.cfg.off_level_face not in ("turn", "toward_cruise"):
+            raise ValueError(f"off_level_face must be 'turn' or 'toward_cruise', got {self.cfg.off_level_face!r}")
+        if self.cfg.off_level_face == "toward_cruise" and self.cfg.cruise_altitude is None:
+            raise ValueError("off_level_face='toward_cruise' needs a cruise_altitude (got None)")
+        if not self.cfg.flight_level_band > 0:
+            raise ValueError(f"flight_level_band must be > 0 m, got {self.cfg.flight_level_band!r}")
 
     def count_yaws(self, n_yaw: int, vx: float, wz: float) -> int:
         """Eq. 8's n_yaw after an action: +1 for a yaw; a reset per ``yaw_count_reset``."""
@@ -144,11 +162,23 @@ class ProposedReward:
         near = min(lidar.d1, float(np.nanmin(d23)) if not np.all(np.isnan(d23)) else math.inf)
         return near, min_x2, min_x3
 
-    def zone(self, lidar: LidarReading) -> int:
+    def zone(self, lidar: LidarReading, altitude: float | None = None) -> int:
+        """§IV-C zones: high speed beyond 1.7 m; else turning (nothing in L2/L3, or Turning
+        condition 2: min_x2 == min_x3); else up (min_x3 < min_x2) or down.
+
+        With ``off_level_face="toward_cruise"`` and an ``altitude``, condition 2 off the
+        flight level is the up/down zone that leads back to it.
+        """
         near, min_x2, min_x3 = self.zone_inputs(lidar)
         if near >= self.cfg.turning_distance:
             return ZONE_HIGH_SPEED
-        if (math.isinf(min_x2) and math.isinf(min_x3)) or abs(min_x2 - min_x3) <= self.cfg.equal_tolerance:
+        if math.isinf(min_x2) and math.isinf(min_x3):
+            return ZONE_TURNING
+        if abs(min_x2 - min_x3) <= self.cfg.equal_tolerance:
+            if self.cfg.off_level_face == "toward_cruise" and altitude is not None:
+                offset = altitude - self.cfg.cruise_altitude
+                if abs(offset) > self.cfg.flight_level_band:
+                    return ZONE_DOWN if offset > 0 else ZONE_UP
             return ZONE_TURNING
         return ZONE_UP if min_x3 < min_x2 else ZONE_DOWN
 
@@ -169,7 +199,7 @@ class ProposedReward:
         if contact or self.lidar_collision(lidar):
             terms["collision"] = self.cfg.collision_reward
             return self.cfg.collision_reward, terms, ZONE_COLLISION
-        zone = self.zone(lidar)
+        zone = self.zone(lidar, altitude)
         if zone == ZONE_HIGH_SPEED:
             r = terms["high_speed"] = self.high_speed(vx, wz, self.charged_vz(vz, altitude))
         elif zone == ZONE_TURNING:
