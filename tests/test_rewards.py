@@ -594,3 +594,23 @@ def test_off_level_face_bad_values_rejected():
         ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise", cruise_altitude=None))
     with pytest.raises(ValueError, match="flight_level_band"):
         ProposedReward(ProposedRewardConfig(flight_level_band=0.0))
+
+
+def test_face_min_span_keeps_a_narrow_face_a_turning_zone():
+    """With face_min_span_deg, only a face across the fans (a bar, a wall) leads back to the
+    flight level; a pillar in mid-corridor fills a few azimuths and stays Eq. 8's turning zone."""
+    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise", face_min_span_deg=36.0))
+    def at(az_deg, z):
+        a = math.radians(az_deg)
+        return (1.2, 1.2 * math.tan(a), z)
+    wide = reading(d1=1.2, l2=[at(a, 0.3) for a in (-20, -10, 0, 10, 20)], l3=[at(a, -0.3) for a in (-20, 0, 20)])
+    narrow = reading(d1=1.2, l2=[at(a, 0.3) for a in (-10, 0, 10)], l3=[at(a, -0.3) for a in (-10, 0, 10)])
+    assert reward.face_span_deg(wide) == pytest.approx(40.0)
+    assert reward.face_span_deg(narrow) == pytest.approx(20.0)
+    assert reward.face_span_deg(NEAR_WALL) == 0.0
+    assert reward.zone(wide, 2.2) == ZONE_DOWN
+    assert reward.zone(narrow, 2.2) == ZONE_TURNING
+    any_face = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
+    assert any_face.zone(narrow, 2.2) == ZONE_DOWN
+    with pytest.raises(ValueError, match="face_min_span_deg"):
+        ProposedReward(ProposedRewardConfig(face_min_span_deg=0.0))

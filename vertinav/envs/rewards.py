@@ -79,6 +79,11 @@ class ProposedRewardConfig:
     # 0.45 m clearance band: below 1.4 m the -8 deg L3 ray passes under a high bar
     # 1.5 m ahead, so the upper zone takes over where this band ends.
     flight_level_band: float = 0.2
+    # deg. With a value, ``toward_cruise`` applies only to a face whose gated L2/L3 hits
+    # span at least this azimuth, as a bar or wall across the corridor does (the default
+    # fans span 40 deg). None: any face. Seeds 1 and 4 trained with None descended to the
+    # floor in front of a pillar in mid-corridor (docs/results.md, session 13).
+    face_min_span_deg: float | None = None
 
 
 class ProposedReward:
@@ -98,6 +103,8 @@ class ProposedReward:
             raise ValueError(f"off_level_face must be 'turn' or 'toward_cruise', got {self.cfg.off_level_face!r}")
         if self.cfg.off_level_face == "toward_cruise" and self.cfg.cruise_altitude is None:
             raise ValueError("off_level_face='toward_cruise' needs a cruise_altitude (got None)")
+        if self.cfg.face_min_span_deg is not None and not 0 < self.cfg.face_min_span_deg <= 180:
+            raise ValueError(f"face_min_span_deg must be in (0, 180] or None, got {self.cfg.face_min_span_deg!r}")
         if not self.cfg.flight_level_band > 0:
             raise ValueError(f"flight_level_band must be > 0 m, got {self.cfg.flight_level_band!r}")
 
@@ -148,13 +155,27 @@ class ProposedReward:
         return vz
 
     # -- zones --------------------------------------------------------------
-    def zone_inputs(self, lidar: LidarReading) -> tuple[float, float, float]:
-        """Nearest forward distance and the (possibly gated) min x of L2 and L3."""
+    def gated_points(self, lidar: LidarReading) -> tuple[np.ndarray, np.ndarray]:
+        """L2 and L3 hit points (heading frame), nan where missed or outside the clearance band."""
         p2, p3 = lidar.points2, lidar.points3
         if self.cfg.zone_gating == "clearance":
             margin = self.cfg.vertical_clearance + self.cfg.hull_half_height
             p2 = np.where((np.abs(p2[:, 2]) < margin)[:, None], p2, np.nan)
             p3 = np.where((np.abs(p3[:, 2]) < margin)[:, None], p3, np.nan)
+        return p2, p3
+
+    def face_span_deg(self, lidar: LidarReading) -> float:
+        """Azimuth span (deg) of the gated L2/L3 hits: about 40 for a bar across the fans, less for a pillar."""
+        pts = np.concatenate(self.gated_points(lidar))
+        pts = pts[~np.isnan(pts[:, 0])]
+        if len(pts) == 0:
+            return 0.0
+        azimuth = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
+        return float(azimuth.max() - azimuth.min())
+
+    def zone_inputs(self, lidar: LidarReading) -> tuple[float, float, float]:
+        """Nearest forward distance and the (possibly gated) min x of L2 and L3."""
+        p2, p3 = self.gated_points(lidar)
         with np.errstate(invalid="ignore"):
             min_x2 = float(np.nanmin(p2[:, 0])) if not np.all(np.isnan(p2[:, 0])) else math.inf
             min_x3 = float(np.nanmin(p3[:, 0])) if not np.all(np.isnan(p3[:, 0])) else math.inf
@@ -177,7 +198,8 @@ class ProposedReward:
         if abs(min_x2 - min_x3) <= self.cfg.equal_tolerance:
             if self.cfg.off_level_face == "toward_cruise" and altitude is not None:
                 offset = altitude - self.cfg.cruise_altitude
-                if abs(offset) > self.cfg.flight_level_band:
+                wide = self.cfg.face_min_span_deg is None or self.face_span_deg(lidar) >= self.cfg.face_min_span_deg
+                if abs(offset) > self.cfg.flight_level_band and wide:
                     return ZONE_DOWN if offset > 0 else ZONE_UP
             return ZONE_TURNING
         return ZONE_UP if min_x3 < min_x2 else ZONE_DOWN
