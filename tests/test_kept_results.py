@@ -54,6 +54,13 @@ SUMMARY_ROWS = [
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "travel_distance", "2.21 / 1.68 / 5.57"),
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "flight_time", "2.85 / 2.34 / 4.35"),
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "abs_net_progress", "0.61 / 0.60 / 1.84"),
+    # session 13: off_level_face=toward_cruise (face_s<s>) against the default (mu01_s<s>), pairs 1 and 4, with the push
+    ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "travel_distance", "0.46 / 0.73 / 0.33"),
+    ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "flight_time", "0.71 / 1.35 / 0.70"),
+    ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "abs_net_progress", "0.61 / 0.71 / 0.30"),
+    (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "travel_distance", "1.02 / 1.49 / 2.30"),
+    (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "flight_time", "1.60 / 2.58 / 3.65"),
+    (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "abs_net_progress", "0.54 / 0.31 / 0.34"),
 ]
 
 
