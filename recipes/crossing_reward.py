@@ -19,31 +19,12 @@ turn-back is worth comparing against these sums.
 from __future__ import annotations
 
 import argparse
-import collections
 
 from vertinav.envs import NavSimulator
-from vertinav.envs.rewards import ZONE_NAMES
+from vertinav.eval.scripted import fly, parse_params
 
 START, BAR_X = 1, 9.5  # low bar
 HIGH_START, HIGH_BAR_X, HIGH_Z = 2, 19.0, 2.2  # high bar, approached from above the flight level
-
-
-def fly(sim: NavSimulator, plan: list[tuple[str, callable]], max_steps: int = 200, start: int = START,
-        altitude: float | None = None) -> dict:
-    """Fly ``plan`` (action name, stop-when(obs)) from ``start`` (at ``altitude`` if given); rewards summed per zone."""
-    index = {a.name: i for i, a in enumerate(sim.actions)}
-    obs = sim.reset(start)
-    if altitude is not None:
-        x, y, _, yaw = sim.pose()
-        sim.set_pose(x, y, altitude, yaw)
-    per_zone, steps = collections.Counter(), 0
-    for name, done in plan:
-        while not done(obs) and steps < max_steps and not obs["terminated"]:
-            obs = sim.step(index[name])
-            steps += 1
-            per_zone[ZONE_NAMES[obs["zone"]]] += obs["reward"]
-    return {"steps": steps, "total": sum(per_zone.values()), "per_zone": dict(per_zone),
-            "x": float(obs["pose"][0]), "z": float(obs["pose"][2]), "contact": bool(obs["contact"])}
 
 
 def crossing_plan(height: float) -> list:
@@ -70,15 +51,7 @@ def main(argv=None):
     ap.add_argument("--reward", default="proposed")
     ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
     args = ap.parse_args(argv)
-    params = {}
-    for item in args.param:
-        if "=" not in item:
-            raise SystemExit(f"--param {item!r} is not key=value")
-        key, value = item.split("=", 1)
-        try:
-            params[key] = float(value)
-        except ValueError:
-            params[key] = value
+    params = parse_params(args.param)
     sim = NavSimulator({"map": "train", "reward": args.reward, "reward_params": params,
                         "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
     flights = {f"cross at {h} m and descend to 1.2 m": crossing_plan(h) for h in (1.85, 2.0, 2.2)}
@@ -87,7 +60,7 @@ def main(argv=None):
             f"at {HIGH_Z} m before a high bar: descend, pass under, climb to 1.2 m": HIGH_UNDER_PLAN}
     results = {}
     for label, plan in [*flights.items(), *high.items()]:
-        kwargs = {"start": HIGH_START, "altitude": HIGH_Z} if label in high else {}
+        kwargs = {"start": HIGH_START, "altitude": HIGH_Z} if label in high else {"start": START}
         r = results[label] = fly(sim, plan, **kwargs)
         zones = ", ".join(f"{k} {v:+.2f}" for k, v in r["per_zone"].items())
         print(f"{label}: {r['steps']} steps, total {r['total']:+.2f} ({zones}); "

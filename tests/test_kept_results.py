@@ -61,6 +61,13 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "travel_distance", "1.22 / 1.63 / 1.65"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "flight_time", "1.53 / 2.17 / 2.36"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "abs_net_progress", "1.65 / 1.61 / 1.78"),
+    # session 14: wide faces on pairs 0, 1, 2, 4 against the default on the same pairs
+    ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "travel_distance", "1.17 / 1.55 / 1.65"),
+    ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "flight_time", "1.06 / 2.23 / 2.16"),
+    ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "abs_net_progress", "1.57 / 1.52 / 1.76"),
+    ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
+    ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
+    ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
     (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "travel_distance", "1.02 / 1.49 / 2.30"),
     (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "flight_time", "1.60 / 2.58 / 3.65"),
     (["push_s1.csv", "push_s4.csv"], ("mu01", "baseline"), "abs_net_progress", "0.54 / 0.31 / 0.34"),

@@ -1,0 +1,59 @@
+"""recipes/pillar_reward.py: getting past the pillar in mid-corridor, the reward summed per zone."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from vertinav.envs import NavSimulator
+from vertinav.eval.scripted import fly
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def recipe():
+    spec = importlib.util.spec_from_file_location("pillar_reward", ROOT / "recipes" / "pillar_reward.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def quick(recipe):
+    return recipe.main(["--quick"])
+
+
+def test_both_reference_passes_get_by_the_pillar(recipe, quick):
+    assert len(quick["passes"]) == 2
+    for r in quick["passes"]:
+        assert not r["contact"] and r["x"] < recipe.PAST_X + 0.5
+        assert r["total"] == pytest.approx(sum(r["per_zone"].values()))
+        assert sum(r["zone_steps"].values()) == r["steps"]
+
+
+def test_literal_reading_only_a_pass_through_the_collision_zone_pays(quick):
+    """Default reward: the clean pass rides the turning zone (Eq. 8 charges -v_x) and nets less
+    than turning back; the pass that pays enters the 0.8 m Lidar collision zone, which ends a
+    training episode under terminate_on_lidar (docs/results.md, session 14)."""
+    clean, touching = quick["best"]["clean"], quick["best"]["through the collision zone"]
+    turn_back = quick["turn_back"]["total"]
+    assert clean["total"] == pytest.approx(-8.95, abs=0.01)
+    assert touching["total"] == pytest.approx(26.47, abs=0.01)
+    assert turn_back == pytest.approx(19.30, abs=0.01)
+    assert clean["total"] < 0 < turn_back < touching["total"]
+    assert clean["zone_steps"]["turning"] > clean["zone_steps"]["high_speed"]
+    assert touching["zone_steps"]["collision"] >= 1
+
+
+def test_the_turn_back_ends_behind_the_start_facing_away(recipe, quick):
+    r = quick["turn_back"]
+    assert not r["contact"] and r["x"] > recipe.PILLAR_X + 3.5
+
+
+def test_a_plan_with_an_unknown_action_is_refused():
+    sim = NavSimulator({"map": "map_a", "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}})
+    with pytest.raises(ValueError, match="unknown action"):
+        fly(sim, [("hover", lambda o: True)], start=2)

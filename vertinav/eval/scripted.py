@@ -1,0 +1,53 @@
+"""Scripted flights: what a reward pays for a planned manoeuvre, zone by zone.
+
+A plan is a list of ``(action name, stop-when(obs))``: each action repeats until its
+condition holds. Used by ``recipes/crossing_reward.py`` (bars) and
+``recipes/pillar_reward.py`` (the pillar in mid-corridor) to compare what a learned
+stall or turn-back earns against a clean passage.
+"""
+
+from __future__ import annotations
+
+import collections
+
+from vertinav.envs.rewards import ZONE_NAMES
+
+
+def fly(sim, plan: list, max_steps: int = 200, start: int = 0, altitude: float | None = None) -> dict:
+    """Fly ``plan`` from ``start`` (at ``altitude`` if given) on a ``NavSimulator``.
+
+    Returns the steps, the reward summed per zone and in total, the steps per zone,
+    the final x, y, z and whether it touched anything.
+    """
+    index = {a.name: i for i, a in enumerate(sim.actions)}
+    unknown = [name for name, _ in plan if name not in index]
+    if unknown:
+        raise ValueError(f"unknown action(s) {unknown} in the plan; known: {sorted(index)}")
+    obs = sim.reset(start)
+    if altitude is not None:
+        x, y, _, yaw = sim.pose()
+        sim.set_pose(x, y, altitude, yaw)
+    per_zone, zone_steps, steps = collections.Counter(), collections.Counter(), 0
+    for name, done in plan:
+        while not done(obs) and steps < max_steps and not obs["terminated"]:
+            obs = sim.step(index[name])
+            steps += 1
+            per_zone[ZONE_NAMES[obs["zone"]]] += obs["reward"]
+            zone_steps[ZONE_NAMES[obs["zone"]]] += 1
+    return {"steps": steps, "total": sum(per_zone.values()), "per_zone": dict(per_zone), "zone_steps": dict(zone_steps),
+            "x": float(obs["pose"][0]), "y": float(obs["pose"][1]), "z": float(obs["pose"][2]),
+            "contact": bool(obs["contact"])}
+
+
+def parse_params(items: list[str]) -> dict:
+    """``["key=value", ...]`` to reward params: numbers as floats, anything else as a word."""
+    params = {}
+    for item in items:
+        if "=" not in item:
+            raise SystemExit(f"--param {item!r} is not key=value")
+        key, value = item.split("=", 1)
+        try:
+            params[key] = float(value)
+        except ValueError:
+            params[key] = value
+    return params
