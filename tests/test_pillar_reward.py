@@ -57,3 +57,15 @@ def test_a_plan_with_an_unknown_action_is_refused():
     sim = NavSimulator({"map": "map_a", "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}})
     with pytest.raises(ValueError, match="unknown action"):
         fly(sim, [("hover", lambda o: True)], start=2)
+
+
+def test_swept_path_zones_make_the_clean_pass_pay_most(recipe, quick):
+    """turning_path_half_width=0.5: the walls beside the gap no longer make it a turning zone, so
+    the pass that stays out of the collision zone nets more than turning back, and more than the
+    same pass under the literal reading."""
+    path = recipe.main(["--quick", "--param", "turning_path_half_width=0.5"])
+    clean = path["best"]["clean"]["total"]
+    assert clean == pytest.approx(29.20, abs=0.01)
+    assert path["turn_back"]["total"] == pytest.approx(19.20, abs=0.01)
+    assert clean > path["turn_back"]["total"] + 5.0
+    assert clean > quick["best"]["clean"]["total"] + 30.0

@@ -33,12 +33,17 @@ def _points(hits) -> np.ndarray:
     return pts
 
 
-def reading(d1=INF, l2=(), l3=(), up=1.8, down=1.2) -> LidarReading:
-    """A LidarReading whose min_x2 / min_x3 match its L2 / L3 hit points."""
+def reading(d1=INF, l2=(), l3=(), up=1.8, down=1.2, l1=None) -> LidarReading:
+    """A LidarReading whose min_x2 / min_x3 match its L2 / L3 hit points (and d1 its L1 points, if given)."""
     p2, p3 = _points(l2), _points(l3)
     min_x2 = min((p[0] for p in l2), default=INF)
     min_x3 = min((p[0] for p in l3), default=INF)
-    return LidarReading(d1, min_x2, min_x3, up, down, p2, p3, np.full(71, INF))
+    p1 = None
+    if l1 is not None:
+        p1 = np.full((21, 3), np.nan)
+        p1[:len(l1)] = l1
+        d1 = min((float(np.linalg.norm(p)) for p in l1), default=INF)
+    return LidarReading(d1, min_x2, min_x3, up, down, p2, p3, np.full(71, INF), p1)
 
 
 OPEN = reading(d1=3.0)  # nothing within 1.7 m: the high-speed zone
@@ -614,3 +619,45 @@ def test_face_min_span_keeps_a_narrow_face_a_turning_zone():
     assert any_face.zone(narrow, 2.2) == ZONE_DOWN
     with pytest.raises(ValueError, match="face_min_span_deg"):
         ProposedReward(ProposedRewardConfig(face_min_span_deg=0.0))
+
+
+# ------------------------------------------------------------------ swept-path zones (ours)
+
+
+def _ray(az_deg, dist, z=0.0):
+    a = math.radians(az_deg)
+    return (dist * math.cos(a), dist * math.sin(a), z)
+
+
+def test_turning_path_literal_by_default(proposed):
+    """A wall 0.6 m to the side, hit by L1's 30 deg ray at 1.2 m: the turning zone, literally."""
+    beside = reading(l1=[_ray(30, 1.2)])
+    assert beside.d1 == pytest.approx(1.2)
+    assert proposed.zone(beside) == ZONE_TURNING
+
+
+def test_turning_path_ignores_hits_beside_the_path():
+    """turning_path_half_width: only hits within the swept path decide the zone; a pillar dead
+    ahead still does, and the collision rule (d1 < 0.8 m, any ray) is unchanged."""
+    reward = ProposedReward(ProposedRewardConfig(turning_path_half_width=0.5))
+    wall_beside = [_ray(30, 1.2)]  # lateral 0.6 m
+    assert reward.zone(reading(l1=wall_beside)) == ZONE_HIGH_SPEED
+    assert reward.zone(reading(l1=wall_beside + [_ray(0, 1.5)])) == ZONE_TURNING
+    assert reward.ahead_distance(reading(l1=wall_beside + [_ray(0, 1.5)])) == pytest.approx(1.5)
+    # the same wall in L2 and L3 (Turning condition 2 under the literal reading) is beside the path too
+    side = reading(l1=wall_beside, l2=[_ray(20, 1.6, 0.3)], l3=[_ray(20, 1.6, -0.3)])
+    assert ProposedReward().zone(side) == ZONE_TURNING
+    assert reward.zone(side) == ZONE_HIGH_SPEED
+    # a low bar ahead, in L3 only, is still the up zone
+    bar = reading(l1=wall_beside, l3=[_ray(0, 1.2, -0.3)])
+    assert reward.zone(bar) == ZONE_UP
+    r, terms, zone = reward(0.5, 0.0, 0.0, reading(l1=[_ray(30, 0.7)]), contact=False, n_yaw=0)
+    assert zone == ZONE_COLLISION and r == -1.0
+
+
+def test_turning_path_needs_the_l1_points_and_a_positive_width():
+    reward = ProposedReward(ProposedRewardConfig(turning_path_half_width=0.5))
+    with pytest.raises(ValueError, match="points1"):
+        reward.zone(NEAR_WALL)
+    with pytest.raises(ValueError, match="turning_path_half_width"):
+        ProposedReward(ProposedRewardConfig(turning_path_half_width=0.0))

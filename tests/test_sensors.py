@@ -180,6 +180,11 @@ def test_lidar_open_corridor(sim):
     assert r.min_x3 == INF and r.min_x2 == INF
     assert np.all(np.isnan(r.points2)) and np.all(np.isnan(r.points3))
     assert r.points2.shape == r.points3.shape == (20, 3)
+    # L1's hit points: the +-20 and +-30 deg rays reach the side walls (4.4 m and 3 m, within the 5 m
+    # range), 1.5 m to either side, on all three elevations; the +-10 and 0 deg rays see nothing
+    assert r.points1.shape == (21, 3)
+    hit = ~np.isnan(r.points1[:, 0])
+    assert hit.sum() == 12 and np.allclose(np.abs(r.points1[hit, 1]), 1.5, atol=0.01)
 
 
 def test_lidar_low_bar_in_l3_only(sim):

@@ -84,6 +84,13 @@ class ProposedRewardConfig:
     # fans span 40 deg). None: any face. Seeds 1 and 4 trained with None descended to the
     # floor in front of a pillar in mid-corridor (docs/results.md, session 13).
     face_min_span_deg: float | None = None
+    # m. With a value w, the zone decision (turning distance, min_x2, min_x3) counts only the
+    # L1-L3 hits within w of the flight direction (|y| <= w in the heading frame): the drone's
+    # swept path. None: every hit of the fans (literal). A pillar in mid-corridor leaves 1.2 m
+    # gaps, where L1's +-30 deg rays see the wall within 1.2 m, so under the literal reading a
+    # gap is all turning zone and the pass that pays enters the Lidar collision zone
+    # (recipes/pillar_reward.py, docs/results.md, session 14). The collision rule is unchanged.
+    turning_path_half_width: float | None = None
 
 
 class ProposedReward:
@@ -105,6 +112,8 @@ class ProposedReward:
             raise ValueError("off_level_face='toward_cruise' needs a cruise_altitude (got None)")
         if self.cfg.face_min_span_deg is not None and not 0 < self.cfg.face_min_span_deg <= 180:
             raise ValueError(f"face_min_span_deg must be in (0, 180] or None, got {self.cfg.face_min_span_deg!r}")
+        if self.cfg.turning_path_half_width is not None and not self.cfg.turning_path_half_width > 0:
+            raise ValueError(f"turning_path_half_width must be > 0 m or None, got {self.cfg.turning_path_half_width!r}")
         if not self.cfg.flight_level_band > 0:
             raise ValueError(f"flight_level_band must be > 0 m, got {self.cfg.flight_level_band!r}")
 
@@ -162,7 +171,24 @@ class ProposedReward:
             margin = self.cfg.vertical_clearance + self.cfg.hull_half_height
             p2 = np.where((np.abs(p2[:, 2]) < margin)[:, None], p2, np.nan)
             p3 = np.where((np.abs(p3[:, 2]) < margin)[:, None], p3, np.nan)
+        if self.cfg.turning_path_half_width is not None:
+            p2, p3 = self._in_path(p2), self._in_path(p3)
         return p2, p3
+
+    def _in_path(self, points: np.ndarray) -> np.ndarray:
+        """``points`` with nan where a hit lies outside the swept path (|y| > ``turning_path_half_width``)."""
+        with np.errstate(invalid="ignore"):
+            inside = np.abs(points[:, 1]) <= self.cfg.turning_path_half_width
+        return np.where(inside[:, None], points, np.nan)
+
+    def ahead_distance(self, lidar: LidarReading) -> float:
+        """L1's nearest hit for the zone decision: any hit (literal), or one in the swept path."""
+        if self.cfg.turning_path_half_width is None:
+            return lidar.d1
+        if lidar.points1 is None:
+            raise ValueError("turning_path_half_width needs a LidarReading with points1 (the L1 hit points)")
+        d = np.linalg.norm(self._in_path(lidar.points1), axis=1)
+        return float(np.nanmin(d)) if not np.all(np.isnan(d)) else math.inf
 
     def face_span_deg(self, lidar: LidarReading) -> float:
         """Azimuth span (deg) of the gated L2/L3 hits: about 40 for a bar across the fans, less for a pillar."""
@@ -180,7 +206,7 @@ class ProposedReward:
             min_x2 = float(np.nanmin(p2[:, 0])) if not np.all(np.isnan(p2[:, 0])) else math.inf
             min_x3 = float(np.nanmin(p3[:, 0])) if not np.all(np.isnan(p3[:, 0])) else math.inf
             d23 = np.linalg.norm(np.concatenate([p2, p3]), axis=1)
-        near = min(lidar.d1, float(np.nanmin(d23)) if not np.all(np.isnan(d23)) else math.inf)
+        near = min(self.ahead_distance(lidar), float(np.nanmin(d23)) if not np.all(np.isnan(d23)) else math.inf)
         return near, min_x2, min_x3
 
     def zone(self, lidar: LidarReading, altitude: float | None = None) -> int:

@@ -106,6 +106,7 @@ class LidarReading:
     points2: np.ndarray = field(repr=False)
     points3: np.ndarray = field(repr=False)
     ranges: np.ndarray = field(repr=False)
+    points1: np.ndarray | None = field(default=None, repr=False)  # L1 hit points, for path-gated zones
 
     def as_array(self) -> np.ndarray:
         return np.array([self.d1, self.min_x2, self.min_x3, self.up, self.down], dtype=np.float32)
@@ -166,4 +167,4 @@ class Lidars:
         # vertical clearance: the vertical component of the up / down hits
         up = float(np.min(dist[s4] * self.dirs_local[s4, 2])) if np.any(hit[s4]) else math.inf
         down = float(np.min(dist[s5] * -self.dirs_local[s5, 2])) if np.any(hit[s5]) else math.inf
-        return LidarReading(float(dist[s1].min()), min_x2, min_x3, up, down, p2, p3, dist)
+        return LidarReading(float(dist[s1].min()), min_x2, min_x3, up, down, p2, p3, dist, pts[s1])
