@@ -43,6 +43,9 @@ def _compare_seeds():
     return recipe
 
 
+# greedy trials of the default reward, pairs 0-3: seed 0 is the committed pair, whose first 12 trials of Table I are these
+GREEDY_0_3 = ["../trials.csv"] + [f"greedy_s{s}.csv" for s in (1, 2, 3)]
+
 # the Summary table of docs/results.md: (trials files, pair, metric) -> ratios of seed means on A / B / C
 SUMMARY_ROWS = [
     ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "travel_distance", "1.92 / 2.98 / 3.45"),
@@ -68,6 +71,15 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "travel_distance", "1.67 / 2.12 / 2.18"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "flight_time", "1.49 / 2.74 / 2.73"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "abs_net_progress", "2.08 / 2.10 / 2.28"),
+    # session 15: the swept-path turning zone (path05_s<s>) on pairs 0-3, with the push and greedy
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "travel_distance", "3.20 / 4.28 / 3.44"),
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "flight_time", "2.21 / 3.88 / 4.75"),
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "abs_net_progress", "5.36 / 4.35 / 3.33"),
+    ([f"push_s{s}.csv" for s in range(4)], ("mu01", "baseline"), "travel_distance", "2.89 / 4.78 / 6.58"),
+    (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "travel_distance", "2.17 / 6.14 / 4.32"),
+    (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "flight_time", "1.63 / 2.35 / 3.15"),
+    (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "abs_net_progress", "5.76 / 5.98 / 4.12"),
+    (GREEDY_0_3, ("mu01", "baseline"), "travel_distance", "1.48 / 3.84 / 4.90"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
@@ -81,7 +93,7 @@ SUMMARY_ROWS = [
 def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted):
     recipe = _compare_seeds()
     args = [str(SEEDS / f) for f in files] + ["--alias", "proposed=mu01_s0", "--alias", "baseline=baseline_s0",
-                                             "--pair", *pair, "--metric", metric]
+                                             "--pair", *pair, "--metric", metric, "--trials", "12"]
     text = recipe.main(args)
     ratios = [line.split("|")[2].strip() for line in text.splitlines()
               if line.startswith(("| map_a | ", "| map_b | ", "| map_c | ")) and line.split("|")[2].strip()[:1].isdigit()]
