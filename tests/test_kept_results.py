@@ -80,6 +80,16 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "flight_time", "1.63 / 2.35 / 3.15"),
     (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "abs_net_progress", "5.76 / 5.98 / 4.12"),
     (GREEDY_0_3, ("mu01", "baseline"), "travel_distance", "1.48 / 3.84 / 4.90"),
+    # session 16: the swept path on all six pairs; seed 4's default greedy trials are kept only as TD means
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "travel_distance", "2.26 / 2.92 / 2.48"),
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "flight_time", "2.04 / 3.20 / 3.43"),
+    ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "abs_net_progress", "2.63 / 2.74 / 1.93"),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("path05", "baseline"), "travel_distance", "1.41 / 1.78 / 1.55", ["--seed-means", "greedy_td_s4.json"]),
+    (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "travel_distance", "1.04 / 1.29 / 1.86", ["--seed-means", "greedy_td_s4.json"]),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"path05_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("path05", "baseline"), "flight_time", "1.43 / 2.29 / 2.55"),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"path05_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("path05", "baseline"), "abs_net_progress", "5.66 / 5.47 / 4.26"),
+    (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "flight_time", "1.45 / 2.46 / 2.68"),
+    (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "abs_net_progress", "2.88 / 2.92 / 3.00"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
@@ -89,11 +99,12 @@ SUMMARY_ROWS = [
 ]
 
 
-@pytest.mark.parametrize("files,pair,metric,quoted", SUMMARY_ROWS)
-def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted):
+@pytest.mark.parametrize("files,pair,metric,quoted,extra", [row if len(row) == 5 else (*row, []) for row in SUMMARY_ROWS])
+def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted, extra):
     recipe = _compare_seeds()
+    extra = [str(SEEDS / a) if a.endswith(".json") else a for a in extra]  # e.g. --seed-means FILE
     args = [str(SEEDS / f) for f in files] + ["--alias", "proposed=mu01_s0", "--alias", "baseline=baseline_s0",
-                                             "--pair", *pair, "--metric", metric, "--trials", "12"]
+                                             "--pair", *pair, "--metric", metric, "--trials", "12", *extra]
     text = recipe.main(args)
     ratios = [line.split("|")[2].strip() for line in text.splitlines()
               if line.startswith(("| map_a | ", "| map_b | ", "| map_c | ")) and line.split("|")[2].strip()[:1].isdigit()]
