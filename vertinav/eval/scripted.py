@@ -13,30 +13,41 @@ import collections
 from vertinav.envs.rewards import ZONE_NAMES
 
 
-def fly(sim, plan: list, max_steps: int = 200, start: int = 0, altitude: float | None = None) -> dict:
-    """Fly ``plan`` from ``start`` (at ``altitude`` if given) on a ``NavSimulator``.
+def fly(sim, plan: list, max_steps: int = 200, start: int = 0, altitude: float | None = None,
+        pose: tuple[float, float, float, float] | None = None) -> dict:
+    """Fly ``plan`` from ``start`` (at ``altitude`` if given, or from ``pose`` = (x, y, z, yaw)
+    if given) on a ``NavSimulator``.
 
     Returns the steps, the reward summed per zone and in total, the steps per zone,
-    the final x, y, z and whether it touched anything.
+    the zone of every step, the final x, y, z, the lowest clearance to anything below
+    (L5, m) and whether it touched anything.
     """
     index = {a.name: i for i, a in enumerate(sim.actions)}
     unknown = [name for name, _ in plan if name not in index]
     if unknown:
         raise ValueError(f"unknown action(s) {unknown} in the plan; known: {sorted(index)}")
     obs = sim.reset(start)
+    if pose is not None and altitude is not None:
+        raise ValueError("give either altitude or pose, not both")
     if altitude is not None:
         x, y, _, yaw = sim.pose()
         sim.set_pose(x, y, altitude, yaw)
-    per_zone, zone_steps, steps = collections.Counter(), collections.Counter(), 0
+    if pose is not None:
+        sim.set_pose(*pose)
+        obs = {**obs, "pose": sim.pose()}
+    per_zone, zone_steps, steps, zones = collections.Counter(), collections.Counter(), 0, []
+    min_down = float("inf")
     for name, done in plan:
         while not done(obs) and steps < max_steps and not obs["terminated"]:
             obs = sim.step(index[name])
             steps += 1
             per_zone[ZONE_NAMES[obs["zone"]]] += obs["reward"]
             zone_steps[ZONE_NAMES[obs["zone"]]] += 1
+            zones.append(ZONE_NAMES[obs["zone"]])
+            min_down = min(min_down, float(obs["lidar"][4]))  # L5 (d1, min_x2, min_x3, up, down)
     return {"steps": steps, "total": sum(per_zone.values()), "per_zone": dict(per_zone), "zone_steps": dict(zone_steps),
-            "x": float(obs["pose"][0]), "y": float(obs["pose"][1]), "z": float(obs["pose"][2]),
-            "contact": bool(obs["contact"])}
+            "zones": zones, "x": float(obs["pose"][0]), "y": float(obs["pose"][1]), "z": float(obs["pose"][2]),
+            "min_down": min_down, "contact": bool(obs["contact"])}
 
 
 def parse_params(items: list[str]) -> dict:
