@@ -18,10 +18,7 @@ turn-back is worth comparing against these sums.
 
 from __future__ import annotations
 
-import argparse
-
-from vertinav.envs import NavSimulator
-from vertinav.eval.scripted import fly, parse_params
+from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
 
 START, BAR_X = 1, 9.5  # low bar
 HIGH_START, HIGH_BAR_X, HIGH_Z = 2, 19.0, 2.2  # high bar, approached from above the flight level
@@ -47,13 +44,9 @@ HIGH_UNDER_PLAN = [("forward_fast", lambda o: o["pose"][0] > HIGH_BAR_X - 1.6),
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--reward", default="proposed")
-    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    ap = scripted_arg_parser(__doc__)
     args = ap.parse_args(argv)
-    params = parse_params(args.param)
-    sim = NavSimulator({"map": "train", "reward": args.reward, "reward_params": params,
-                        "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    sim = scripted_sim("train", args)
     flights = {f"cross at {h} m and descend to 1.2 m": crossing_plan(h) for h in (1.85, 2.0, 2.2)}
     flights["climb to 1.7 m and stop"] = HOVER_PLAN
     high = {f"at {HIGH_Z} m before a high bar: turn back": HIGH_TURN_BACK_PLAN,

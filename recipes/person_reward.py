@@ -18,11 +18,9 @@ per zone, the steps in the Lidar collision zone, the lowest L5 clearance and con
 
 from __future__ import annotations
 
-import argparse
 import itertools
 
-from vertinav.envs import NavSimulator
-from vertinav.eval.scripted import fly, parse_params
+from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
 
 START_X, BAR_X, PERSON_X, END_X = 7.5, 10.0, 14.0, 15.5
 HEIGHTS = (1.85, 2.0, 2.2, 2.4)
@@ -41,14 +39,11 @@ def crossing_plan(height: float, after: str) -> list:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--reward", default="proposed")
-    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    ap = scripted_arg_parser(__doc__)
     ap.add_argument("--quick", action="store_true", help="only the line of the person, at 1.85 and 2.2 m")
     args = ap.parse_args(argv)
     lateral, heights = (QUICK["lateral"], QUICK["heights"]) if args.quick else (LATERAL, HEIGHTS)
-    sim = NavSimulator({"map": "map_c", "reward": args.reward, "reward_params": parse_params(args.param),
-                        "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    sim = scripted_sim("map_c", args)
     results = {}
     for y0, height, after in itertools.product(lateral, heights, ("descend", "hold")):
         r = results[(y0, height, after)] = fly(sim, crossing_plan(height, after), max_steps=200,

@@ -18,12 +18,10 @@ best of their kind under the default reward.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 
-from vertinav.envs import NavSimulator
-from vertinav.eval.scripted import fly, parse_params
+from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
 
 START, PILLAR_X, CORRIDOR_Y = 2, 30.0, 20.0  # map A; the corridor runs along -x here
 PAST_X = PILLAR_X - 3.0
@@ -53,13 +51,10 @@ def slalom_plan(yaw_rad: float, offset_m: float, x0: float, speed: str) -> list:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--reward", default="proposed")
-    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    ap = scripted_arg_parser(__doc__)
     ap.add_argument("--quick", action="store_true", help="fly only the two reference passes, not the grid")
     args = ap.parse_args(argv)
-    sim = NavSimulator({"map": "map_a", "reward": args.reward, "reward_params": parse_params(args.param),
-                        "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    sim = scripted_sim("map_a", args)
     turn_back = fly(sim, TURN_BACK_PLAN, max_steps=400, start=START)
     print(f"turn back: {turn_back['steps']} steps, total {turn_back['total']:+.2f}")
     grid = QUICK if args.quick else list(itertools.product(*GRID.values()))

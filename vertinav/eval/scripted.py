@@ -8,6 +8,7 @@ stall or turn-back earns against a clean passage.
 
 from __future__ import annotations
 
+import argparse
 import collections
 
 from vertinav.envs.rewards import ZONE_NAMES
@@ -62,3 +63,20 @@ def parse_params(items: list[str]) -> dict:
         except ValueError:
             params[key] = value
     return params
+
+
+def scripted_arg_parser(doc: str) -> argparse.ArgumentParser:
+    """The options every scripted-flight recipe takes: ``--reward`` and repeated ``--param key=value``."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--reward", default="proposed")
+    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    return ap
+
+
+def scripted_sim(map_name: str, args: argparse.Namespace):
+    """A ``NavSimulator`` on ``map_name`` for scripted flights: exact start poses, and only
+    real contact ends a flight, so a pass through the Lidar collision zone is scored whole."""
+    from vertinav.envs import NavSimulator
+
+    return NavSimulator({"map": map_name, "reward": args.reward, "reward_params": parse_params(args.param),
+                         "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
