@@ -103,6 +103,9 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("path05", "baseline"), "abs_net_progress", "3.72 / 1.50 / 2.67"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "travel_distance", "4.07 / 6.32 / 7.61"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "abs_net_progress", "3.57 / 4.60 / 5.71"),
+    # session 16: the combined reading (combo_s<s>), pairs 0 and 3, greedy
+    (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
+    (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
