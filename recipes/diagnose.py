@@ -10,6 +10,8 @@ yawing in the turning zone at a bar for hundreds of steps shows up as
 ``zones {turning: 100}`` with yaw actions and no progress in the window.
 With ``--turn-backs``, every point where a trial reversed its direction along
 the circuit: the step, the altitude, and the zones of the 40 steps before it.
+With ``--q-values``, what the network expects: the mean greedy Q per zone over the
+trial, and before a collision the Q of every action (does it see the crash coming?).
 The trials are those of the Table I protocol (``vertinav.eval.protocol.trial_env``).
 """
 
@@ -41,12 +43,13 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
     names = env.base_env.action_names
     env.set_seed(seed)
     td = env.reset()
-    poses, zones, actions, dists = [], [], [], []
+    poses, zones, actions, dists, qvalues = [], [], [], [], []
     ended = np.full(trials, steps)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for t in range(steps):
             td = actor(td)
             actions.append(td["action"].float().argmax(-1).numpy())
+            qvalues.append(td["action_value"].reshape(trials, -1).numpy().copy())
             td, nxt = env.step_and_maybe_reset(td)
             poses.append(td["next", "pose"].numpy().copy())
             zones.append(td["next", "zone"].numpy().reshape(trials).copy())
@@ -74,6 +77,10 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
             "zones_before_end": [ZONE_NAMES[int(zz[i])] for zz in zones[max(0, n - 6):n - 1]],
             "actions_before_end": [names[int(a[i])] for a in actions[max(0, n - 5):n]],
             "actions": dict(collections.Counter(names[int(a[i])] for a in actions[lo:n]).most_common(4)),
+            "greedy_q_by_zone": {ZONE_NAMES[k]: round(float(np.mean([q[i].max() for q, zz in zip(qvalues[:n], zones[:n])
+                                                                     if int(zz[i]) == k])), 2)
+                                 for k in sorted({int(zz[i]) for zz in zones[:n]})},
+            "q_before_end": [{a: float(v) for a, v in zip(names, q[i])} for q in qvalues[max(0, n - 3):n]],
             "turn_backs": [
                 {"step": k, "arc": round(arc, 1), "altitude": round(float(poses[k][i][2]), 2),
                  "zones": dict(collections.Counter(ZONE_NAMES[int(zz[i])] for zz in zones[max(0, k - 40):k + 1]))}
@@ -91,6 +98,8 @@ def main():
     ap.add_argument("--window", type=int, default=100, help="last steps summarised per trial")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--turn-backs", action="store_true", help="list where each trial reversed along the circuit")
+    ap.add_argument("--q-values", action="store_true",
+                    help="the mean greedy Q per zone, and the Q of every action in the 3 steps before a collision")
     ap.add_argument("--disturbance", type=float, default=None, metavar="FORCE_STD",
                     help="fly with the in-flight air disturbance of this std (N; time constant 1 s)")
     args = ap.parse_args()
@@ -104,6 +113,12 @@ def main():
         print(f"    zones {r['zones']}\n    actions {r['actions']}")
         if r["collided"]:
             print(f"    before the collision: zones {r['zones_before_end']}, actions {r['actions_before_end']}")
+        if args.q_values:
+            print(f"    mean greedy Q per zone (zone of the step's outcome) {r['greedy_q_by_zone']}")
+            if r["collided"]:
+                for k, q in enumerate(r["q_before_end"]):
+                    print(f"    Q at step {r['steps'] - len(r['q_before_end']) + k + 1}: "
+                          + ", ".join(f"{a} {v:+.1f}" for a, v in q.items()))
         if args.turn_backs:
             for t in r["turn_backs"]:
                 print(f"    turned back at step {t['step']}, arc {t['arc']} m, altitude {t['altitude']} m, "
