@@ -106,6 +106,14 @@ SUMMARY_ROWS = [
     # session 16: the combined reading (combo_s<s>), pairs 0 and 3, greedy
     (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
     (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
+    # session 17: the combined reading on all six pairs, greedy
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)], ("combo", "baseline"), "travel_distance", "1.49 / 2.02 / 2.19", ["--seed-means", "greedy_td_s4.json"]),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("combo", "mu01"), "travel_distance", "1.43 / 1.56 / 1.18", ["--seed-means", "greedy_td_s4.json"]),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("combo", "path05"), "travel_distance", "1.05 / 1.13 / 1.42", ["--seed-means", "greedy_td_s4.json"]),
+    (GREEDY_0_3 + [f"combo_greedy_s{s}.csv" for s in range(4)], ("combo", "baseline"), "travel_distance", "2.30 / 6.16 / 6.10"),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "flight_time", "1.39 / 2.75 / 2.25"),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "abs_net_progress", "5.24 / 3.83 / 3.88"),
+    (GREEDY_0_3 + ["greedy_s5.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("combo", "path05") for s in (0, 1, 2, 3, 5)], ("combo", "path05"), "abs_net_progress", "0.93 / 0.70 / 0.91"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
