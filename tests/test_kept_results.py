@@ -106,6 +106,12 @@ SUMMARY_ROWS = [
     # session 16: the combined reading (combo_s<s>), pairs 0 and 3, greedy
     (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
     (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
+    # session 17: the combined reading on all six pairs, with the push
+    ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "travel_distance", "2.39 / 4.44 / 3.26"),
+    ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "flight_time", "1.95 / 4.26 / 3.65"),
+    ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "abs_net_progress", "2.41 / 2.81 / 1.90"),
+    ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "mu01"), "abs_net_progress", "1.56 / 1.66 / 1.16"),
+    ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "mu01"), "travel_distance", "1.24 / 1.49 / 0.94"),
     # session 17: the combined reading on all six pairs, greedy
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)], ("combo", "baseline"), "travel_distance", "1.49 / 2.02 / 2.19", ["--seed-means", "greedy_td_s4.json"]),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("combo", "mu01"), "travel_distance", "1.43 / 1.56 / 1.18", ["--seed-means", "greedy_td_s4.json"]),
