@@ -38,7 +38,7 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
     net, info = load_q_network(checkpoint)
     image = dict(info["image"], size=(info["height"], info["width"]))
     env = trial_env(map_name, trials, steps * 0.2, {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image, info["frames"],
-                    disturbance=disturbance)
+                    disturbance=disturbance, camera=info["camera"])
     actor = make_qvalue_actor(net, env.action_spec)
     names = env.base_env.action_names
     env.set_seed(seed)

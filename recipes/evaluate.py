@@ -97,10 +97,11 @@ def main(argv=None):
         agents[method] = None if path is None else load_q_network(path)  # fails early on a bad checkpoint
     infos = [a[1] for a in agents.values() if a is not None]
     frames = infos[0]["frames"] if infos else 6
-    image = infos[0]["image"] if infos else {"min_depth": 0.1, "max_depth": 6.0, "mode": "scale"}
+    image = infos[0]["image"] if infos else {"min_depth": 0.1, "max_depth": 6.0, "mode": "scale", "size": None}
+    camera = infos[0]["camera"] if infos else None  # every method flies the camera the agents were trained with
     for info in infos:
-        if info["frames"] != frames or info["image"] != image or (info["height"], info["width"]) != \
-                (infos[0]["height"], infos[0]["width"]):
+        if info["frames"] != frames or info["image"] != image or info["camera"] != camera or \
+                (info["height"], info["width"]) != (infos[0]["height"], infos[0]["width"]):
             raise SystemExit("the agents were trained with different observation pipelines; evaluate them separately")
 
     all_rows, summary, paths_by_map = [], {}, {}
@@ -109,7 +110,7 @@ def main(argv=None):
     if not args.no_generalisation and cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
     # one job per (map, method); agents first, since they fly longest
-    jobs = [(m, method, trials, cfg, image, frames) for m, trials in eval_maps for method in agents]
+    jobs = [(m, method, trials, cfg, image, frames, camera) for m, trials in eval_maps for method in agents]
     jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
     n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
     if n_jobs == 1:

@@ -129,6 +129,32 @@ def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
     assert (tmp_path / "rec" / "proposed_map_a_trial0.mp4").exists()
 
 
+def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
+    """A checkpoint trained with a non-default depth camera is evaluated through that camera, not resized."""
+    torch.manual_seed(0)
+    net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
+    net = make_q_network(net_cfg, num_actions=10, frames=6, height=24, width=32)
+    camera = {"height": 24, "width": 32, "hfov_deg": 70.0}
+    cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
+                   "env": {"camera": camera}}, "network": net_cfg}
+    small = tmp_path / "small_camera.pt"
+    save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, small)
+    from vertinav.training.checkpoint import load_q_network
+
+    info = load_q_network(small)[1]
+    assert (info["height"], info["width"]) == (24, 32)
+    assert info["camera"]["hfov_deg"] == 70.0 and info["camera"]["vfov_deg"] == 50.0  # merged over the defaults
+    summary = EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", f"methods.proposed={small}",
+                             "methods.baseline=null", "flight_time_cap=3", f"out_dir={tmp_path / 'out'}",
+                             "record.trials=1", f"record.dir={tmp_path / 'rec'}"])
+    assert "map_a" in summary
+    rec = read_recording(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
+    assert rec.depth.shape[1:] == (24, 32)
+    with pytest.raises(SystemExit, match="different observation pipelines"):
+        EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", f"methods.proposed={small}",
+                       f"methods.baseline={tiny_checkpoint}", "flight_time_cap=3", f"out_dir={tmp_path / 'out2'}"])
+
+
 def test_trials_start_from_pose_i_mod_n(tiny_checkpoint):
     env = EVALUATE.trial_env("map_a", 6, 2.0, {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0},
                              {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}, 6)

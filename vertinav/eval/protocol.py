@@ -20,14 +20,19 @@ from vertinav.modules import make_qvalue_actor
 from vertinav.training.checkpoint import load_q_network
 
 
-def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None):
+def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None,
+              camera=None):
     """A batched env with one drone per trial; the network-facing pipeline of training.
 
     ``disturbance``: the simulator's in-flight air disturbance (None: a deterministic flight).
+    ``camera``: the depth camera the agent was trained with (``load_q_network``'s
+    ``info["camera"]``); None keeps the simulator's default.
     """
     step_time = 0.2
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
            "start_noise": start_noise, "disturbance": disturbance}
+    if camera is not None:
+        sim["camera"] = dict(camera)
     env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
                     "depth_noise": depth_noise})
     n_starts = len(load_map(map_name).starts)
@@ -126,10 +131,11 @@ def with_eval_epsilon(actor, action_spec, epsilon: float):
 
 def evaluate_job(job):
     """Fly one method's trials on one map (runs in a worker process when jobs > 1)."""
-    map_name, method, trials, cfg, image, frames = job
+    map_name, method, trials, cfg, image, frames, *rest = job
+    camera = rest[0] if rest else None
     torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
     env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
-                    cfg.get("depth_noise"), cfg.get("disturbance"))
+                    cfg.get("depth_noise"), cfg.get("disturbance"), camera)
     path = cfg["methods"][method]
     if path is None:
         policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None

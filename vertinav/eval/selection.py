@@ -54,7 +54,7 @@ def validate_policy(path: str | Path, maps=DEFAULT_VALIDATION_MAPS, trials: int 
     noise = start_noise or {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}
     per_map = {}
     for map_name in maps:
-        env = trial_env(map_name, trials, cap_s, noise, image, info["frames"])
+        env = trial_env(map_name, trials, cap_s, noise, image, info["frames"], camera=info["camera"])
         actor = make_qvalue_actor(net, env.action_spec)
         results, paths = fly_trials(env, actor, trials, seed, f"{Path(path).name} {map_name}")
         env.close()

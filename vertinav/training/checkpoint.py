@@ -64,9 +64,10 @@ def load_q_network(path: str | Path):
     """Rebuild the Q network of a recipe checkpoint, without building an env.
 
     Returns ``(net, info)``; ``info`` holds ``config`` (the resolved recipe config
-    as a dict), ``frames``, ``height``, ``width``, ``actions`` (the action list)
-    and ``image`` (the DepthToImage settings) -- what a deployment needs to turn
-    depth frames into the network's input.
+    as a dict), ``frames``, ``height``, ``width``, ``actions`` (the action list),
+    ``image`` (the DepthToImage settings, ``size`` included) and ``camera`` (the
+    simulated depth camera it was trained with) -- what an evaluation or a
+    deployment needs to turn depth frames into the network's input.
     """
     import yaml
 
@@ -90,7 +91,9 @@ def load_q_network(path: str | Path):
     info = {"config": cfg, "frames": frames, "height": int(size[0]), "width": int(size[1]),
             "actions": sim["actions"], "image": {"min_depth": image.get("min_depth", 0.1),
                                                  "max_depth": image.get("max_depth", 6.0),
-                                                 "mode": image.get("mode", "scale")},
+                                                 "mode": image.get("mode", "scale"),
+                                                 "size": image.get("size")},
+            "camera": dict(sim["camera"]),
             "counters": ckpt.get("counters", {})}
     return net, info
 
