@@ -120,6 +120,20 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "flight_time", "1.39 / 2.75 / 2.25"),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "abs_net_progress", "5.24 / 3.83 / 3.88"),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("combo", "path05") for s in (0, 1, 2, 3, 5)], ("combo", "path05"), "abs_net_progress", "0.93 / 0.70 / 0.91"),
+    # session 18: the combined reading with a 48 x 64 camera (cam64_s<s>), pairs 0 and 3
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "7.46 / 7.11 / 4.59"),
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "6.88 / 6.68 / 3.80"),
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.66 / 1.75 / 2.68"),
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "travel_distance", "1.25 / 0.94 / 0.97"),
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "abs_net_progress", "1.27 / 1.05 / 1.19"),
+    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "flight_time", "1.03 / 1.06 / 2.81"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "5.15 / 6.16 / 7.73"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "5.46 / 6.11 / 6.05"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.90 / 3.87 / 7.14"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("combo", "baseline"), "travel_distance", "4.61 / 6.79 / 3.49"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "travel_distance", "1.12 / 0.91 / 2.21"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "abs_net_progress", "1.14 / 1.02 / 2.10"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "flight_time", "1.12 / 0.91 / 2.44"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
@@ -141,3 +155,19 @@ def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted, e
     assert " / ".join(ratios) == quoted
     report = (SEEDS.parents[1] / "results.md").read_text()
     assert quoted in report  # the figure the report quotes is the one the kept trials give
+
+
+def _collisions_on(path, map_name):
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["map"] == map_name and int(r["trial"]) < 12]
+    assert len(rows) == 12
+    return sum(r["end"] == "collision" for r in rows)
+
+
+def test_the_48x64_camera_crash_counts_on_map_c():
+    """Session 18: the combined reading crashes on C at 36 x 48 and not at 48 x 64 (seeds 0 and 3)."""
+    counts = {(cam, kind): sum(_collisions_on(SEEDS / f"{cam}_{kind}_s{s}.csv", "map_c") for s in (0, 3))
+              for cam in ("combo", "cam64") for kind in ("greedy", "push")}
+    assert counts == {("combo", "greedy"): 20, ("cam64", "greedy"): 0, ("combo", "push"): 21, ("cam64", "push"): 6}
+    report = (SEEDS.parents[1] / "results.md").read_text()
+    assert "20 of 24 greedy trials crashed at 36 x 48, none at 48 x 64; with the push 21 of 24, then 6" in report
