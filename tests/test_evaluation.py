@@ -84,16 +84,20 @@ def test_trial_video(tmp_path):
     assert n == 6 and frames == 6
 
 
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory):
+def save_untrained_checkpoint(path, height=36, width=48, sim=None):
+    """A recipe-shaped checkpoint of an untrained TSM net; ``sim``: the env.env overrides it was 'trained' with."""
     torch.manual_seed(0)
     net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
-    net = make_q_network(net_cfg, num_actions=10, frames=6, height=36, width=48)
+    net = make_q_network(net_cfg, num_actions=10, frames=6, height=height, width=width)
     cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": {}}, "network": net_cfg}
-    path = tmp_path_factory.mktemp("ckpt") / "agent.pt"
+                   "env": sim or {}}, "network": net_cfg}
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
     return path
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    return save_untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "agent.pt")
 
 
 def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
@@ -131,14 +135,8 @@ def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
 
 def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
     """A checkpoint trained with a non-default depth camera is evaluated through that camera, not resized."""
-    torch.manual_seed(0)
-    net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
-    net = make_q_network(net_cfg, num_actions=10, frames=6, height=24, width=32)
     camera = {"height": 24, "width": 32, "hfov_deg": 70.0}
-    cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": {"camera": camera}}, "network": net_cfg}
-    small = tmp_path / "small_camera.pt"
-    save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, small)
+    small = save_untrained_checkpoint(tmp_path / "small_camera.pt", 24, 32, {"camera": camera})
     from vertinav.training.checkpoint import load_q_network
 
     info = load_q_network(small)[1]
