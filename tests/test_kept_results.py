@@ -137,6 +137,19 @@ SUMMARY_ROWS = [
     (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.22 / 0.89 / 1.01"),
     (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "6.13 / 5.39 / 6.62"),
     (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("combo", "baseline"), "travel_distance", "5.03 / 6.08 / 6.59"),
+    # session 19: camera-matched pairs, the combined reading and the baseline reward both at 48 x 64 (cam64base_s<s>), pairs 0, 2, 3
+    ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "travel_distance", "1.68 / 2.12 / 3.88"),
+    ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "abs_net_progress", "1.59 / 2.50 / 2.25"),
+    ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "flight_time", "1.88 / 3.29 / 14.08"),
+    ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "travel_distance", "3.20 / 4.17 / 8.95"),
+    ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "abs_net_progress", "3.00 / 4.07 / 5.30"),
+    ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "flight_time", "3.50 / 4.63 / 14.20"),
+    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "travel_distance", "3.65 / 2.54 / 1.71"),
+    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "flight_time", "1.09 / 0.50 / 0.25"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64base_") for s in (0, 2, 3)], ("cam64base", "baseline"), "travel_distance", "1.86 / 1.24 / 0.98"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.16 / 0.79 / 1.70"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "5.95 / 5.18 / 8.78"),
+    ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 2, 3)], ("combo", "baseline"), "travel_distance", "5.11 / 6.57 / 5.16"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "travel_distance", "1.71 / 2.54 / 3.62"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "flight_time", "1.56 / 2.99 / 4.40"),
     ([f"push_s{s}.csv" for s in (0, 1, 2, 4)], ("mu01", "baseline"), "abs_net_progress", "1.37 / 1.41 / 1.71"),
@@ -174,3 +187,21 @@ def test_the_48x64_camera_crash_counts_on_map_c():
     assert counts == {("combo", "greedy"): 20, ("cam64", "greedy"): 0, ("combo", "push"): 21, ("cam64", "push"): 6}
     report = (SEEDS.parents[1] / "results.md").read_text()
     assert "20 of 24 greedy trials crashed at 36 x 48, none at 48 x 64; with the push 21 of 24, then 6" in report
+
+
+def _vertical_action_share(path, method):
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["method"] == method and int(r["trial"]) < 12
+                and r["map"] in ("map_a", "map_b", "map_c")]
+    assert len(rows) == 36
+    vertical = sum(int(r["n_climb"]) + int(r["n_descend"]) for r in rows)
+    return vertical / sum(int(r["n_forward"]) + int(r["n_turn"]) + int(r["n_climb"]) + int(r["n_descend"]) for r in rows)
+
+
+def test_the_bobbing_baseline_is_one_run_not_the_reward():
+    """Session 19: baseline seed 0 bobs in place at 36 x 48 (Table I's), and flies forward at 48 x 64."""
+    bobbing = _vertical_action_share(SEEDS.parent / "trials.csv", "baseline")
+    flying = _vertical_action_share(SEEDS / "cam64base_greedy_s0.csv", "cam64base_s0")
+    assert (round(bobbing, 3), round(flying, 3)) == (0.974, 0.033)
+    report = (SEEDS.parents[1] / "results.md").read_text()
+    assert "97.4 % of its actions climb or descend at 36 x 48, 3.3 % at 48 x 64" in report
