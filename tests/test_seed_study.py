@@ -3,29 +3,23 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _study():
-    spec = importlib.util.spec_from_file_location("seed_study", ROOT / "recipes" / "seed_study.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-STUDY = _study()
 QUICK_EVAL = ["--eval", "maps=[map_a]", "flight_time_cap=2.0"]
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def recipe(load_recipe):
+    return load_recipe("seed_study")
+
+
+@pytest.fixture(scope="module")
+def study(recipe, tmp_path_factory):
     runs = tmp_path_factory.mktemp("study")
-    report = STUDY.main(["smoke", "--group", "smk", "--seeds", "0", "1", "--trials", "2", "--push",
+    report = recipe.main(["smoke", "--group", "smk", "--seeds", "0", "1", "--trials", "2", "--push",
                          "--runs", str(runs), *QUICK_EVAL])
     return runs, report
 
@@ -42,17 +36,17 @@ def test_every_seed_is_trained_and_flown_greedy_and_with_the_push(study):
     assert "| map_a | smk | s0 " in report and ", s1 " in report
 
 
-def test_a_second_call_reuses_the_runs_and_gives_the_same_report(study):
+def test_a_second_call_reuses_the_runs_and_gives_the_same_report(recipe, study):
     runs, report = study
     mtime = (runs / "eval_smk_s0_greedy" / "trials.csv").stat().st_mtime
-    again = STUDY.main(["smoke", "--group", "smk", "--seeds", "0", "1", "--trials", "2", "--push",
+    again = recipe.main(["smoke", "--group", "smk", "--seeds", "0", "1", "--trials", "2", "--push",
                         "--runs", str(runs), *QUICK_EVAL])
     assert again == report
     assert (runs / "eval_smk_s0_greedy" / "trials.csv").stat().st_mtime == mtime
     assert "run already complete" in (runs / "smk_s0.log").read_text()
 
 
-def test_against_another_group_gives_the_ratio(study, tmp_path):
+def test_against_another_group_gives_the_ratio(recipe, study, tmp_path):
     runs, _ = study
     other = tmp_path / "other.csv"  # the same flights under another group's name: the ratio is 1
     with open(runs / "eval_smk_s0_greedy" / "trials.csv", newline="") as f:
@@ -61,17 +55,17 @@ def test_against_another_group_gives_the_ratio(study, tmp_path):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows({**r, "method": "ref_s0"} for r in rows)
-    report = STUDY.main(["smoke", "--group", "smk", "--seeds", "0", "--trials", "2", "--runs", str(runs),
+    report = recipe.main(["smoke", "--group", "smk", "--seeds", "0", "--trials", "2", "--runs", str(runs),
                          "--against", str(other), "--metric", "flight_time", *QUICK_EVAL])
     assert "| map_a | smk | s0 2.0 |" in report and "| map_a | ref | s0 2.0 |" in report
     assert "| map_a | 1.00 | 0/1 | 1.00-1.00 |" in report
 
 
-def test_bad_arguments_are_refused_with_the_reason(tmp_path):
+def test_bad_arguments_are_refused_with_the_reason(recipe, tmp_path):
     with pytest.raises(SystemExit):
-        STUDY.main(["no_such_recipe", "--group", "x", "--seeds", "0", "--runs", str(tmp_path)])
+        recipe.main(["no_such_recipe", "--group", "x", "--seeds", "0", "--runs", str(tmp_path)])
     with pytest.raises(SystemExit):
-        STUDY.main(["smoke", "--group", "bad_name", "--seeds", "0", "--runs", str(tmp_path)])
+        recipe.main(["smoke", "--group", "bad_name", "--seeds", "0", "--runs", str(tmp_path)])
     with pytest.raises(SystemExit, match="not named <group>_s<seed>"):
-        STUDY._group_of([str(ROOT / "docs" / "results" / "trials.csv")])
+        recipe._group_of([str(ROOT / "docs" / "results" / "trials.csv")])
     assert not any(tmp_path.iterdir())  # refused before anything ran
