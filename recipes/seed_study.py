@@ -9,7 +9,8 @@ For every seed S, in up to ``--jobs`` processes at a time (a training run takes 
    resumes from ``runs/GROUP_sS/checkpoint.pt``; a finished one returns at once.
 2. ``recipes/evaluate.py --trials N --no-generalisation methods={GROUP_sS: runs/GROUP_sS/checkpoint.pt}``
    into ``runs/eval_GROUP_sS_greedy`` and, with ``--push``, ``runs/eval_GROUP_sS_push`` (the in-flight
-   air disturbance of docs/results.md). An evaluation whose ``trials.csv`` exists is not flown again.
+   air disturbance of docs/results.md). An evaluation whose ``trials.csv`` holds ``--trials`` trials per map
+   is not flown again.
 
 Then ``recipes/compare_seeds.py`` over the greedy trials (and the push trials): the per-seed means and,
 with ``--against CSV ...`` (trials of another group: ``--pair GROUP OTHER``), the ratio of seed means.
@@ -32,7 +33,7 @@ _GROUP = re.compile(r"^[A-Za-z][A-Za-z0-9]*$")  # compare_seeds groups methods n
 
 def _run(cmd: list[str], log: Path) -> None:
     log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("w") as f:
+    with log.open("a") as f:  # a resumed run keeps the log of its earlier parts
         rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
     if rc != 0:
         raise RuntimeError(f"{' '.join(cmd[:3])} ... failed (exit {rc}); see {log}")
@@ -48,7 +49,7 @@ def study_seed(args, seed: int) -> dict[str, Path]:
     out = {}
     for kind in ["greedy", "push"] if args.push else ["greedy"]:
         out_dir = runs / f"eval_{name}_{kind}"
-        if not (out_dir / "trials.csv").exists():
+        if not _has_trials(out_dir / "trials.csv", args.trials):
             _run([sys.executable, str(RECIPES / "evaluate.py"), "--trials", str(args.trials), "--no-generalisation",
                   f"methods={{{name}: {checkpoint}}}", f"out_dir={out_dir}", "record.trials=0", "jobs=1", "threads=1",
                   *([PUSH] if kind == "push" else []), *args.eval], runs / f"eval_{name}_{kind}.log")
@@ -105,6 +106,16 @@ def _read(path) -> list[dict]:
 
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _has_trials(path: Path, n: int) -> bool:
+    """An earlier evaluation to reuse: it exists and flew at least ``n`` trials on every map."""
+    if not path.exists():
+        return False
+    per_map: dict[str, int] = {}
+    for row in _read(path):
+        per_map[row["map"]] = per_map.get(row["map"], 0) + 1
+    return bool(per_map) and min(per_map.values()) >= n
 
 
 def _group_of(csvs: list[str]) -> str:

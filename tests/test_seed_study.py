@@ -46,6 +46,14 @@ def test_a_second_call_reuses_the_runs_and_gives_the_same_report(recipe, study):
     assert "run already complete" in (runs / "smk_s0.log").read_text()
 
 
+def test_an_evaluation_with_fewer_trials_is_flown_again(recipe, study):
+    runs, _ = study
+    report = recipe.main(["smoke", "--group", "smk", "--seeds", "0", "--trials", "3", "--runs", str(runs), *QUICK_EVAL])
+    with open(runs / "eval_smk_s0_greedy" / "trials.csv", newline="") as f:
+        assert len(list(csv.DictReader(f))) == 3
+    assert "| map_a | smk | s0 " in report
+
+
 def test_against_another_group_gives_the_ratio(recipe, study, tmp_path):
     runs, _ = study
     other = tmp_path / "other.csv"  # the same flights under another group's name: the ratio is 1
