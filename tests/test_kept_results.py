@@ -205,3 +205,18 @@ def test_the_bobbing_baseline_is_one_run_not_the_reward():
     assert (round(bobbing, 3), round(flying, 3)) == (0.974, 0.033)
     report = (SEEDS.parents[1] / "results.md").read_text()
     assert "97.4 % of its actions climb or descend at 36 x 48, 3.3 % at 48 x 64" in report
+
+
+def test_the_camera_matched_table1_of_seed_0():
+    """Session 19: Table I's protocol (35 trials) on the seed-0 pair, both rewards at 48 x 64."""
+    table = json.loads((SEEDS.parent / "cam64_s0" / "table1.json").read_text())
+    for m in "ABC":
+        assert all(table[m][method]["trials"] == 35 for method in ("random", "baseline", "proposed"))
+        assert table[m]["proposed"]["td_mean"] > table[m]["baseline"]["td_mean"] > table[m]["random"]["td_mean"]
+    td = " / ".join(f"{table[m]['proposed']['td_mean'] / table[m]['baseline']['td_mean']:.2f}" for m in "ABC")
+    t = " / ".join(f"{table[m]['proposed']['t_mean'] / table[m]['baseline']['t_mean']:.2f}" for m in "ABC")
+    assert (td, t) == ("1.19 / 1.51 / 1.89", "1.16 / 3.10 / 7.97")
+    report = (SEEDS.parents[1] / "results.md").read_text()
+    assert f"TD ratio {td}" in report and f"T ratio {t}" in report
+    with open(SEEDS.parent / "cam64_s0" / "trials.csv", newline="") as f:
+        assert len(list(csv.DictReader(f))) == 3 * 3 * 35
