@@ -2,9 +2,9 @@
 
     python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
-    python recipes/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
+    python studies/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
         [--trials 12] [--pair proposed baseline] [--metric flight_time] [--out runs/eval_seeds/seeds.md]
-        [--seed-means docs/results/seeds/greedy_td_s0-4.json]
+        [--seed-means studies/data/seeds/greedy_td_s1-4.json]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
@@ -24,7 +24,7 @@ Several CSVs can be merged (the same protocol seed flies the same trials), with
 
 ``--seed-means FILE`` adds runs whose trials are no longer at hand, from a JSON
 ``{"metric": ..., "trials": N, "means": {map: {group: {seed: mean}}}}`` of their
-per-seed means (e.g. a table of an earlier session); a seed that a CSV also
+per-seed means (e.g. a table of an earlier round of studies/journal.md); a seed that a CSV also
 has is an error, and so is a file made for another metric or trial count.
 """
 

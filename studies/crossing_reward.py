@@ -1,6 +1,6 @@
 """What the reward pays for scripted flights at a bar, zone by zone.
 
-    python recipes/crossing_reward.py [--reward proposed] [--param key=value ...]
+    python studies/crossing_reward.py [--reward proposed] [--param key=value ...]
 
 Start 1 of the training maze faces a low bar (top 1.35 m) 2 m ahead. Scripted
 flights: climb to a height, fly over the bar, descend back to the 1.2 m
@@ -8,7 +8,7 @@ cruise altitude; and a climb that stops at 1.7 m, where a trained agent
 (proposed seed 2 with ``yaw_count_reset=forward``) hovered.
 
 Start 2 faces a high bar (1.15-3.0 m) 2 m ahead. Placed at 2.2 m, where
-agents that stayed high after a low bar turned back (docs/results.md, session 7):
+agents that stayed high after a low bar turned back (studies/journal.md, round 7):
 turn back (yaw 180 deg and fly 2 m away), or descend to 0.7 m, fly under the
 bar and climb back to 1.2 m.
 
@@ -18,7 +18,7 @@ turn-back is worth comparing against these sums.
 
 from __future__ import annotations
 
-from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
+from scripted import fly, scripted_arg_parser, scripted_sim
 
 START, BAR_X = 1, 9.5  # low bar
 HIGH_START, HIGH_BAR_X, HIGH_Z = 2, 19.0, 2.2  # high bar, approached from above the flight level

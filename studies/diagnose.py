@@ -1,6 +1,6 @@
 """Where does a trained policy stop making progress? Greedy trials, one line each.
 
-    python recipes/diagnose.py checkpoints/d3qn_proposed.pt --map map_c --trials 8 --steps 1000
+    python studies/diagnose.py checkpoints/d3qn_proposed.pt --map map_c --trials 8 --steps 1000
 
 For each trial: how it ended, the final pose, the travel distance, the net
 progress along the circuit (a drone shuttling between two bars travels far but
@@ -89,7 +89,7 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
     return out
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint")
     ap.add_argument("--map", default="map_c")
@@ -102,7 +102,7 @@ def main():
                     help="the mean greedy Q per zone, and the Q of every action in the 3 steps before a collision")
     ap.add_argument("--disturbance", type=float, default=None, metavar="FORCE_STD",
                     help="fly with the in-flight air disturbance of this std (N; time constant 1 s)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     push = None if args.disturbance is None else {"force_std": args.disturbance, "time_constant": 1.0}
     rows = diagnose(args.checkpoint, args.map, args.trials, args.steps, args.window, args.seed, push)
     for r in rows:

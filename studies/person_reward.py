@@ -1,10 +1,10 @@
 """What the reward pays at a person standing 4 m behind a low bar (test map C).
 
-    python recipes/person_reward.py [--reward proposed] [--param key=value ...] [--quick]
+    python studies/person_reward.py [--reward proposed] [--param key=value ...] [--quick]
 
 On map C the corridor from start 0 runs along +x: a low bar at x = 10 m (top 1.35 m),
 a person 1.75 m tall at (14.0, -0.6) (head top 1.73 m), then a high bar at x = 18 m
-(bottom 1.15 m). Trained agents (docs/results.md, sessions 16-17) climb to about
+(bottom 1.15 m). Trained agents (studies/journal.md, rounds 16-17) climb to about
 1.8 m to pass the bar -- the up zone of Eq. 9 ends where the bar drops out of the
 0.45 m clearance band -- and then meet the head at their own altitude.
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import itertools
 
-from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
+from scripted import fly, scripted_arg_parser, scripted_sim
 
 START_X, BAR_X, PERSON_X, END_X = 7.5, 10.0, 14.0, 15.5
 HEIGHTS = (1.85, 2.0, 2.2, 2.4)

@@ -1,11 +1,11 @@
 """What the reward pays for getting past the pillar in mid-corridor.
 
-    python recipes/pillar_reward.py [--reward proposed] [--param key=value ...] [--quick]
+    python studies/pillar_reward.py [--reward proposed] [--param key=value ...] [--quick]
 
 Every map has a pillar (radius 0.3 m) in the middle of the 3 m corridor at arc 62 m,
 which leaves two 1.2 m gaps. Start 3 of test map A (arc 57 m, at (35, 20) heading -x)
 faces it 5 m ahead, at (30, 20); trained agents stall or crash there
-(docs/results.md, sessions 7, 13 and 14).
+(studies/journal.md, rounds 7, 13 and 14).
 
 Flights: turn back (yaw 180 deg and fly 2 m away); and a grid of slalom passes:
 fly forward to x0, yaw by a, fly on until the lateral offset reaches y_stop, yaw
@@ -21,14 +21,14 @@ from __future__ import annotations
 import itertools
 import math
 
-from vertinav.eval.scripted import fly, scripted_arg_parser, scripted_sim
+from scripted import fly, scripted_arg_parser, scripted_sim
 
 START, PILLAR_X, CORRIDOR_Y = 2, 30.0, 20.0  # map A; the corridor runs along -x here
 PAST_X = PILLAR_X - 3.0
 
 GRID = {"yaw_rad": (0.15, 0.25, 0.35), "offset_m": (0.3, 0.4, 0.45, 0.5, 0.55, 0.6),
         "x0": (34.8, 34.0, 33.2), "speed": ("fast", "slow")}
-# best of their kind under the default reward (python recipes/pillar_reward.py)
+# best of their kind under the default reward (python studies/pillar_reward.py)
 QUICK = [(0.15, 0.55, 34.0, "fast"), (0.15, 0.6, 34.0, "fast")]
 
 

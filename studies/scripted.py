@@ -1,9 +1,10 @@
 """Scripted flights: what a reward pays for a planned manoeuvre, zone by zone.
 
 A plan is a list of ``(action name, stop-when(obs))``: each action repeats until its
-condition holds. Used by ``recipes/crossing_reward.py`` (bars) and
-``recipes/pillar_reward.py`` (the pillar in mid-corridor) to compare what a learned
-stall or turn-back earns against a clean passage.
+condition holds. Used by ``studies/crossing_reward.py`` (bars),
+``studies/pillar_reward.py`` (the pillar in mid-corridor) and ``studies/person_reward.py``
+(a person behind a bar) to compare what a learned stall or turn-back earns against a
+clean passage.
 """
 
 from __future__ import annotations

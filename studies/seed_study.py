@@ -1,18 +1,21 @@
 """Train one recipe over several seeds and fly every run through the Table I protocol: one command per seed row.
 
-    python recipes/seed_study.py combined_cam64 --group cam64 --seeds 0 2 3 --push \\
-        --against docs/results/seeds/cam64base_greedy_s0.csv docs/results/seeds/cam64base_greedy_s2.csv ...
+    python studies/seed_study.py combined_cam64 --group cam64 --seeds 0 2 3 --push \\
+        --against studies/data/seeds/cam64base_greedy_s0.csv studies/data/seeds/cam64base_greedy_s2.csv ...
+
+RECIPE is a config of studies/config (combined, combined_cam64, baseline_cam64) or of recipes/config
+(d3qn, baseline, smoke, ...); the first is looked up first.
 
 For every seed S, in up to ``--jobs`` processes at a time (a training run takes one core):
 
-1. ``recipes/d3qn.py --config-name RECIPE seed=S name=GROUP_sS threads=1 [--train overrides]``. A killed run
-   resumes from ``runs/GROUP_sS/checkpoint.pt``; a finished one returns at once.
+1. ``recipes/d3qn.py --config-dir studies/config --config-name RECIPE seed=S name=GROUP_sS threads=1
+   [--train overrides]``. A killed run resumes from ``runs/GROUP_sS/checkpoint.pt``; a finished one returns at once.
 2. ``recipes/evaluate.py --trials N --no-generalisation methods={GROUP_sS: runs/GROUP_sS/checkpoint.pt}``
    into ``runs/eval_GROUP_sS_greedy`` and, with ``--push``, ``runs/eval_GROUP_sS_push`` (the in-flight
-   air disturbance of docs/results.md). An evaluation whose ``trials.csv`` holds ``--trials`` trials per map
+   air disturbance of studies/journal.md, round 9). An evaluation whose ``trials.csv`` holds ``--trials`` trials per map
    is not flown again.
 
-Then ``recipes/compare_seeds.py`` over the greedy trials (and the push trials): the per-seed means and,
+Then ``studies/compare_seeds.py`` over the greedy trials (and the push trials): the per-seed means and,
 with ``--against CSV ...`` (trials of another group: ``--pair GROUP OTHER``), the ratio of seed means.
 Logs go to ``runs/GROUP_sS.log`` and ``runs/eval_GROUP_sS_*.log``.
 """
@@ -26,8 +29,12 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-RECIPES = Path(__file__).resolve().parent
-PUSH = "disturbance={force_std: 0.05, time_constant: 1.0}"  # docs/results.md, session 9
+from compare_seeds import render, seed_table
+
+STUDIES = Path(__file__).resolve().parent
+RECIPES = STUDIES.parent / "recipes"
+CONFIG_DIRS = (STUDIES / "config", RECIPES / "config")  # the order Hydra searches with --config-dir studies/config
+PUSH = "disturbance={force_std: 0.05, time_constant: 1.0}"  # studies/journal.md, round 9
 _GROUP = re.compile(r"^[A-Za-z][A-Za-z0-9]*$")  # compare_seeds groups methods named <group>_s<seed>
 
 
@@ -43,7 +50,8 @@ def study_seed(args, seed: int) -> dict[str, Path]:
     """Train (or resume) one seed, then fly its evaluations; returns {kind: trials.csv}."""
     name = f"{args.group}_s{seed}"
     runs = Path(args.runs)
-    _run([sys.executable, str(RECIPES / "d3qn.py"), "--config-name", args.recipe, f"seed={seed}", f"name={name}",
+    _run([sys.executable, str(RECIPES / "d3qn.py"), "--config-dir", str(STUDIES / "config"),
+          "--config-name", args.recipe, f"seed={seed}", f"name={name}",
           f"run_dir={runs / name}", "threads=1", *args.train], runs / f"{name}.log")
     checkpoint = runs / name / "checkpoint.pt"
     out = {}
@@ -59,7 +67,7 @@ def study_seed(args, seed: int) -> dict[str, Path]:
 
 def main(argv=None) -> str:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("recipe", help="a config of recipes/config (d3qn, baseline, combined, combined_cam64, ...)")
+    ap.add_argument("recipe", help="a config of studies/config or recipes/config (combined, combined_cam64, d3qn, ...)")
     ap.add_argument("--group", required=True, help="method name prefix: runs are GROUP_s<seed>")
     ap.add_argument("--seeds", type=int, nargs="+", required=True)
     ap.add_argument("--trials", type=int, default=12, help="trials per map (Table I: 35)")
@@ -76,17 +84,14 @@ def main(argv=None) -> str:
     args = ap.parse_args(argv)
     if not _GROUP.match(args.group):
         ap.error(f"--group {args.group!r}: letters and digits only (methods are named GROUP_s<seed>)")
-    if not (RECIPES / "config" / f"{args.recipe}.yaml").exists():
-        known = sorted(p.stem for p in (RECIPES / "config").glob("*.yaml"))
+    if not any((d / f"{args.recipe}.yaml").exists() for d in CONFIG_DIRS):
+        known = sorted({p.stem for d in CONFIG_DIRS for p in d.glob("*.yaml")})
         ap.error(f"unknown recipe {args.recipe!r}; known: {known}")
     if len(set(args.seeds)) != len(args.seeds):
         ap.error(f"--seeds {args.seeds}: a seed is given twice")
 
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
         done = list(pool.map(lambda s: study_seed(args, s), args.seeds))
-
-    sys.path.insert(0, str(RECIPES))
-    from compare_seeds import render, seed_table
 
     report = []
     for kind, against in [("greedy", args.against), ("push", args.against_push)]:

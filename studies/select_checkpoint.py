@@ -1,8 +1,8 @@
 """Pick the snapshot of a training run to keep, by greedy TD on validation maps (never the test maps).
 
-    python recipes/select_checkpoint.py runs/d3qn_proposed [--min-frames 80000] [--export checkpoints/d3qn_proposed.pt]
+    python studies/select_checkpoint.py runs/d3qn_proposed [--min-frames 80000] [--export checkpoints/d3qn_proposed.pt]
 
-Scores every ``run_dir/snapshots/frames_*.pt`` with ``vertinav.eval.selection``
+Scores every ``run_dir/snapshots/frames_*.pt`` with ``studies/selection.py``
 (the training map plus procedural maps 80001/80002 by default, 10 trials of
 200 s each), prints one line per snapshot, writes ``run_dir/selection.json``
 and, with ``--export``, writes the winner as a slim policy file.
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from vertinav.eval.selection import DEFAULT_VALIDATION_MAPS, select_snapshot
+from selection import DEFAULT_VALIDATION_MAPS, select_snapshot
 from vertinav.training.checkpoint import export_policy
 
 
@@ -45,7 +45,7 @@ def main(argv=None):
     out.write_text(json.dumps(result, indent=1))
     print(f"wrote {out}")
     if args.export:
-        note = f"selected from {args.run_dir} at {result['best_frames']} frames by recipes/select_checkpoint.py"
+        note = f"selected from {args.run_dir} at {result['best_frames']} frames by studies/select_checkpoint.py"
         print(f"wrote {export_policy(result['best'], args.export, note)}")
     return result
 

@@ -1,6 +1,6 @@
 """Checkpoint selection on validation maps: which snapshot of a run to keep.
 
-A DQN's greedy policy swings from one snapshot to the next (docs/results.md:
+A DQN's greedy policy swings from one snapshot to the next (studies/journal.md:
 seed 1's periodic greedy TD went 44 -> 29 m between 100k and 150k frames), so
 the last weights of a run are a noisy pick. The standard remedy is to score
 every snapshot on *validation* worlds and keep the best. The validation worlds

@@ -1,6 +1,6 @@
 """Per-run detail of one or more evaluations' trials.csv: where the distance comes from.
 
-    python recipes/trial_detail.py runs/eval_push_s0/trials.csv [more.csv ...] [--trials 12] [--maps map_a,map_b]
+    python studies/trial_detail.py runs/eval_push_s0/trials.csv [more.csv ...] [--trials 12] [--maps map_a,map_b]
 
 For each (file, map, method), the means over its trials of ``travel_distance`` (TD),
 ``flight_time`` (T), ``|net_progress|`` (progress along the circuit: a drone that

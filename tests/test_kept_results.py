@@ -1,8 +1,8 @@
-"""The kept trials in docs/results/seeds/ agree with the figures the report quotes.
+"""The kept trials in studies/data/seeds/ agree with the figures the report quotes.
 
 Seed pairs 1-3 were trained again in later sessions; their greedy trials must give
 the per-seed means of the session-7 table (kept in greedy_td_s1-4.json), which is
-the claim "a 150k-frame run is a function of its seed" in docs/results.md.
+the claim "a 150k-frame run is a function of its seed" in studies/journal.md.
 """
 
 import csv
@@ -12,7 +12,11 @@ from pathlib import Path
 
 import pytest
 
-SEEDS = Path(__file__).resolve().parents[1] / "docs" / "results" / "seeds"
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = ROOT / "studies" / "data" / "seeds"
+REPORT = ROOT / "studies" / "journal.md"
+# seed 0 of the default reward: Table I's trials (absolute, so SEEDS / TABLE1 is TABLE1)
+TABLE1 = str(ROOT / "docs" / "results" / "trials.csv")
 
 
 def seed_means(path, trials=12):
@@ -37,16 +41,16 @@ def test_retrained_seed_pairs_reproduce_the_session7_means(seed):
 def _compare_seeds():
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("compare_seeds", SEEDS.parents[2] / "recipes" / "compare_seeds.py")
+    spec = importlib.util.spec_from_file_location("compare_seeds", ROOT / "studies" / "compare_seeds.py")
     recipe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(recipe)
     return recipe
 
 
 # greedy trials of the default reward, pairs 0-3: seed 0 is the committed pair, whose first 12 trials of Table I are these
-GREEDY_0_3 = ["../trials.csv"] + [f"greedy_s{s}.csv" for s in (1, 2, 3)]
+GREEDY_0_3 = [TABLE1] + [f"greedy_s{s}.csv" for s in (1, 2, 3)]
 
-# the Summary table of docs/results.md: (trials files, pair, metric) -> ratios of seed means on A / B / C
+# the Summary table of studies/journal.md: (trials files, pair, metric) -> ratios of seed means on A / B / C
 SUMMARY_ROWS = [
     ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "travel_distance", "1.92 / 2.98 / 3.45"),
     ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "flight_time", "1.79 / 3.77 / 4.41"),
@@ -91,12 +95,12 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "flight_time", "1.45 / 2.46 / 2.68"),
     (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "abs_net_progress", "2.88 / 2.92 / 3.00"),
     # session 16: the swept path without the Lidar episode end (path05nl_s<s>), pairs 0 and 3
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "travel_distance", "6.90 / 8.65 / 10.86"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "abs_net_progress", "2.67 / 1.49 / 2.23"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05", "baseline"), "travel_distance", "4.92 / 3.96 / 3.68"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05", "baseline"), "abs_net_progress", "4.67 / 3.69 / 3.56"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("mu01", "baseline"), "travel_distance", "4.83 / 6.03 / 5.36"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("mu01", "baseline"), "abs_net_progress", "3.59 / 5.19 / 3.93"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "travel_distance", "6.90 / 8.65 / 10.86"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "abs_net_progress", "2.67 / 1.49 / 2.23"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05", "baseline"), "travel_distance", "4.92 / 3.96 / 3.68"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05", "baseline"), "abs_net_progress", "4.67 / 3.69 / 3.56"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("mu01", "baseline"), "travel_distance", "4.83 / 6.03 / 5.36"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("mu01", "baseline"), "abs_net_progress", "3.59 / 5.19 / 3.93"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("path05nl", "baseline"), "travel_distance", "4.65 / 7.98 / 10.17"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("path05nl", "baseline"), "abs_net_progress", "2.21 / 1.78 / 2.46"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("path05", "baseline"), "travel_distance", "3.47 / 1.54 / 2.83"),
@@ -104,8 +108,8 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "travel_distance", "4.07 / 6.32 / 7.61"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "abs_net_progress", "3.57 / 4.60 / 5.71"),
     # session 16: the combined reading (combo_s<s>), pairs 0 and 3, greedy
-    (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
-    (["../trials.csv", "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
+    ([TABLE1, "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
+    ([TABLE1, "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
     # session 17: the combined reading on all six pairs, with the push
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "travel_distance", "2.39 / 4.44 / 3.26"),
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "flight_time", "1.95 / 4.26 / 3.65"),
@@ -121,12 +125,12 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "abs_net_progress", "5.24 / 3.83 / 3.88"),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("combo", "path05") for s in (0, 1, 2, 3, 5)], ("combo", "path05"), "abs_net_progress", "0.93 / 0.70 / 0.91"),
     # session 18: the combined reading with a 48 x 64 camera (cam64_s<s>), pairs 0 and 3
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "7.46 / 7.11 / 4.59"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "6.88 / 6.68 / 3.80"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.66 / 1.75 / 2.68"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "travel_distance", "1.25 / 0.94 / 0.97"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "abs_net_progress", "1.27 / 1.05 / 1.19"),
-    (["../trials.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "flight_time", "1.03 / 1.06 / 2.81"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "7.46 / 7.11 / 4.59"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "6.88 / 6.68 / 3.80"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.66 / 1.75 / 2.68"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "travel_distance", "1.25 / 0.94 / 0.97"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "abs_net_progress", "1.27 / 1.05 / 1.19"),
+    ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "combo"), "flight_time", "1.03 / 1.06 / 2.81"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "5.15 / 6.16 / 7.73"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "5.46 / 6.11 / 6.05"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.90 / 3.87 / 7.14"),
@@ -134,9 +138,9 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "travel_distance", "1.12 / 0.91 / 2.21"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "abs_net_progress", "1.14 / 1.02 / 2.10"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 3)], ("cam64", "combo"), "flight_time", "1.12 / 0.91 / 2.44"),
-    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.22 / 0.89 / 1.01"),
-    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "6.13 / 5.39 / 6.62"),
-    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("combo", "baseline"), "travel_distance", "5.03 / 6.08 / 6.59"),
+    ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.22 / 0.89 / 1.01"),
+    ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "6.13 / 5.39 / 6.62"),
+    ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("combo", "baseline"), "travel_distance", "5.03 / 6.08 / 6.59"),
     # session 19: camera-matched pairs, the combined reading and the baseline reward both at 48 x 64 (cam64base_s<s>), pairs 0, 2, 3
     ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "travel_distance", "1.68 / 2.12 / 3.88"),
     ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "abs_net_progress", "1.59 / 2.50 / 2.25"),
@@ -144,8 +148,8 @@ SUMMARY_ROWS = [
     ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "travel_distance", "3.20 / 4.17 / 8.95"),
     ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "abs_net_progress", "3.00 / 4.07 / 5.30"),
     ([f"{v}_push_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "flight_time", "3.50 / 4.63 / 14.20"),
-    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "travel_distance", "3.65 / 2.54 / 1.71"),
-    (["../trials.csv", "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "flight_time", "1.09 / 0.50 / 0.25"),
+    ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "travel_distance", "3.65 / 2.54 / 1.71"),
+    ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"cam64base_greedy_s{s}.csv" for s in (0, 2, 3)], ("cam64base", "baseline"), "flight_time", "1.09 / 0.50 / 0.25"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64base_") for s in (0, 2, 3)], ("cam64base", "baseline"), "travel_distance", "1.86 / 1.24 / 0.98"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.16 / 0.79 / 1.70"),
     ([f"{v}push_s{s}.csv" for v in ("", "cam64_", "combo_") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "5.95 / 5.18 / 8.78"),
@@ -169,7 +173,7 @@ def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted, e
     ratios = [line.split("|")[2].strip() for line in text.splitlines()
               if line.startswith(("| map_a | ", "| map_b | ", "| map_c | ")) and line.split("|")[2].strip()[:1].isdigit()]
     assert " / ".join(ratios) == quoted
-    report = (SEEDS.parents[1] / "results.md").read_text()
+    report = REPORT.read_text()
     assert quoted in report  # the figure the report quotes is the one the kept trials give
 
 
@@ -185,7 +189,7 @@ def test_the_48x64_camera_crash_counts_on_map_c():
     counts = {(cam, kind): sum(_collisions_on(SEEDS / f"{cam}_{kind}_s{s}.csv", "map_c") for s in (0, 3))
               for cam in ("combo", "cam64") for kind in ("greedy", "push")}
     assert counts == {("combo", "greedy"): 20, ("cam64", "greedy"): 0, ("combo", "push"): 21, ("cam64", "push"): 6}
-    report = (SEEDS.parents[1] / "results.md").read_text()
+    report = REPORT.read_text()
     assert "20 of 24 greedy trials crashed at 36 x 48, none at 48 x 64; with the push 21 of 24, then 6" in report
 
 
@@ -200,10 +204,10 @@ def _vertical_action_share(path, method):
 
 def test_the_bobbing_baseline_is_one_run_not_the_reward():
     """Session 19: baseline seed 0 bobs in place at 36 x 48 (Table I's), and flies forward at 48 x 64."""
-    bobbing = _vertical_action_share(SEEDS.parent / "trials.csv", "baseline")
+    bobbing = _vertical_action_share(TABLE1, "baseline")
     flying = _vertical_action_share(SEEDS / "cam64base_greedy_s0.csv", "cam64base_s0")
     assert (round(bobbing, 3), round(flying, 3)) == (0.974, 0.033)
-    report = (SEEDS.parents[1] / "results.md").read_text()
+    report = REPORT.read_text()
     assert "97.4 % of its actions climb or descend at 36 x 48, 3.3 % at 48 x 64" in report
 
 
@@ -216,7 +220,7 @@ def test_the_camera_matched_table1_of_seed_0():
     td = " / ".join(f"{table[m]['proposed']['td_mean'] / table[m]['baseline']['td_mean']:.2f}" for m in "ABC")
     t = " / ".join(f"{table[m]['proposed']['t_mean'] / table[m]['baseline']['t_mean']:.2f}" for m in "ABC")
     assert (td, t) == ("1.19 / 1.51 / 1.89", "1.16 / 3.10 / 7.97")
-    report = (SEEDS.parents[1] / "results.md").read_text()
+    report = REPORT.read_text()
     assert f"TD ratio {td}" in report and f"T ratio {t}" in report
     with open(SEEDS.parent / "cam64_s0" / "trials.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == 3 * 3 * 35

@@ -154,24 +154,10 @@ def test_export_policy_is_slim_and_loads(tmp_path, smoke_run):
     assert torch.equal(net(x), full(x))
 
 
-# The named recipes of the readings measured in docs/results.md, against the command-line overrides that trained them there.
+# The combined reading with a 48 x 64 camera, as overrides (the named configs are in studies/config).
 COMBINED = ["+env.env.reward_params.turning_path_half_width=0.5", "env.env.terminate_on_lidar=false",
             "+env.env.reward_params.off_level_face=toward_cruise", "+env.env.reward_params.face_min_span_deg=36"]
 CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
-
-
-@pytest.mark.parametrize("config_name,base,overrides", [
-    ("combined", "d3qn", COMBINED),
-    ("combined_cam64", "d3qn", COMBINED + CAM64),
-    ("baseline_cam64", "baseline", CAM64),
-])
-def test_named_recipe_is_the_measured_overrides(config_name, base, overrides):
-    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
-        named = compose(config_name)
-        by_hand = compose(base, overrides=overrides)
-    assert named.name != by_hand.name  # runs of the named recipe get their own folder
-    named.name = by_hand.name
-    assert named == by_hand
 
 
 def test_cam64_recipe_trains_on_48x64_frames(tmp_path):

@@ -1,5 +1,6 @@
 # The paper's baseline reward (baseline.yaml) with a 48 x 64 depth camera of the default field of view:
-# the camera-matched partner of combined_cam64.yaml (docs/results.md, session 19).
+# the camera-matched partner of combined_cam64.yaml (studies/journal.md, round 19).
+# python recipes/d3qn.py --config-dir studies/config --config-name baseline_cam64
 defaults:
   - baseline
   - _self_

@@ -1,18 +1,15 @@
-"""recipes/crossing_reward.py: scripted flights over a low bar, their reward summed per zone."""
+"""studies/crossing_reward.py: scripted flights over a low bar, their reward summed per zone."""
 
 from __future__ import annotations
 
 import pytest
 
-
-@pytest.fixture(scope="module")
-def recipe(load_recipe):
-    return load_recipe("crossing_reward")
+import crossing_reward as study
 
 
 @pytest.fixture(scope="module")
-def results(recipe):
-    return recipe.main([])
+def results():
+    return study.main([])
 
 
 def test_every_crossing_clears_the_bar_and_returns_to_cruise(results):
@@ -32,30 +29,30 @@ def test_with_the_default_weight_a_clean_crossing_pays_more_than_stopping(result
     assert totals[0] > results["climb to 1.7 m and stop"]["total"] + 2.0
 
 
-def test_with_the_old_weight_stopping_after_the_climb_pays_most(recipe):
-    """mu = 0.5 (the default until session 6): lambda = beta makes the descent cost what the
-    climb earned, and the cruise-altitude term charges every step spent high, so the
+def test_with_the_old_weight_stopping_after_the_climb_pays_most():
+    """mu = 0.5 (the default until round 6 of studies/journal.md): lambda = beta makes the
+    descent cost what the climb earned, and the cruise-altitude term charges every step spent high, so the
     1.85 m crossing nets about zero and stopping after the climb pays most."""
-    old = recipe.main(["--param", "altitude_weight=0.5"])
+    old = study.main(["--param", "altitude_weight=0.5"])
     totals = [old[f"cross at {h} m and descend to 1.2 m"]["total"] for h in (1.85, 2.0, 2.2)]
     assert totals[0] > totals[1] > totals[2]
     assert abs(totals[0]) < 1.0
     assert old["climb to 1.7 m and stop"]["total"] > totals[0] + 2.0
 
 
-def test_params_reach_the_reward(recipe):
+def test_params_reach_the_reward():
     # without the cruise-altitude term, flying high costs nothing: the 2.2 m crossing nets more
-    flat = recipe.main(["--param", "altitude_weight=0", "--param", "yaw_count_reset=forward"])
+    flat = study.main(["--param", "altitude_weight=0", "--param", "yaw_count_reset=forward"])
     assert flat["cross at 2.2 m and descend to 1.2 m"]["total"] > -5.0
     with pytest.raises(SystemExit, match="key=value"):
-        recipe.main(["--param", "altitude_weight"])
+        study.main(["--param", "altitude_weight"])
 
 
-def test_a_free_return_to_cruise_pays_every_crossing(recipe, results):
+def test_a_free_return_to_cruise_pays_every_crossing(results):
     """vertical_penalty=away_from_cruise: the descent after the bar is no longer charged, so
     every crossing nets more than under the literal reading and more than stopping; the
     stop (no return) pays the same."""
-    free = recipe.main(["--param", "vertical_penalty=away_from_cruise"])
+    free = study.main(["--param", "vertical_penalty=away_from_cruise"])
     stop = "climb to 1.7 m and stop"
     assert free[stop]["total"] == pytest.approx(results[stop]["total"])
     for h in (1.85, 2.0, 2.2):
@@ -76,14 +73,14 @@ def test_high_bar_flights_end_where_planned(results):
 
 
 def test_literal_reading_pays_turning_back_at_a_high_bar_from_above(results):
-    """Session 7's mechanism, scripted: from 2.2 m a high bar fills L2 and L3 alike, Eq. 8
-    reads it as a wall, and turning back nets more than going under it."""
+    """Round 7's mechanism (studies/journal.md), scripted: from 2.2 m a high bar fills L2 and
+    L3 alike, Eq. 8 reads it as a wall, and turning back nets more than going under it."""
     assert results[HIGH_TURN]["total"] > results[HIGH_UNDER]["total"]
     assert results[HIGH_UNDER]["per_zone"]["turning"] < -5.0  # the descent is charged as lambda |v_z|
 
 
-def test_toward_cruise_pays_going_under_and_leaves_low_bars_alone(recipe, results):
-    gated = recipe.main(["--param", "off_level_face=toward_cruise"])
+def test_toward_cruise_pays_going_under_and_leaves_low_bars_alone(results):
+    gated = study.main(["--param", "off_level_face=toward_cruise"])
     assert gated[HIGH_UNDER]["total"] > gated[HIGH_TURN]["total"] + 10.0
     assert gated[HIGH_UNDER]["per_zone"]["down"] > 5.0  # Eq. 9 pays the descent
     for key, r in results.items():

@@ -1,12 +1,11 @@
-"""recipes/diagnose.py: per-trial summaries, calm and with the in-flight disturbance."""
+"""studies/diagnose.py: per-trial summaries, calm and with the in-flight disturbance."""
 
-import importlib.util
+import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("diagnose_recipe", ROOT / "recipes" / "diagnose.py")
-DIAGNOSE = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(DIAGNOSE)
+import diagnose as DIAGNOSE
+
+ROOT = Path(__file__).resolve().parents[2]
 PROPOSED = str(ROOT / "checkpoints" / "d3qn_proposed.pt")
 
 
@@ -34,3 +33,16 @@ def test_q_values_are_those_the_greedy_actions_were_chosen_by():
         for q, taken in zip(r["q_before_end"], r["actions_before_end"][-3:]):
             assert list(q) == [a["name"] for a in DEFAULT_ACTIONS]
             assert max(q, key=q.get) == taken
+
+
+def test_the_command_prints_one_summary_per_trial_and_the_totals(capsys):
+    DIAGNOSE.main([PROPOSED, "--map", "map_a", "--trials", "2", "--steps", "15", "--window", "10",
+                   "--q-values", "--turn-backs"])
+    out = capsys.readouterr().out
+    rows = DIAGNOSE.diagnose(PROPOSED, "map_a", 2, 15, 10, seed=1)
+    for r in rows:
+        assert f"trial {r['trial']}: flew all steps, TD {r['travel_distance']} m" in out
+        assert f"zones {r['zones']}" in out and f"mean greedy Q per zone (zone of the step's outcome) {r['greedy_q_by_zone']}" in out
+    assert re.search(r"stalled \(< 1 m in the last 10 steps, no collision\): \d/2", out)
+    assert re.search(r"turn-backs: \d+ in 2 trials", out)
+    assert re.search(r"mean TD \d+\.\d m, mean \|net progress\| \d+\.\d m", out)

@@ -1,37 +1,33 @@
-"""recipes/person_reward.py: a person 4 m behind a low bar on map C, the reward summed per zone."""
+"""studies/person_reward.py: a person 4 m behind a low bar on map C, the reward summed per zone."""
 
 from __future__ import annotations
 
 import pytest
 
+import person_reward as study
+from scripted import fly
 from vertinav.envs import NavSimulator
-from vertinav.eval.scripted import fly
 
 COMBO = ["--param", "turning_path_half_width=0.5", "--param", "off_level_face=toward_cruise",
          "--param", "face_min_span_deg=36"]
 
 
 @pytest.fixture(scope="module")
-def recipe(load_recipe):
-    return load_recipe("person_reward")
+def quick():
+    return study.main(["--quick", *COMBO])
 
 
-@pytest.fixture(scope="module")
-def quick(recipe):
-    return recipe.main(["--quick", *COMBO])
-
-
-def test_descending_right_after_the_bar_in_line_with_the_person_hits_it(recipe, quick):
+def test_descending_right_after_the_bar_in_line_with_the_person_hits_it(quick):
     """The crash of the combined-reading agents on map C: down to the flight level before the person."""
     for height in (1.85, 2.2):
         r = quick[(-0.5, height, "descend")]
-        assert r["contact"] and recipe.BAR_X < r["x"] < recipe.PERSON_X
+        assert r["contact"] and study.BAR_X < r["x"] < study.PERSON_X
         assert r["zone_steps"]["collision"] >= 1
 
 
-def test_holding_the_height_over_the_person_pays_more_than_the_crash(recipe, quick):
+def test_holding_the_height_over_the_person_pays_more_than_the_crash(quick):
     over = quick[(-0.5, 2.2, "hold")]
-    assert not over["contact"] and over["x"] > recipe.END_X
+    assert not over["contact"] and over["x"] > study.END_X
     assert "collision" not in over["zone_steps"]  # 2.2 m clears the head (top 1.73 m) by more than 0.4 m
     assert over["min_down"] > 0.4
     assert over["total"] == pytest.approx(21.55, abs=0.01)

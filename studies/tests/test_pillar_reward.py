@@ -1,27 +1,23 @@
-"""recipes/pillar_reward.py: getting past the pillar in mid-corridor, the reward summed per zone."""
+"""studies/pillar_reward.py: getting past the pillar in mid-corridor, the reward summed per zone."""
 
 from __future__ import annotations
 
 import pytest
 
+import pillar_reward as study
+from scripted import fly
 from vertinav.envs import NavSimulator
-from vertinav.eval.scripted import fly
 
 
 @pytest.fixture(scope="module")
-def recipe(load_recipe):
-    return load_recipe("pillar_reward")
+def quick():
+    return study.main(["--quick"])
 
 
-@pytest.fixture(scope="module")
-def quick(recipe):
-    return recipe.main(["--quick"])
-
-
-def test_both_reference_passes_get_by_the_pillar(recipe, quick):
+def test_both_reference_passes_get_by_the_pillar(quick):
     assert len(quick["passes"]) == 2
     for r in quick["passes"]:
-        assert not r["contact"] and r["x"] < recipe.PAST_X + 0.5
+        assert not r["contact"] and r["x"] < study.PAST_X + 0.5
         assert r["total"] == pytest.approx(sum(r["per_zone"].values()))
         assert sum(r["zone_steps"].values()) == r["steps"]
 
@@ -29,7 +25,7 @@ def test_both_reference_passes_get_by_the_pillar(recipe, quick):
 def test_literal_reading_only_a_pass_through_the_collision_zone_pays(quick):
     """Default reward: the clean pass rides the turning zone (Eq. 8 charges -v_x) and nets less
     than turning back; the pass that pays enters the 0.8 m Lidar collision zone, which ends a
-    training episode under terminate_on_lidar (docs/results.md, session 14)."""
+    training episode under terminate_on_lidar (studies/journal.md, round 14)."""
     clean, touching = quick["best"]["clean"], quick["best"]["through the collision zone"]
     turn_back = quick["turn_back"]["total"]
     assert clean["total"] == pytest.approx(-8.95, abs=0.01)
@@ -40,9 +36,9 @@ def test_literal_reading_only_a_pass_through_the_collision_zone_pays(quick):
     assert touching["zone_steps"]["collision"] >= 1
 
 
-def test_the_turn_back_ends_behind_the_start_facing_away(recipe, quick):
+def test_the_turn_back_ends_behind_the_start_facing_away(quick):
     r = quick["turn_back"]
-    assert not r["contact"] and r["x"] > recipe.PILLAR_X + 3.5
+    assert not r["contact"] and r["x"] > study.PILLAR_X + 3.5
 
 
 def test_a_plan_with_an_unknown_action_is_refused():
@@ -51,11 +47,11 @@ def test_a_plan_with_an_unknown_action_is_refused():
         fly(sim, [("hover", lambda o: True)], start=2)
 
 
-def test_swept_path_zones_make_the_clean_pass_pay_most(recipe, quick):
+def test_swept_path_zones_make_the_clean_pass_pay_most(quick):
     """turning_path_half_width=0.5: the walls beside the gap no longer make it a turning zone, so
     the pass that stays out of the collision zone nets more than turning back, and more than the
     same pass under the literal reading."""
-    path = recipe.main(["--quick", "--param", "turning_path_half_width=0.5"])
+    path = study.main(["--quick", "--param", "turning_path_half_width=0.5"])
     clean = path["best"]["clean"]["total"]
     assert clean == pytest.approx(29.20, abs=0.01)
     assert path["turn_back"]["total"] == pytest.approx(19.20, abs=0.01)

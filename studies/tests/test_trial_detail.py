@@ -1,15 +1,13 @@
-"""recipes/trial_detail.py: per-run means of a trials.csv."""
+"""studies/trial_detail.py: per-run means of a trials.csv."""
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("trial_detail", ROOT / "recipes" / "trial_detail.py")
-DETAIL = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(DETAIL)
+import trial_detail as DETAIL
+
+ROOT = Path(__file__).resolve().parents[2]
 
 HEADER = ["map", "method", "trial", "travel_distance", "flight_time", "end", "n_forward", "n_turn", "n_climb",
           "n_descend", "net_progress", "bars_crossed"]

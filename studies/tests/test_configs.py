@@ -1,0 +1,57 @@
+"""studies/config: the named configs of the measured readings, against the command-line
+overrides that trained the kept results (studies/journal.md), and the training command
+that reads them (``recipes/d3qn.py --config-dir studies/config --config-name NAME``)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+ROOT = Path(__file__).resolve().parents[2]
+STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" / "config"
+
+COMBINED = ["+env.env.reward_params.turning_path_half_width=0.5", "env.env.terminate_on_lidar=false",
+            "+env.env.reward_params.off_level_face=toward_cruise", "+env.env.reward_params.face_min_span_deg=36"]
+CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
+NAMED = [("combined", "d3qn", COMBINED), ("combined_cam64", "d3qn", COMBINED + CAM64), ("baseline_cam64", "baseline", CAM64)]
+
+
+def compose_study(name: str):
+    """A config of studies/config, its defaults (d3qn, baseline) found in recipes/config as with --config-dir."""
+    with initialize_config_dir(str(STUDIES_CONFIG), version_base="1.3"):
+        return compose(name, overrides=[f"hydra.searchpath=[file://{RECIPES_CONFIG}]"])
+
+
+def compose_recipe(name: str, overrides: list[str]):
+    with initialize_config_dir(str(RECIPES_CONFIG), version_base="1.3"):
+        return compose(name, overrides=overrides)
+
+
+@pytest.mark.parametrize("config_name,base,overrides", NAMED)
+def test_named_config_is_the_measured_overrides(config_name, base, overrides):
+    named, by_hand = compose_study(config_name), compose_recipe(base, overrides)
+    assert named.name != by_hand.name  # runs of the named config get their own folder
+    named.name = by_hand.name
+    assert named == by_hand
+
+
+def test_the_training_command_reads_a_studies_config():
+    """``--cfg job`` prints the composed config and trains nothing."""
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "d3qn.py"), "--config-dir", str(STUDIES_CONFIG),
+                          "--config-name", "combined_cam64", "--cfg", "job"],
+                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    printed = yaml.safe_load(out.stdout)
+    assert printed == OmegaConf.to_container(compose_study("combined_cam64"))
+    assert printed["name"] == "d3qn_combined_cam64" and printed["env"]["env"]["camera"] == {"height": 48, "width": 64}
+
+
+def test_the_studies_configs_do_not_shadow_a_recipe():
+    """--config-dir puts studies/config before recipes/config: a same-named file would replace the recipe."""
+    assert not {p.name for p in STUDIES_CONFIG.glob("*.yaml")} & {p.name for p in RECIPES_CONFIG.glob("*.yaml")}
