@@ -16,7 +16,7 @@ import vertinav.envs  # noqa: F401  (registers vertinav/DroneNav-v0)
 from vertinav.envs import DepthNoise, DepthToImage, DroneNavEnv, make_env
 from vertinav.envs.gym_env import DroneNavGymEnv
 from vertinav.envs.maps import load_map
-from vertinav.envs.rewards import ProposedRewardConfig
+from vertinav.envs.rewards.readings import CruiseAltitude
 from vertinav.envs.simulator import NavSimulator
 
 torch.set_num_threads(1)
@@ -84,7 +84,7 @@ def test_step_contents():
     out = env.step(td)["next"]
     assert out["reward"].shape == (1,)
     # high-speed zone: Eq. 7 with the commanded v_x, plus the cruise-altitude term
-    altitude_term = -ProposedRewardConfig().altitude_weight * abs(out["pose"][2].item() - 1.2)
+    altitude_term = -CruiseAltitude().weight * abs(out["pose"][2].item() - CruiseAltitude().altitude)
     assert out["reward_terms", "high_speed"].item() == pytest.approx(0.8)
     assert out["reward_terms", "altitude"].item() == pytest.approx(altitude_term, abs=1e-6)
     assert out["reward"].item() == pytest.approx(0.8 + altitude_term, abs=1e-6)

@@ -16,7 +16,6 @@ from vertinav.envs.rewards import (
     ZONE_UP,
     BaselineReward,
     ProposedReward,
-    ProposedRewardConfig,
     make_reward,
 )
 from vertinav.envs.sensors import LidarReading
@@ -52,7 +51,13 @@ NEAR_WALL = reading(d1=1.2)  # a wall ahead, nothing above or below: turning zon
 
 @pytest.fixture
 def proposed():
-    return ProposedReward()
+    """The default proposed reward: Eqs. 7-9 with the clearance gating and cruise-altitude readings."""
+    return make_reward("proposed")
+
+
+def readings(**spec) -> ProposedReward:
+    """The paper's reward with the named readings only (``name={params}``)."""
+    return make_reward("proposed", {}, spec)
 
 
 def _one_term(terms: dict, name: str, value: float):
@@ -81,7 +86,7 @@ def test_eq7_high_speed(proposed, vx, wz, vz, expected):
 
 
 def test_eq7_lambda_weights_vertical_speed():
-    r = ProposedReward(ProposedRewardConfig(lam=2.5))
+    r = make_reward("proposed", {"lam": 2.5})
     assert r.high_speed(0.8, 0.0, -0.4) == pytest.approx(0.8 - 2.5 * 0.4)
     assert r(0.0, 0.0, 0.4, OPEN, False, 0)[0] == pytest.approx(-1.0)
 
@@ -114,7 +119,7 @@ def test_eq8_turning(proposed, vx, wz, vz, n_yaw, expected):
 def test_eq8_large_n_yaw_is_negative(proposed):
     assert proposed.turning(0.0, 0.5, 0.0, 50) == pytest.approx(0.5 * (1 - 0.1 * 49))
     assert proposed.turning(0.0, 0.5, 0.0, 50) < 0
-    r = ProposedReward(ProposedRewardConfig(alpha=0.5))
+    r = make_reward("proposed", {"alpha": 0.5})
     assert r.turning(0.0, 0.5, 0.0, 3) == pytest.approx(0.0)
     assert r.turning(0.0, 0.5, 0.0, 4) == pytest.approx(-0.25)
 
@@ -162,7 +167,7 @@ def test_eq9_down(proposed, lidar, vx, wz, vz, expected):
 
 
 def test_eq9_beta_parameter():
-    r = ProposedReward(ProposedRewardConfig(beta=3.0))
+    r = make_reward("proposed", {"beta": 3.0})
     assert r(0.0, 0.0, 0.4, LOWER, False, 0)[0] == pytest.approx(1.2)
     assert r(0.0, 0.0, -0.4, UPPER, False, 0)[0] == pytest.approx(1.2)
 
@@ -187,7 +192,7 @@ def test_zone_equal_min_x_is_turning(proposed):
     # just outside the tolerance: lower nearer -> up, upper nearer -> down
     assert proposed.zone(reading(d1=1.2, l2=[(1.4, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])) == ZONE_UP
     assert proposed.zone(reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.4, 0.0, -0.3)])) == ZONE_DOWN
-    loose = ProposedReward(ProposedRewardConfig(equal_tolerance=0.3))
+    loose = make_reward("proposed", {"equal_tolerance": 0.3})
     assert loose.zone(reading(d1=1.2, l2=[(1.4, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])) == ZONE_TURNING
 
 
@@ -202,9 +207,9 @@ def test_zone_near_l23_hit_leaves_high_speed_zone(proposed):
     assert proposed.zone(reading(d1=4.0, l3=[(2.0, 0.0, -0.2)])) == ZONE_HIGH_SPEED
 
 
-def test_zone_gating_clearance_vs_literal():
-    clearance = ProposedReward(ProposedRewardConfig(zone_gating="clearance"))
-    literal = ProposedReward(ProposedRewardConfig(zone_gating="literal"))
+def test_clearance_gating_vs_literal():
+    clearance = readings(clearance_gating={})
+    literal = readings()
     # margin = vertical_clearance 0.4 + hull_half_height 0.05 = 0.45 m
     # A ceiling-level beam 1.0 m above the flight level, 1.0 m ahead: the drone
     # passes under it with room to spare.
@@ -225,9 +230,11 @@ def test_zone_gating_clearance_vs_literal():
     assert clearance.zone(mixed) == ZONE_DOWN  # L3 hit gated: min_x3 inf > min_x2
 
 
-def test_unknown_zone_gating_rejected():
-    with pytest.raises(ValueError, match="zone_gating"):
-        ProposedReward(ProposedRewardConfig(zone_gating="nope"))
+def test_clearance_gating_bad_values_rejected():
+    with pytest.raises(ValueError, match="hull_half_height"):
+        readings(clearance_gating={"hull_half_height": -0.1})
+    with pytest.raises(ValueError, match="unknown parameter"):
+        readings(clearance_gating={"margin": 0.5})
 
 
 # ------------------------------------------------------------------ collision
@@ -261,7 +268,7 @@ def test_collision_thresholds_are_strict(proposed):
 
 
 def test_collision_reward_parameter():
-    r = ProposedReward(ProposedRewardConfig(collision_reward=-5.0, collision_distance=1.0))
+    r = make_reward("proposed", {"collision_reward": -5.0, "collision_distance": 1.0})
     assert r(0.8, 0, 0, reading(d1=0.95), False, 0)[0] == -5.0
 
 
@@ -348,7 +355,7 @@ def test_no_altitude_cycle_pays(proposed):
     (NEAR_WALL, ZONE_TURNING, -0.8),  # Eq. 8: flying at a wall costs v_x
 ])
 def test_altitude_term_outside_the_up_down_zones(proposed, lidar, zone, base):
-    mu = proposed.cfg.altitude_weight
+    mu = proposed.reading["cruise_altitude"].weight
     assert mu == 0.1  # the default (docs/interpretations.md)
     for z in (1.2, 1.9, 0.5):
         r, terms, got = proposed(0.8, 0.0, 0.0, lidar, contact=False, n_yaw=0, altitude=z)
@@ -372,12 +379,12 @@ def test_altitude_term_not_on_collision(proposed):
 
 
 def test_altitude_term_disabled_or_without_altitude():
-    literal = ProposedReward(ProposedRewardConfig(cruise_altitude=None))
+    literal = readings(clearance_gating={})
     r, terms, _ = literal(0.8, 0.0, 0.0, OPEN, contact=False, n_yaw=0, altitude=2.5)
+    assert r == pytest.approx(0.8) and "altitude" not in terms and "altitude" not in literal.TERMS
+    r, terms, _ = make_reward("proposed")(0.8, 0.0, 0.0, OPEN, contact=False, n_yaw=0)  # altitude unknown
     assert r == pytest.approx(0.8) and terms["altitude"] == 0.0
-    r, terms, _ = ProposedReward()(0.8, 0.0, 0.0, OPEN, contact=False, n_yaw=0)  # altitude unknown
-    assert r == pytest.approx(0.8) and terms["altitude"] == 0.0
-    heavy = ProposedReward(ProposedRewardConfig(cruise_altitude=1.0, altitude_weight=2.0))
+    heavy = readings(cruise_altitude={"altitude": 1.0, "weight": 2.0})
     assert heavy(0.0, 0.0, 0.0, OPEN, contact=False, n_yaw=0, altitude=1.5)[0] == pytest.approx(-1.0)
 
 
@@ -395,38 +402,16 @@ def test_altitude_term_makes_every_bob_cost(proposed):
     assert total < 0.0
 
 
-# ------------------------------------------------------ yaw-reversal penalty
+# ------------------------------------------------- what ends a run of yaws (n_yaw)
 
 
-def test_reversal_penalty_is_off_by_default(proposed):
-    """The literal Eq. 8 pays a reversed yaw like any other."""
-    plain = proposed(0.0, 0.5, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2)[0]
-    flagged = proposed(0.0, 0.5, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2, reversed_yaw=True)[0]
-    assert plain == flagged == pytest.approx(0.5)
-
-
-def test_reversal_penalty_replaces_the_yaw_term_in_the_turning_zone():
-    r = ProposedReward(ProposedRewardConfig(reversal_penalty=1.0))
-    got, terms, zone = r(0.0, -0.5, 0.0, NEAR_WALL, contact=False, n_yaw=3, altitude=1.2, reversed_yaw=True)
-    assert zone == ZONE_TURNING and got == pytest.approx(-0.5) and terms["turning"] == pytest.approx(-0.5)
-    # the same yaw, not reversed: Eq. 8 with n_yaw = 3 and alpha = 0.1
-    assert r(0.0, -0.5, 0.0, NEAR_WALL, contact=False, n_yaw=3, altitude=1.2)[0] == pytest.approx(0.5 * 0.8)
-    # outside the turning zone the flag changes nothing (Eq. 7 already charges |omega|)
-    assert r(0.0, 0.5, 0.0, OPEN, contact=False, n_yaw=1, reversed_yaw=True)[0] == pytest.approx(-0.5)
-
-
-def test_dithering_never_pays_with_the_reversal_penalty():
-    """Left-right-left in front of a wall: positive under the literal Eq. 8 when
-    interleaved so n_yaw stays small, negative with the penalty."""
-    def total(reward):
-        s, last = 0.0, 0.0
-        for k in range(20):
-            wz = 0.5 if k % 2 == 0 else -0.5
-            s += reward(0.0, wz, 0.0, NEAR_WALL, contact=False, n_yaw=1, altitude=1.2, reversed_yaw=wz * last < 0)[0]
-            last = wz
-        return s
-    assert total(ProposedReward()) > 0.0
-    assert total(ProposedReward(ProposedRewardConfig(reversal_penalty=1.0))) < 0.0
+def test_count_yaws_literal():
+    """yaw, yaw, climb, yaw, forward, yaw: any action without yaw ends the run (Eq. 8's n_yaw)."""
+    r, n, got = make_reward("proposed"), 0, []
+    for vx, wz in [(0.0, 0.5), (0.0, -0.25), (0.0, 0.0), (0.0, 0.5), (0.4, 0.0), (0.0, -0.5)]:
+        n = r.count_yaws(n, vx, wz)
+        got.append(n)
+    assert got == [1, 2, 0, 1, 0, 1]
 
 
 class _RewardSpy:
@@ -443,111 +428,26 @@ class _RewardSpy:
         return self.real(*args, **kw)
 
 
-def test_simulator_flags_reversed_yaws():
+def test_simulator_counts_yaws_with_the_rewards_rule():
     from vertinav.envs.simulator import NavSimulator
 
-    sim = NavSimulator({"camera": {"height": 12, "width": 16}, "reward_params": {"reversal_penalty": 1.0}})
-    sim.reward_fn = spy = _RewardSpy(sim.reward_fn)
-    sim.reset(0)
-    names = [a.name for a in sim.actions]
-    for name in ("yaw_left_fast", "yaw_right_slow", "yaw_right_fast", "forward_slow", "yaw_left_fast",
-                 "yaw_right_fast"):
-        sim.step(names.index(name))
-    assert [kw["reversed_yaw"] for _, kw in spy.calls] == [False, True, False, False, False, True]
-
-
-# ------------------------------------------------- what ends a run of yaws (n_yaw)
-
-
-@pytest.mark.parametrize("reset, expected", [("any", [1, 2, 0, 1, 0, 1]), ("forward", [1, 2, 2, 3, 0, 1])])
-def test_count_yaws(reset, expected):
-    """yaw, yaw, climb, yaw, forward, yaw: under "forward" a climb does not end the run."""
-    r = ProposedReward(ProposedRewardConfig(yaw_count_reset=reset))
-    n, got = 0, []
-    for vx, wz in [(0.0, 0.5), (0.0, -0.25), (0.0, 0.0), (0.0, 0.5), (0.4, 0.0), (0.0, -0.5)]:
-        n = r.count_yaws(n, vx, wz)
-        got.append(n)
-    assert got == expected
-
-
-def test_unknown_yaw_count_reset_is_an_error():
-    with pytest.raises(ValueError, match="yaw_count_reset"):
-        make_reward("proposed", {"yaw_count_reset": "never"})
-
-
-def test_hovering_at_a_wall_pays_only_under_the_literal_count():
-    """Nine yaws then one slow climb, over and over, in the turning zone (the seed-2
-    agent's hover at a bar): each cycle pays +2.35 under "any"; under "forward" the
-    decay carries on through the climbs and the hover turns negative."""
-    climb_slow_vz = 0.2
-
-    def total(reward, cycles=10):
-        s, n = 0.0, 0
-        for _ in range(cycles):
-            for k in range(9):
-                wz = 0.5 if k % 2 == 0 else -0.5
-                n = reward.count_yaws(n, 0.0, wz)
-                s += reward(0.0, wz, 0.0, NEAR_WALL, contact=False, n_yaw=n, altitude=1.2)[0]
-            n = reward.count_yaws(n, 0.0, 0.0)
-            s += reward(0.0, 0.0, climb_slow_vz, NEAR_WALL, contact=False, n_yaw=n, altitude=1.2)[0]
-        return s
-
-    literal = total(ProposedReward())
-    assert literal == pytest.approx(10 * (0.5 * sum(1 - 0.1 * k for k in range(9)) - 2.0 * climb_slow_vz))
-    assert literal > 0.0
-    assert total(ProposedReward(ProposedRewardConfig(yaw_count_reset="forward"))) < 0.0
-
-
-@pytest.mark.parametrize("reset, expected", [("any", [1, 2, 0, 1, 0, 1]), ("forward", [1, 2, 2, 3, 0, 1])])
-def test_simulator_counts_yaws_with_the_rewards_rule(reset, expected):
-    from vertinav.envs.simulator import NavSimulator
-
-    sim = NavSimulator({"camera": {"height": 12, "width": 16}, "reward_params": {"yaw_count_reset": reset},
-                        "terminate_on_lidar": False})
+    sim = NavSimulator({"camera": {"height": 12, "width": 16}, "terminate_on_lidar": False})
     sim.reward_fn = spy = _RewardSpy(sim.reward_fn)
     sim.reset(0)
     names = [a.name for a in sim.actions]
     for name in ("yaw_left_fast", "yaw_right_slow", "climb_slow", "yaw_left_fast", "forward_slow", "yaw_right_fast"):
         sim.step(names.index(name))
-    assert [args[5] for args, _ in spy.calls] == expected  # the n_yaw argument
+    assert [args[5] for args, _ in spy.calls] == [1, 2, 0, 1, 0, 1]  # the n_yaw argument
+    assert all(kw["altitude"] > 0.5 for _, kw in spy.calls)
 
 
-# ------------------------------------------- vertical penalty: free return to cruise
-
-
-def test_vertical_penalty_literal_by_default(proposed):
-    assert proposed.cfg.vertical_penalty == "any"
-    r = proposed(0.0, 0.0, -0.4, OPEN, contact=False, n_yaw=0, altitude=2.0)[0]
-    assert r == pytest.approx(-proposed.cfg.lam * 0.4 - proposed.cfg.altitude_weight * 0.8)
-
-
-@pytest.mark.parametrize("lidar", [OPEN, NEAR_WALL])
-def test_vertical_penalty_away_from_cruise_frees_the_return_only(lidar):
-    reward = ProposedReward(ProposedRewardConfig(vertical_penalty="away_from_cruise"))
-    lam, mu = reward.cfg.lam, reward.cfg.altitude_weight
-    # above cruise: descending is a return (free), climbing moves away (charged); below: the mirror
-    for z, vz, charged in ((2.0, -0.4, False), (2.0, 0.4, True), (0.6, 0.2, False), (0.6, -0.2, True)):
-        r, terms, _ = reward(0.0, 0.0, vz, lidar, contact=False, n_yaw=0, altitude=z)
-        term = terms["high_speed"] if lidar is OPEN else terms["turning"]
-        assert term == pytest.approx(-lam * abs(vz) if charged else 0.0)
-        assert r == pytest.approx(term - mu * abs(z - 1.2))
-    # without an altitude (or a cruise altitude) nothing tells a return: literal Eq. 7
-    assert reward(0.0, 0.0, -0.4, OPEN, contact=False, n_yaw=0)[0] == pytest.approx(-lam * 0.4)
-
-
-def test_vertical_penalty_keeps_bobbing_at_a_bar_zero_sum():
-    """In front of a low bar the descent is in the up zone too, which Eq. 9 charges."""
-    reward = ProposedReward(ProposedRewardConfig(vertical_penalty="away_from_cruise"))
-    total, z = 0.0, 1.2
-    for vz in [0.4] * 8 + [-0.4] * 8:
-        total += reward(0.0, 0.0, vz, LOWER, contact=False, n_yaw=0, altitude=z)[0]
-        z += vz * 0.2
-    assert total == pytest.approx(0.0)
-
-
-def test_vertical_penalty_unknown_value_rejected():
-    with pytest.raises(ValueError, match="vertical_penalty"):
-        ProposedReward(ProposedRewardConfig(vertical_penalty="sometimes"))
+def test_removed_options_name_the_readings():
+    """The flat options of the one-module reward give an error that points at reward_readings."""
+    for old in ({"altitude_weight": 0.1}, {"zone_gating": "literal"}, {"turning_path_half_width": 0.5}):
+        with pytest.raises(ValueError, match="reward_readings"):
+            make_reward("proposed", old)
+    with pytest.raises(ValueError, match="unknown reward reading"):
+        make_reward("proposed", {}, {"reversal_penalty": {"weight": 1.0}})
 
 
 # ------------------------------------------- off the flight level: a face is not a wall
@@ -558,14 +458,14 @@ FACE = reading(d1=1.2, l2=[(1.2, 0.0, 0.3)], l3=[(1.2, 0.0, -0.3)])
 
 
 def test_off_level_face_literal_by_default(proposed):
-    assert proposed.cfg.off_level_face == "turn"
+    assert "face_toward_cruise" not in proposed.reading
     for z in (0.6, 1.2, 2.2, None):
         assert proposed.zone(FACE, z) == ZONE_TURNING
 
 
 def test_off_level_face_toward_cruise_leads_back_to_the_flight_level():
-    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
-    band = reward.cfg.flight_level_band
+    reward = readings(cruise_altitude={}, face_toward_cruise={"min_span_deg": None})
+    band = reward.reading["face_toward_cruise"].band
     assert reward.zone(FACE, 2.2) == ZONE_DOWN  # above: Eq. 9's upper zone, descending pays
     assert reward.zone(FACE, 0.7) == ZONE_UP  # below: the lower zone, climbing pays
     assert reward.zone(FACE, 1.2 + 0.9 * band) == ZONE_TURNING  # within the band: Eq. 8
@@ -584,7 +484,7 @@ def test_off_level_face_toward_cruise_leads_back_to_the_flight_level():
 def test_off_level_face_bobbing_is_not_paid():
     """Climbing out of the band and back in front of a face sums to at most zero: outside
     the band Eq. 9 charges the climb what it pays for the descent, inside Eq. 8 charges both."""
-    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
+    reward = readings(cruise_altitude={}, face_toward_cruise={"min_span_deg": None})
     total, z = 0.0, 1.2
     for vz in [0.4] * 8 + [-0.4] * 8:
         total += reward(0.0, 0.0, vz, FACE, contact=False, n_yaw=0, altitude=z)[0]
@@ -593,32 +493,31 @@ def test_off_level_face_bobbing_is_not_paid():
 
 
 def test_off_level_face_bad_values_rejected():
-    with pytest.raises(ValueError, match="off_level_face"):
-        ProposedReward(ProposedRewardConfig(off_level_face="descend"))
-    with pytest.raises(ValueError, match="cruise_altitude"):
-        ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise", cruise_altitude=None))
-    with pytest.raises(ValueError, match="flight_level_band"):
-        ProposedReward(ProposedRewardConfig(flight_level_band=0.0))
+    with pytest.raises(ValueError, match="needs the cruise_altitude reading"):
+        readings(face_toward_cruise={})
+    with pytest.raises(ValueError, match="band"):
+        readings(cruise_altitude={}, face_toward_cruise={"band": 0.0})
 
 
 def test_face_min_span_keeps_a_narrow_face_a_turning_zone():
     """With face_min_span_deg, only a face across the fans (a bar, a wall) leads back to the
     flight level; a pillar in mid-corridor fills a few azimuths and stays Eq. 8's turning zone."""
-    reward = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise", face_min_span_deg=36.0))
+    reward = readings(cruise_altitude={}, face_toward_cruise={"min_span_deg": 36.0})
+    span = reward.reading["face_toward_cruise"].face_span_deg
     def at(az_deg, z):
         a = math.radians(az_deg)
         return (1.2, 1.2 * math.tan(a), z)
     wide = reading(d1=1.2, l2=[at(a, 0.3) for a in (-20, -10, 0, 10, 20)], l3=[at(a, -0.3) for a in (-20, 0, 20)])
     narrow = reading(d1=1.2, l2=[at(a, 0.3) for a in (-10, 0, 10)], l3=[at(a, -0.3) for a in (-10, 0, 10)])
-    assert reward.face_span_deg(wide) == pytest.approx(40.0)
-    assert reward.face_span_deg(narrow) == pytest.approx(20.0)
-    assert reward.face_span_deg(NEAR_WALL) == 0.0
+    assert span(reward, wide) == pytest.approx(40.0)
+    assert span(reward, narrow) == pytest.approx(20.0)
+    assert span(reward, NEAR_WALL) == 0.0
     assert reward.zone(wide, 2.2) == ZONE_DOWN
     assert reward.zone(narrow, 2.2) == ZONE_TURNING
-    any_face = ProposedReward(ProposedRewardConfig(off_level_face="toward_cruise"))
+    any_face = readings(cruise_altitude={}, face_toward_cruise={"min_span_deg": None})
     assert any_face.zone(narrow, 2.2) == ZONE_DOWN
-    with pytest.raises(ValueError, match="face_min_span_deg"):
-        ProposedReward(ProposedRewardConfig(face_min_span_deg=0.0))
+    with pytest.raises(ValueError, match="min_span_deg"):
+        readings(cruise_altitude={}, face_toward_cruise={"min_span_deg": 0.0})
 
 
 # ------------------------------------------------------------------ swept-path zones (ours)
@@ -629,24 +528,24 @@ def _ray(az_deg, dist, z=0.0):
     return (dist * math.cos(a), dist * math.sin(a), z)
 
 
-def test_turning_path_literal_by_default(proposed):
+def test_swept_path_literal_by_default(proposed):
     """A wall 0.6 m to the side, hit by L1's 30 deg ray at 1.2 m: the turning zone, literally."""
     beside = reading(l1=[_ray(30, 1.2)])
     assert beside.d1 == pytest.approx(1.2)
     assert proposed.zone(beside) == ZONE_TURNING
 
 
-def test_turning_path_ignores_hits_beside_the_path():
-    """turning_path_half_width: only hits within the swept path decide the zone; a pillar dead
+def test_swept_path_ignores_hits_beside_the_path():
+    """swept_path: only hits within the swept path decide the zone; a pillar dead
     ahead still does, and the collision rule (d1 < 0.8 m, any ray) is unchanged."""
-    reward = ProposedReward(ProposedRewardConfig(turning_path_half_width=0.5))
+    reward = make_reward("proposed", {}, {"clearance_gating": {}, "cruise_altitude": {}, "swept_path": {"half_width": 0.5}})
     wall_beside = [_ray(30, 1.2)]  # lateral 0.6 m
     assert reward.zone(reading(l1=wall_beside)) == ZONE_HIGH_SPEED
     assert reward.zone(reading(l1=wall_beside + [_ray(0, 1.5)])) == ZONE_TURNING
     assert reward.ahead_distance(reading(l1=wall_beside + [_ray(0, 1.5)])) == pytest.approx(1.5)
     # the same wall in L2 and L3 (Turning condition 2 under the literal reading) is beside the path too
     side = reading(l1=wall_beside, l2=[_ray(20, 1.6, 0.3)], l3=[_ray(20, 1.6, -0.3)])
-    assert ProposedReward().zone(side) == ZONE_TURNING
+    assert make_reward("proposed").zone(side) == ZONE_TURNING
     assert reward.zone(side) == ZONE_HIGH_SPEED
     # a low bar ahead, in L3 only, is still the up zone
     bar = reading(l1=wall_beside, l3=[_ray(0, 1.2, -0.3)])
@@ -655,9 +554,9 @@ def test_turning_path_ignores_hits_beside_the_path():
     assert zone == ZONE_COLLISION and r == -1.0
 
 
-def test_turning_path_needs_the_l1_points_and_a_positive_width():
-    reward = ProposedReward(ProposedRewardConfig(turning_path_half_width=0.5))
+def test_swept_path_needs_the_l1_points_and_a_positive_width():
+    reward = make_reward("proposed", {}, {"clearance_gating": {}, "cruise_altitude": {}, "swept_path": {"half_width": 0.5}})
     with pytest.raises(ValueError, match="points1"):
         reward.zone(NEAR_WALL)
-    with pytest.raises(ValueError, match="turning_path_half_width"):
-        ProposedReward(ProposedRewardConfig(turning_path_half_width=0.0))
+    with pytest.raises(ValueError, match="half_width"):
+        readings(swept_path={"half_width": 0.0})

@@ -6,4 +6,5 @@ name: d3qn_baseline
 env:
   env:
     reward: baseline
+    reward_readings: []           # none: Eq. 10 has no Lidar zones to read
     terminate_on_lidar: false   # the baseline uses no Lidar: episodes end on real contact

@@ -15,7 +15,9 @@ env:                       # vertinav.envs.make_env pipeline
   env:                     # the simulator (vertinav.envs.config.DEFAULT_ENV_CONFIG)
     map: train
     reward: proposed
-    reward_params: {}
+    reward_params: {}      # the paper's parameters (vertinav/envs/rewards/paper.py)
+    # named readings that fill the paper's gaps (docs/interpretations.md); []: the paper literally
+    reward_readings: [clearance_gating, cruise_altitude]
     terminate_on_lidar: true
     max_steps: 500         # §V-A
 

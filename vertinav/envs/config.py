@@ -31,7 +31,10 @@ DEFAULT_ENV_CONFIG: dict[str, Any] = {
     "camera": {"height": 36, "width": 48, "hfov_deg": 80.0, "vfov_deg": 50.0, "max_range": 6.0},
     "lidar": {},  # overrides of sensors.LidarConfig
     "reward": "proposed",  # or "baseline"
-    "reward_params": {},  # overrides of rewards.ProposedRewardConfig / BaselineRewardConfig
+    "reward_params": {},  # the paper's parameters: rewards.ProposedRewardConfig / BaselineRewardConfig
+    # named readings that fill the paper's gaps (rewards/readings.py): a list of names or
+    # {name: params}; None: the reward's defaults (rewards.DEFAULT_READINGS); []: the paper literally
+    "reward_readings": None,
     "terminate_on_lidar": True,  # training episodes end on the Lidar collision thresholds
     "start_indices": None,  # subset of the map's start poses (None: all)
     "start_noise": {"xy": 0.15, "z": 0.1, "yaw_deg": 8.0},

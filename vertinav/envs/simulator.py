@@ -79,7 +79,7 @@ class NavSimulator:
         self.camera = DepthCamera(cam["height"], cam["width"], cam["hfov_deg"], cam["vfov_deg"], cam["max_range"])
         self.lidars = Lidars(LidarConfig(**{k: tuple(v) if isinstance(v, list) else v
                                             for k, v in cfg["lidar"].items()}))
-        self.reward_fn = make_reward(cfg["reward"], cfg["reward_params"])
+        self.reward_fn = make_reward(cfg["reward"], cfg["reward_params"], cfg["reward_readings"])
         self.camera_offset = 0.12  # m ahead of the body centre
         starts = self.map.starts
         idx = cfg["start_indices"]
@@ -143,7 +143,7 @@ class NavSimulator:
         self.set_pose(x, y, z, yaw)
         if self.disturbance is not None:
             self.disturbance.reset()
-        self.steps, self.n_yaw, self.last_yaw = 0, 0, 0.0
+        self.steps, self.n_yaw = 0, 0
         self.travel_distance, self.flight_time = 0.0, 0.0
         self.start_index = i
         self._needs_reset = False
@@ -163,8 +163,6 @@ class NavSimulator:
             raise ValueError(f"invalid action {action_index!r}: expected an integer in [0, {len(self.actions)})")
         act = self.actions[int(action_index)]
         self.n_yaw = self.reward_fn.count_yaws(self.n_yaw, act.vx, act.wz)
-        reversed_yaw = act.wz * self.last_yaw < 0.0  # yaw right right after yaw left, or back
-        self.last_yaw = act.wz
         contact = self._advance(act)
         self.steps += 1
         self.flight_time += self.step_time
@@ -175,7 +173,7 @@ class NavSimulator:
             v = obs["velocity"]
             vx, wz, vz = float(v[0]), float(v[3]), float(v[2])
         reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw,
-                                             altitude=float(obs["pose"][2]), reversed_yaw=reversed_yaw)
+                                             altitude=float(obs["pose"][2]))
         terminated = contact or (self.cfg["terminate_on_lidar"] and self.reward_fn.lidar_collision(self._lidar))
         truncated = (not terminated) and self.steps >= self.cfg["max_steps"]
         self._needs_reset = terminated or truncated
