@@ -74,3 +74,20 @@ def test_bad_arguments_are_refused_with_the_reason(tmp_path):
     with pytest.raises(SystemExit, match="not named <group>_s<seed>"):
         study_script._group_of([str(ROOT / "docs" / "results" / "trials.csv")])
     assert not any(tmp_path.iterdir())  # refused before anything ran
+
+
+def test_a_config_of_studies_config_is_trained_through_the_config_dir(monkeypatch, tmp_path):
+    """combined lives in studies/config: the training command adds it to Hydra's search path."""
+    calls = []
+
+    def record(cmd, log):
+        calls.append(cmd)
+        raise RuntimeError("stop after the first command")
+
+    monkeypatch.setattr(study_script, "_run", record)
+    with pytest.raises(RuntimeError, match="stop after"):
+        study_script.main(["combined", "--group", "cmb", "--seeds", "0", "--runs", str(tmp_path)])
+    cmd = calls[0]
+    assert cmd[1] == str(ROOT / "recipes" / "d3qn.py")
+    assert cmd[cmd.index("--config-dir") + 1] == str(ROOT / "studies" / "config")
+    assert cmd[cmd.index("--config-name") + 1] == "combined" and "seed=0" in cmd and "name=cmb_s0" in cmd
