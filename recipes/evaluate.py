@@ -1,6 +1,14 @@
 """Reproduce Table I (paper §V-B): TD and T of random / baseline / proposed on maps A, B, C.
 
-    python recipes/evaluate.py [--trials N] [--maps map_a,map_b] [--config F] [key=value ...]
+    python recipes/evaluate.py [--trials N] [--maps map_a,path/to/map.yaml] [--no-generalisation]
+                               [--config F] [Hydra overrides: key=value, +key=value ...]
+
+The settings are ``recipes/config/evaluate.yaml``, composed by Hydra: overrides use the
+training recipe's syntax (``out_dir=docs/results``, ``methods.baseline=null``,
+``+methods.proposed_s1=runs/s1/checkpoint.pt``). ``--trials`` and ``--maps`` are short
+forms for quick looks (``--trials`` sets the generalisation maps' trials too).
+Outputs go to ``out_dir`` (``runs/eval`` by default, git-ignored); the committed table in
+``docs/results/`` is rewritten only with ``out_dir=docs/results``.
 
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
@@ -23,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import yaml
 from scipy import stats
 
 from vertinav.envs.disturbance import AirDisturbance
@@ -38,28 +45,34 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 }
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
-KNOWN_KEYS = {"seed", "trials", "maps", "flight_time_cap", "start_noise", "methods", "generalisation", "out_dir",
-              "record", "threads", "depth_noise", "jobs", "epsilon", "disturbance"}
 
 
 def load_config(path, overrides) -> dict:
-    cfg = yaml.safe_load(Path(path).read_text())
-    for item in overrides:
-        if "=" not in item:
-            raise SystemExit(f"override {item!r} is not key=value")
-        key, value = item.split("=", 1)
-        node, parts = cfg, key.split(".")
-        for p in parts[:-1]:
-            if p not in node or not isinstance(node[p], dict):
-                raise SystemExit(f"unknown config key {key!r}")
-            node = node[p]
-        if parts[-1] not in node and not (len(parts) > 1 and parts[0] == "methods"):
-            raise SystemExit(f"unknown config key {key!r}; known: {sorted(node)}")
-        node[parts[-1]] = yaml.safe_load(value)
-    unknown = set(cfg) - KNOWN_KEYS
-    if unknown:
-        raise SystemExit(f"unknown config key(s) {sorted(unknown)}; known: {sorted(KNOWN_KEYS)}")
-    return cfg
+    """The evaluation config at ``path`` composed by Hydra with ``overrides``, as a plain dict.
+
+    Hydra's struct mode names an unknown key (``+key=value`` adds one, e.g. a method).
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise SystemExit(f"evaluation config {path} does not exist")
+    try:
+        with initialize_config_dir(str(path.parent), version_base="1.3"):
+            cfg = compose(path.stem, overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        raise SystemExit(f"evaluation config: {err}") from None
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def picture_name(map_name: str) -> str:
+    """A file-name part for a map given by name, ``procedural:<seed>`` or a path to a YAML file."""
+    if map_name.endswith((".yaml", ".yml")):
+        map_name = Path(map_name).stem
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in map_name)
 
 
 def summarise(values) -> dict:
@@ -77,9 +90,12 @@ def main(argv=None):
     ap.add_argument("--maps", default=None, help="comma-separated maps (default: the config's)")
     ap.add_argument("--no-generalisation", action="store_true")
     args, overrides = ap.parse_known_args(argv)
+    if args.trials is not None:
+        if args.trials < 1:
+            raise SystemExit(f"--trials must be >= 1, got {args.trials}")
+        # the short form goes first: an explicit override (generalisation.trials=2) still wins
+        overrides = [f"trials={args.trials}", f"generalisation.trials={args.trials}"] + overrides
     cfg = load_config(args.config, overrides)
-    if args.trials:
-        cfg["trials"] = args.trials
     if args.maps:
         cfg["maps"] = args.maps.split(",")
     torch.set_num_threads(int(cfg["threads"]))
@@ -212,7 +228,7 @@ def plot_results(out, summary, rows, paths_by_map):
                         label=method if k == 0 else None)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / f"trajectories_{m.replace(':', '_')}.png", dpi=100)
+        fig.savefig(out / f"trajectories_{picture_name(m)}.png", dpi=100)
         plt.close(fig)
     maps = list(summary)
     fig, axes = plt.subplots(1, len(maps), figsize=(3.2 * len(maps), 3.6), squeeze=False)

@@ -172,6 +172,42 @@ def test_unknown_map_and_key_are_refused(tiny_checkpoint):
         EVALUATE.main(["bogus=1"])
 
 
+def test_default_outputs_go_to_an_ignored_run_folder():
+    """A quick look from the README never writes into the committed docs/results/."""
+    import subprocess
+
+    cfg = EVALUATE.load_config(EVALUATE.CONFIG, [])
+    assert cfg["out_dir"] == "runs/eval"
+    ignored = subprocess.run(["git", "check-ignore", "-q", "runs/eval/table1.md"], cwd=ROOT)
+    assert ignored.returncode == 0
+    assert EVALUATE.load_config(EVALUATE.CONFIG, ["out_dir=docs/results"])["out_dir"] == "docs/results"
+    with pytest.raises(SystemExit, match="--trials"):
+        EVALUATE.main(["--trials", "-3"])
+
+
+def test_a_map_given_by_path_evaluates_and_draws(tmp_path, tiny_checkpoint):
+    src = ROOT / "vertinav" / "maps" / "map_a.yaml"
+    nested = tmp_path / "some" / "dir"
+    nested.mkdir(parents=True)
+    (nested / "my_map.yaml").write_text(src.read_text())
+    out = tmp_path / "out"
+    summary = EVALUATE.main(["--trials", "2", "--maps", str(nested / "my_map.yaml"), "--no-generalisation",
+                             f"methods.proposed={tiny_checkpoint}", "methods.baseline=null", "flight_time_cap=2",
+                             f"out_dir={out}", "record.trials=0"])
+    assert str(nested / "my_map.yaml") in summary
+    assert (out / "trajectories_my_map.png").stat().st_size > 5000
+    assert EVALUATE.picture_name("procedural:90001") == "procedural_90001"
+
+
+def test_a_method_is_added_with_hydras_plus(tmp_path, tiny_checkpoint):
+    summary = EVALUATE.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", "~methods.baseline",
+                             "~methods.proposed", f"+methods.agent_s1={tiny_checkpoint}", "flight_time_cap=1",
+                             f"out_dir={tmp_path}", "record.trials=0"])
+    assert set(summary["map_a"]) == {"random", "agent_s1"}
+    with pytest.raises(SystemExit, match="agent_s2"):
+        EVALUATE.main([f"methods.agent_s2={tiny_checkpoint}"])
+
+
 def _job(checkpoint, epsilon, trials=3, disturbance=None):
     from vertinav.eval.protocol import evaluate_job
 
