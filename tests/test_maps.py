@@ -108,8 +108,8 @@ HULL_HEIGHT = 2 * QuadrotorParams().body_size[2]
 def test_every_bar_leaves_exactly_one_passage(name):
     """A low bar can only be climbed over and a high bar only ducked under: no sneaking round the other side.
 
-    (Session 3 found a baseline agent lapping map C at 2.8-2.9 m, above 2.6 m
-    high bars under a 3.0 m ceiling; the bars now reach the ceiling / floor.)
+    (A bar that left a gap to the ceiling was flown over: a baseline agent lapped map C at
+    2.8-2.9 m, above 2.6 m high bars under a 3.0 m ceiling. Bars reach the ceiling / floor.)
     """
     m = load_map(name)
     bars = [ob for ob in m.obstacles if ob.kind == "bar"]

@@ -1,8 +1,9 @@
-"""The kept trials in studies/data/seeds/ agree with the figures the report quotes.
+"""The kept trials in studies/data/ give the figures the studies found (studies/journal.md).
 
-Seed pairs 1-3 were trained again in later sessions; their greedy trials must give
-the per-seed means of the session-7 table (kept in greedy_td_s1-4.json), which is
-the claim "a 150k-frame run is a function of its seed" in studies/journal.md.
+The figures are pinned here against the data, not against the journal's prose: a reworded
+sentence fails nothing, a changed trial file or a changed compare_seeds does. Seed pairs 1-3
+were trained twice; their second greedy trials give the per-seed means kept from the first
+(greedy_td_s1-4.json): a 150k-frame run is a function of its seed.
 """
 
 import csv
@@ -12,9 +13,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SEEDS = ROOT / "studies" / "data" / "seeds"
-REPORT = ROOT / "studies" / "journal.md"
 # seed 0 of the default reward: Table I's trials (absolute, so SEEDS / TABLE1 is TABLE1)
 TABLE1 = str(ROOT / "docs" / "results" / "trials.csv")
 
@@ -29,7 +29,7 @@ def seed_means(path, trials=12):
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_retrained_seed_pairs_reproduce_the_session7_means(seed):
+def test_retrained_seed_pairs_reproduce_their_first_means(seed):
     quoted = json.loads((SEEDS / "greedy_td_s1-4.json").read_text())["means"]
     measured = seed_means(SEEDS / f"greedy_s{seed}.csv")
     for map_name, groups in quoted.items():
@@ -50,7 +50,7 @@ def _compare_seeds():
 # greedy trials of the default reward, pairs 0-3: seed 0 is the committed pair, whose first 12 trials of Table I are these
 GREEDY_0_3 = [TABLE1] + [f"greedy_s{s}.csv" for s in (1, 2, 3)]
 
-# the Summary table of studies/journal.md: (trials files, pair, metric) -> ratios of seed means on A / B / C
+# the journal's Summary table: (trials files, pair, metric) -> ratios of seed means on A / B / C
 SUMMARY_ROWS = [
     ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "travel_distance", "1.92 / 2.98 / 3.45"),
     ([f"push_s{s}.csv" for s in range(6)], ("mu01", "baseline"), "flight_time", "1.79 / 3.77 / 4.41"),
@@ -61,21 +61,21 @@ SUMMARY_ROWS = [
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "travel_distance", "2.21 / 1.68 / 5.57"),
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "flight_time", "2.85 / 2.34 / 4.35"),
     ([f"pushtrained{v}_push_s{s}.csv" for v in ("", "_nolidarend") for s in range(3)], ("pushnl", "pushbase"), "abs_net_progress", "0.61 / 0.60 / 1.84"),
-    # session 13: off_level_face=toward_cruise (face_s<s>) against the default (mu01_s<s>), pairs 1 and 4, with the push
+    # off_level_face=toward_cruise (face_s<s>) against the default (mu01_s<s>), pairs 1 and 4, with the push
     ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "travel_distance", "0.46 / 0.73 / 0.33"),
     ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "flight_time", "0.71 / 1.35 / 0.70"),
     ([f"{v}push_s{s}.csv" for v in ("", "face_") for s in (1, 4)], ("face", "baseline"), "abs_net_progress", "0.61 / 0.71 / 0.30"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "travel_distance", "1.22 / 1.63 / 1.65"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "flight_time", "1.53 / 2.17 / 2.36"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (1, 4)], ("facewide", "baseline"), "abs_net_progress", "1.65 / 1.61 / 1.78"),
-    # session 14: wide faces on pairs 0, 1, 2, 4 against the default on the same pairs
+    # wide faces on pairs 0, 1, 2, 4 against the default on the same pairs
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "travel_distance", "1.17 / 1.55 / 1.65"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "flight_time", "1.06 / 2.23 / 2.16"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in (0, 1, 2, 4)], ("facewide", "baseline"), "abs_net_progress", "1.57 / 1.52 / 1.76"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "travel_distance", "1.67 / 2.12 / 2.18"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "flight_time", "1.49 / 2.74 / 2.73"),
     ([f"{v}push_s{s}.csv" for v in ("", "facewide_") for s in range(6)], ("facewide", "baseline"), "abs_net_progress", "2.08 / 2.10 / 2.28"),
-    # session 15: the swept-path turning zone (path05_s<s>) on pairs 0-3, with the push and greedy
+    # the swept-path turning zone (path05_s<s>) on pairs 0-3, with the push and greedy
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "travel_distance", "3.20 / 4.28 / 3.44"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "flight_time", "2.21 / 3.88 / 4.75"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(4)], ("path05", "baseline"), "abs_net_progress", "5.36 / 4.35 / 3.33"),
@@ -84,7 +84,7 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "flight_time", "1.63 / 2.35 / 3.15"),
     (GREEDY_0_3 + [f"path05_greedy_s{s}.csv" for s in range(4)], ("path05", "baseline"), "abs_net_progress", "5.76 / 5.98 / 4.12"),
     (GREEDY_0_3, ("mu01", "baseline"), "travel_distance", "1.48 / 3.84 / 4.90"),
-    # session 16: the swept path on all six pairs; seed 4's default greedy trials are kept only as TD means
+    # the swept path on all six pairs; seed 4's default greedy trials are kept only as TD means
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "travel_distance", "2.26 / 2.92 / 2.48"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "flight_time", "2.04 / 3.20 / 3.43"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_") for s in range(6)], ("path05", "baseline"), "abs_net_progress", "2.63 / 2.74 / 1.93"),
@@ -94,7 +94,7 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"path05_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("path05", "baseline"), "abs_net_progress", "5.66 / 5.47 / 4.26"),
     (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "flight_time", "1.45 / 2.46 / 2.68"),
     (GREEDY_0_3 + ["greedy_s5.csv"], ("mu01", "baseline"), "abs_net_progress", "2.88 / 2.92 / 3.00"),
-    # session 16: the swept path without the Lidar episode end (path05nl_s<s>), pairs 0 and 3
+    # the swept path without the Lidar episode end (path05nl_s<s>), pairs 0 and 3
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "travel_distance", "6.90 / 8.65 / 10.86"),
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05nl", "baseline"), "abs_net_progress", "2.67 / 1.49 / 2.23"),
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("path05", "path05nl") for s in (0, 3)], ("path05", "baseline"), "travel_distance", "4.92 / 3.96 / 3.68"),
@@ -107,16 +107,16 @@ SUMMARY_ROWS = [
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("path05", "baseline"), "abs_net_progress", "3.72 / 1.50 / 2.67"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "travel_distance", "4.07 / 6.32 / 7.61"),
     ([f"{v}push_s{s}.csv" for v in ("", "path05_", "path05nl_") for s in (0, 3)], ("mu01", "baseline"), "abs_net_progress", "3.57 / 4.60 / 5.71"),
-    # session 16: the combined reading (combo_s<s>), pairs 0 and 3, greedy
+    # the combined reading (combo_s<s>), pairs 0 and 3, greedy
     ([TABLE1, "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "travel_distance", "5.97 / 7.60 / 4.72"),
     ([TABLE1, "greedy_s3.csv", "combo_greedy_s0.csv", "combo_greedy_s3.csv"], ("combo", "baseline"), "abs_net_progress", "5.41 / 6.40 / 3.20"),
-    # session 17: the combined reading on all six pairs, with the push
+    # the combined reading on all six pairs, with the push
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "travel_distance", "2.39 / 4.44 / 3.26"),
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "flight_time", "1.95 / 4.26 / 3.65"),
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "baseline"), "abs_net_progress", "2.41 / 2.81 / 1.90"),
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "mu01"), "abs_net_progress", "1.56 / 1.66 / 1.16"),
     ([f"{v}push_s{s}.csv" for v in ("", "combo_", "path05_") for s in range(6)], ("combo", "mu01"), "travel_distance", "1.24 / 1.49 / 0.94"),
-    # session 17: the combined reading on all six pairs, greedy
+    # the combined reading on all six pairs, greedy
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)], ("combo", "baseline"), "travel_distance", "1.49 / 2.02 / 2.19", ["--seed-means", "greedy_td_s4.json"]),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("combo", "mu01"), "travel_distance", "1.43 / 1.56 / 1.18", ["--seed-means", "greedy_td_s4.json"]),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in range(6)] + [f"path05_greedy_s{s}.csv" for s in range(6)], ("combo", "path05"), "travel_distance", "1.05 / 1.13 / 1.42", ["--seed-means", "greedy_td_s4.json"]),
@@ -124,7 +124,7 @@ SUMMARY_ROWS = [
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "flight_time", "1.39 / 2.75 / 2.25"),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"combo_greedy_s{s}.csv" for s in (0, 1, 2, 3, 5)], ("combo", "baseline"), "abs_net_progress", "5.24 / 3.83 / 3.88"),
     (GREEDY_0_3 + ["greedy_s5.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("combo", "path05") for s in (0, 1, 2, 3, 5)], ("combo", "path05"), "abs_net_progress", "0.93 / 0.70 / 0.91"),
-    # session 18: the combined reading with a 48 x 64 camera (cam64_s<s>), pairs 0 and 3
+    # the combined reading with a 48 x 64 camera (cam64_s<s>), pairs 0 and 3
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "travel_distance", "7.46 / 7.11 / 4.59"),
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "abs_net_progress", "6.88 / 6.68 / 3.80"),
     ([TABLE1, "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 3)], ("cam64", "baseline"), "flight_time", "1.66 / 1.75 / 2.68"),
@@ -141,7 +141,7 @@ SUMMARY_ROWS = [
     ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "combo"), "travel_distance", "1.22 / 0.89 / 1.01"),
     ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("cam64", "baseline"), "travel_distance", "6.13 / 5.39 / 6.62"),
     ([TABLE1, "greedy_s2.csv", "greedy_s3.csv"] + [f"{v}_greedy_s{s}.csv" for v in ("cam64", "combo") for s in (0, 2, 3)], ("combo", "baseline"), "travel_distance", "5.03 / 6.08 / 6.59"),
-    # session 19: camera-matched pairs, the combined reading and the baseline reward both at 48 x 64 (cam64base_s<s>), pairs 0, 2, 3
+    # camera-matched pairs, the combined reading and the baseline reward both at 48 x 64 (cam64base_s<s>), pairs 0, 2, 3
     ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "travel_distance", "1.68 / 2.12 / 3.88"),
     ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "abs_net_progress", "1.59 / 2.50 / 2.25"),
     ([f"{v}_greedy_s{s}.csv" for v in ("cam64", "cam64base") for s in (0, 2, 3)], ("cam64", "cam64base"), "flight_time", "1.88 / 3.29 / 14.08"),
@@ -173,8 +173,6 @@ def test_summary_ratios_come_from_the_kept_trials(files, pair, metric, quoted, e
     ratios = [line.split("|")[2].strip() for line in text.splitlines()
               if line.startswith(("| map_a | ", "| map_b | ", "| map_c | ")) and line.split("|")[2].strip()[:1].isdigit()]
     assert " / ".join(ratios) == quoted
-    report = REPORT.read_text()
-    assert quoted in report  # the figure the report quotes is the one the kept trials give
 
 
 def _collisions_on(path, map_name):
@@ -185,12 +183,10 @@ def _collisions_on(path, map_name):
 
 
 def test_the_48x64_camera_crash_counts_on_map_c():
-    """Session 18: the combined reading crashes on C at 36 x 48 and not at 48 x 64 (seeds 0 and 3)."""
+    """The combined reading crashes on C at 36 x 48 and not at 48 x 64 (seeds 0 and 3)."""
     counts = {(cam, kind): sum(_collisions_on(SEEDS / f"{cam}_{kind}_s{s}.csv", "map_c") for s in (0, 3))
               for cam in ("combo", "cam64") for kind in ("greedy", "push")}
     assert counts == {("combo", "greedy"): 20, ("cam64", "greedy"): 0, ("combo", "push"): 21, ("cam64", "push"): 6}
-    report = REPORT.read_text()
-    assert "20 of 24 greedy trials crashed at 36 x 48, none at 48 x 64; with the push 21 of 24, then 6" in report
 
 
 def _vertical_action_share(path, method):
@@ -203,16 +199,14 @@ def _vertical_action_share(path, method):
 
 
 def test_the_bobbing_baseline_is_one_run_not_the_reward():
-    """Session 19: baseline seed 0 bobs in place at 36 x 48 (Table I's), and flies forward at 48 x 64."""
+    """Baseline seed 0 bobs in place at 36 x 48 (Table I's), and flies forward at 48 x 64."""
     bobbing = _vertical_action_share(TABLE1, "baseline")
     flying = _vertical_action_share(SEEDS / "cam64base_greedy_s0.csv", "cam64base_s0")
     assert (round(bobbing, 3), round(flying, 3)) == (0.974, 0.033)
-    report = REPORT.read_text()
-    assert "97.4 % of its actions climb or descend at 36 x 48, 3.3 % at 48 x 64" in report
 
 
 def test_the_camera_matched_table1_of_seed_0():
-    """Session 19: Table I's protocol (35 trials) on the seed-0 pair, both rewards at 48 x 64."""
+    """Table I's protocol (35 trials) on the seed-0 pair, both rewards at 48 x 64."""
     table = json.loads((SEEDS.parent / "cam64_s0" / "table1.json").read_text())
     for m in "ABC":
         assert all(table[m][method]["trials"] == 35 for method in ("random", "baseline", "proposed"))
@@ -220,7 +214,5 @@ def test_the_camera_matched_table1_of_seed_0():
     td = " / ".join(f"{table[m]['proposed']['td_mean'] / table[m]['baseline']['td_mean']:.2f}" for m in "ABC")
     t = " / ".join(f"{table[m]['proposed']['t_mean'] / table[m]['baseline']['t_mean']:.2f}" for m in "ABC")
     assert (td, t) == ("1.19 / 1.51 / 1.89", "1.16 / 3.10 / 7.97")
-    report = REPORT.read_text()
-    assert f"TD ratio {td}" in report and f"T ratio {t}" in report
     with open(SEEDS.parent / "cam64_s0" / "trials.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == 3 * 3 * 35
