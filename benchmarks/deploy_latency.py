@@ -27,7 +27,7 @@ import yaml
 
 def default_checkpoint(path: Path, height: int = 36, width: int = 48) -> Path:
     from vertinav.modules import make_q_network
-    from vertinav.training.checkpoint import save_atomic
+    from vertinav.policy import save_atomic
 
     recipe_path = Path(__file__).resolve().parents[1] / "recipes" / "config" / "d3qn.yaml"
     recipe = yaml.safe_load(recipe_path.read_text()) if recipe_path.exists() else {}

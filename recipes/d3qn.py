@@ -23,14 +23,13 @@ from torchrl.envs import MultiStepTransform, RewardSum
 from torchrl.record.loggers import get_logger
 
 from vertinav.training.builders import make_eval_env, make_exploration, make_loss, make_model, make_train_env
-from vertinav.training.checkpoint import (CheckpointError, export_policy, load_checkpoint, rng_state, save_atomic,
-                                         set_rng_state)
+from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
+from vertinav.training.checkpoint import rng_state, set_rng_state
 from vertinav.training.evaluation import fly_greedy
 from vertinav.training.learner import gradient_step
 
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
                ("next", "truncated")]
-FORMAT = "vertinav-d3qn-1"
 
 
 def load_weights(module: torch.nn.Module, state: dict, what: str, path):

@@ -36,7 +36,7 @@ from scipy import stats
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
-from vertinav.training.checkpoint import load_q_network
+from vertinav.policy import load_q_network
 
 PAPER_TABLE1 = {  # TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},

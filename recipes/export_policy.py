@@ -1,17 +1,25 @@
-"""Export a training checkpoint as a slim policy file (config + network) for evaluation and deployment.
+"""Export a training checkpoint as a slim policy file (config + network), or describe one.
 
-    python recipes/export_policy.py runs/d3qn_proposed/checkpoint.pt checkpoints/d3qn_proposed.pt [--note TEXT]
+    python recipes/export_policy.py runs/d3qn_proposed/checkpoint.pt my_policy.pt [--note TEXT]
+    python recipes/export_policy.py checkpoints/d3qn_proposed.pt --describe
+
+The policy file (vertinav.policy) is what evaluation and deployment read.
 """
 
 import argparse
 
-from vertinav.training.checkpoint import export_policy
+from vertinav.policy import CheckpointError, describe_policy, export_policy
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("src")
-    ap.add_argument("dst")
+    ap.add_argument("dst", nargs="?")
     ap.add_argument("--note", default="")
+    ap.add_argument("--describe", action="store_true", help="print what the file holds, write nothing")
     args = ap.parse_args()
-    path = export_policy(args.src, args.dst, args.note)
-    print(f"wrote {path}")
+    if not args.describe and args.dst is None:
+        ap.error("give a destination file, or --describe")
+    try:
+        print(describe_policy(args.src) if args.describe else f"wrote {export_policy(args.src, args.dst, args.note)}")
+    except CheckpointError as err:
+        raise SystemExit(str(err)) from None

@@ -29,7 +29,7 @@ from vertinav.envs.rewards import ZONE_NAMES
 from vertinav.eval.progress import circuit_progress, turn_backs
 from vertinav.eval.protocol import trial_env
 from vertinav.modules import make_qvalue_actor
-from vertinav.training.checkpoint import load_q_network
+from vertinav.policy import load_q_network
 
 
 @torch.no_grad()

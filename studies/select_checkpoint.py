@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from selection import DEFAULT_VALIDATION_MAPS, select_snapshot
-from vertinav.training.checkpoint import export_policy
+from vertinav.policy import export_policy
 
 
 def main(argv=None):

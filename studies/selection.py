@@ -26,7 +26,7 @@ from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.eval.protocol import fly_trials, trial_env
 from vertinav.modules import make_qvalue_actor
-from vertinav.training.checkpoint import CheckpointError, load_q_network
+from vertinav.policy import CheckpointError, load_q_network
 
 DEFAULT_VALIDATION_MAPS = ("train", "procedural:80001", "procedural:80002")
 TEST_MAPS = {"map_a", "map_b", "map_c", "procedural:90001", "procedural:90002", "procedural:90003"}

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from vertinav.eval.protocol import evaluate_job
-from vertinav.training.checkpoint import load_q_network
+from vertinav.policy import load_q_network
 
 ROOT = Path(__file__).resolve().parent.parent
 TRIALS_CSV = ROOT / "docs" / "results" / "trials.csv"

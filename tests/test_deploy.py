@@ -29,7 +29,7 @@ from vertinav.deploy.controller import FLYING, LANDED, TAKING_OFF, FlightControl
 from vertinav.deploy.recording import FlightRecorder, read_flight, record_sim_flight
 from vertinav.envs import DEFAULT_ACTIONS
 from vertinav.modules import make_q_network
-from vertinav.training.checkpoint import CheckpointError, save_atomic
+from vertinav.policy import CheckpointError, save_atomic
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,7 +15,7 @@ import yaml
 from vertinav.eval import FlightRecording, RecordingError, read_recording, write_recording
 from vertinav.eval.video import write_trial_video
 from vertinav.modules import make_q_network
-from vertinav.training.checkpoint import save_atomic
+from vertinav.policy import save_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 spec = importlib.util.spec_from_file_location("evaluate_recipe", ROOT / "recipes" / "evaluate.py")
@@ -137,7 +137,7 @@ def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
     """A checkpoint trained with a non-default depth camera is evaluated through that camera, not resized."""
     camera = {"height": 24, "width": 32, "hfov_deg": 70.0}
     small = save_untrained_checkpoint(tmp_path / "small_camera.pt", 24, 32, {"camera": camera})
-    from vertinav.training.checkpoint import load_q_network
+    from vertinav.policy import load_q_network
 
     info = load_q_network(small)[1]
     assert (info["height"], info["width"]) == (24, 32)

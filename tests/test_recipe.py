@@ -11,7 +11,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
-from vertinav.training.checkpoint import CheckpointError, load_checkpoint, load_q_network
+from vertinav.policy import CheckpointError, load_checkpoint, load_q_network
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = str(ROOT / "recipes" / "config")
@@ -143,7 +143,7 @@ def test_unknown_key_is_an_error_naming_it(tmp_path):
 
 
 def test_export_policy_is_slim_and_loads(tmp_path, smoke_run):
-    from vertinav.training.checkpoint import export_policy
+    from vertinav.policy import export_policy
 
     run_dir, _ = smoke_run
     dst = export_policy(run_dir / "checkpoint.pt", tmp_path / "policy.pt", note="smoke")
@@ -154,9 +154,21 @@ def test_export_policy_is_slim_and_loads(tmp_path, smoke_run):
     assert torch.equal(net(x), full(x))
 
 
+def test_describe_policy_names_reward_readings_and_input():
+    from vertinav.policy import describe_policy
+
+    text = describe_policy(ROOT / "checkpoints" / "d3qn_proposed.pt")
+    assert "reward: proposed" in text and "clearance_gating" in text and "weight: 0.1" in text
+    assert "6 frames of 36 x 48 depth" in text and "10 actions" in text
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "export_policy.py"),
+                          str(ROOT / "checkpoints" / "d3qn_baseline.pt"), "--describe"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "reward: baseline, readings: []" in out.stdout
+
+
 # The combined reading with a 48 x 64 camera, as overrides (the named configs are in studies/config).
-COMBINED = ["+env.env.reward_params.turning_path_half_width=0.5", "env.env.terminate_on_lidar=false",
-            "+env.env.reward_params.off_level_face=toward_cruise", "+env.env.reward_params.face_min_span_deg=36"]
+COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
+            "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
 CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
 
 

@@ -11,7 +11,7 @@ import torch
 
 import select_checkpoint
 from selection import run_snapshots, select_snapshot, validate_policy
-from vertinav.training.checkpoint import CheckpointError, load_checkpoint
+from vertinav.policy import CheckpointError, load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 PROPOSED, BASELINE = ROOT / "checkpoints" / "d3qn_proposed.pt", ROOT / "checkpoints" / "d3qn_baseline.pt"

@@ -89,7 +89,7 @@ class PolicyRunner:
 
     Args:
         checkpoint_path: a recipe checkpoint (``checkpoint.pt``); loaded with
-            ``weights_only=True`` through :func:`~vertinav.training.checkpoint.load_q_network`.
+            ``weights_only=True`` through :func:`~vertinav.policy.load_q_network`.
         envelope: a :class:`SafetyEnvelope` (default: the paper's, §V-B2) or a mapping for
             :meth:`SafetyEnvelope.from_dict`.
         frame_timeout: seconds without a valid frame after which :meth:`tick` hovers and
@@ -108,7 +108,7 @@ class PolicyRunner:
     def __init__(self, checkpoint_path, envelope=None, frame_timeout: float = 0.5, max_faults: int = 5,
                  device: str = "cpu", twist_scale: dict | None = None, input_shape=None,
                  control_period: float | None = None):
-        from vertinav.training.checkpoint import load_q_network
+        from vertinav.policy import load_q_network
 
         self.checkpoint_path = Path(checkpoint_path)
         net, info = load_q_network(checkpoint_path)

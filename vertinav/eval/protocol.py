@@ -17,7 +17,7 @@ from vertinav.envs import make_env
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
-from vertinav.training.checkpoint import load_q_network
+from vertinav.policy import load_q_network
 
 
 def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None,
