@@ -1,11 +1,12 @@
 """What the reward pays for scripted flights at a bar, zone by zone.
 
     python studies/crossing_reward.py [--reward proposed] [--param key=value ...]
+        [--reading NAME[:key=value,...] ...] [--literal]
 
 Start 1 of the training maze faces a low bar (top 1.35 m) 2 m ahead. Scripted
 flights: climb to a height, fly over the bar, descend back to the 1.2 m
 cruise altitude; and a climb that stops at 1.7 m, where a trained agent
-(proposed seed 2 with ``yaw_count_reset=forward``) hovered.
+(proposed seed 2 of round 5, trained with a yaw-count option since removed) hovered.
 
 Start 2 faces a high bar (1.15-3.0 m) 2 m ahead. Placed at 2.2 m, where
 agents that stayed high after a low bar turned back (studies/journal.md, round 7):

@@ -1,6 +1,7 @@
 """What the reward pays at a person standing 4 m behind a low bar (test map C).
 
-    python studies/person_reward.py [--reward proposed] [--param key=value ...] [--quick]
+    python studies/person_reward.py [--reward proposed] [--param key=value ...]
+        [--reading NAME[:key=value,...] ...] [--literal] [--quick]
 
 On map C the corridor from start 0 runs along +x: a low bar at x = 10 m (top 1.35 m),
 a person 1.75 m tall at (14.0, -0.6) (head top 1.73 m), then a high bar at x = 18 m

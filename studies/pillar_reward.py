@@ -1,6 +1,7 @@
 """What the reward pays for getting past the pillar in mid-corridor.
 
-    python studies/pillar_reward.py [--reward proposed] [--param key=value ...] [--quick]
+    python studies/pillar_reward.py [--reward proposed] [--param key=value ...]
+        [--reading NAME[:key=value,...] ...] [--literal] [--quick]
 
 Every map has a pillar (radius 0.3 m) in the middle of the 3 m corridor at arc 62 m,
 which leaves two 1.2 m gaps. Start 3 of test map A (arc 57 m, at (35, 20) heading -x)

@@ -52,32 +52,74 @@ def fly(sim, plan: list, max_steps: int = 200, start: int = 0, altitude: float |
             "min_down": min_down, "contact": bool(obs["contact"])}
 
 
-def parse_params(items: list[str]) -> dict:
-    """``["key=value", ...]`` to reward params: numbers as floats, anything else as a word."""
-    params = {}
+def _value(text: str):
+    """A number as a float, ``null`` / ``none`` as None, anything else as a word."""
+    if text.lower() in ("null", "none"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _pairs(items: list[str], option: str) -> dict:
+    out = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"--param {item!r} is not key=value")
+            raise SystemExit(f"{option} {item!r} is not key=value")
         key, value = item.split("=", 1)
-        try:
-            params[key] = float(value)
-        except ValueError:
-            params[key] = value
-    return params
+        out[key] = _value(value)
+    return out
+
+
+def parse_params(items: list[str]) -> dict:
+    """``["key=value", ...]`` to the paper's reward params: numbers as floats, anything else as a word."""
+    return _pairs(items, "--param")
+
+
+def parse_readings(items: list[str], reward: str, literal: bool = False) -> dict:
+    """The readings of a flight: the reward's defaults (none with ``literal``), then each
+    ``NAME[:key=value,...]`` of ``items`` added, or its params set over the default's."""
+    from vertinav.envs.rewards import DEFAULT_READINGS
+
+    readings = {} if literal else {name: {} for name in DEFAULT_READINGS.get(reward, [])}
+    for item in items:
+        name, _, rest = item.partition(":")
+        if not name:
+            raise SystemExit(f"--reading {item!r}: give NAME[:key=value,...]")
+        params = _pairs([p for p in rest.split(",") if p], f"--reading {name}:")
+        readings[name] = {**readings.get(name, {}), **params}
+    return readings
 
 
 def scripted_arg_parser(doc: str) -> argparse.ArgumentParser:
-    """The options every scripted-flight recipe takes: ``--reward`` and repeated ``--param key=value``."""
+    """The options every scripted-flight study takes: ``--reward``, repeated ``--param key=value``
+    (the paper's parameters), repeated ``--reading NAME[:key=value,...]`` and ``--literal``."""
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--reward", default="proposed")
-    ap.add_argument("--param", action="append", default=[], help="reward_params key=value (a number or a word)")
+    ap.add_argument("--reward", default="proposed", help="proposed (Eqs. 7-9) or baseline (Eq. 10)")
+    ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a paper parameter of the reward (reward_params), a number or a word")
+    ap.add_argument("--reading", action="append", default=[], metavar="NAME[:KEY=VALUE,...]",
+                    help="add a named reading (vertinav/envs/rewards/readings.py), or set params of a default one")
+    ap.add_argument("--literal", action="store_true",
+                    help="start from no readings (the paper literally) instead of the reward's defaults")
     return ap
 
 
 def scripted_sim(map_name: str, args: argparse.Namespace):
     """A ``NavSimulator`` on ``map_name`` for scripted flights: exact start poses, and only
-    real contact ends a flight, so a pass through the Lidar collision zone is scored whole."""
+    real contact ends a flight, so a pass through the Lidar collision zone is scored whole.
+    Prints the reward it flies with; a parameter or reading the reward does not know is an error."""
     from vertinav.envs import NavSimulator
 
-    return NavSimulator({"map": map_name, "reward": args.reward, "reward_params": parse_params(args.param),
-                         "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    params = parse_params(args.param)
+    readings = parse_readings(args.reading, args.reward, args.literal)
+    try:
+        sim = NavSimulator({"map": map_name, "reward": args.reward, "reward_params": params,
+                            "reward_readings": readings,
+                            "start_noise": {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, "terminate_on_lidar": False})
+    except ValueError as err:
+        raise SystemExit(f"{err}\n(here: --param KEY=VALUE sets a paper parameter, "
+                         "--reading NAME[:KEY=VALUE,...] a reading)") from None
+    print(f"{args.reward} reward, params {params or 'of the paper'}, readings {readings or 'none (literal)'}")
+    return sim

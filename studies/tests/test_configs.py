@@ -16,8 +16,9 @@ from omegaconf import OmegaConf
 ROOT = Path(__file__).resolve().parents[2]
 STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" / "config"
 
-COMBINED = ["+env.env.reward_params.turning_path_half_width=0.5", "env.env.terminate_on_lidar=false",
-            "+env.env.reward_params.off_level_face=toward_cruise", "+env.env.reward_params.face_min_span_deg=36"]
+# the overrides that trained the kept results, in the present keys (studies/journal.md's preamble maps the old ones)
+COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
+            "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
 CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
 NAMED = [("combined", "d3qn", COMBINED), ("combined_cam64", "d3qn", COMBINED + CAM64), ("baseline_cam64", "baseline", CAM64)]
 
@@ -55,3 +56,22 @@ def test_the_training_command_reads_a_studies_config():
 def test_the_studies_configs_do_not_shadow_a_recipe():
     """--config-dir puts studies/config before recipes/config: a same-named file would replace the recipe."""
     assert not {p.name for p in STUDIES_CONFIG.glob("*.yaml")} & {p.name for p in RECIPES_CONFIG.glob("*.yaml")}
+
+
+@pytest.mark.parametrize("config_name,readings", [
+    ("combined", {"clearance_gating": {"hull_half_height": 0.05}, "cruise_altitude": {"altitude": 1.2, "weight": 0.1},
+                  "swept_path": {"half_width": 0.5}, "face_toward_cruise": {"band": 0.2, "min_span_deg": 36.0}}),
+    ("baseline_cam64", None),
+])
+def test_the_simulator_flies_the_named_readings(config_name, readings):
+    """The readings the simulator builds from the named config, with every parameter's value."""
+    from dataclasses import asdict
+
+    from vertinav.envs.rewards import BaselineReward, make_reward
+
+    env = OmegaConf.to_container(compose_study(config_name).env.env)
+    reward = make_reward(env["reward"], env["reward_params"], env["reward_readings"])
+    if readings is None:
+        assert isinstance(reward, BaselineReward)
+    else:
+        assert {r.name: asdict(r) for r in reward.readings} == readings

@@ -6,6 +6,9 @@ import pytest
 
 import crossing_reward as study
 
+HIGH_TURN = "at 2.2 m before a high bar: turn back"
+HIGH_UNDER = "at 2.2 m before a high bar: descend, pass under, climb to 1.2 m"
+
 
 @pytest.fixture(scope="module")
 def results():
@@ -31,39 +34,51 @@ def test_with_the_default_weight_a_clean_crossing_pays_more_than_stopping(result
 
 def test_with_the_old_weight_stopping_after_the_climb_pays_most():
     """mu = 0.5 (the default until round 6 of studies/journal.md): lambda = beta makes the
-    descent cost what the climb earned, and the cruise-altitude term charges every step spent high, so the
-    1.85 m crossing nets about zero and stopping after the climb pays most."""
-    old = study.main(["--param", "altitude_weight=0.5"])
+    descent cost what the climb earned, and the cruise-altitude term charges every step spent
+    high, so the 1.85 m crossing nets about zero and stopping after the climb pays most."""
+    old = study.main(["--reading", "cruise_altitude:weight=0.5"])
     totals = [old[f"cross at {h} m and descend to 1.2 m"]["total"] for h in (1.85, 2.0, 2.2)]
     assert totals[0] > totals[1] > totals[2]
     assert abs(totals[0]) < 1.0
     assert old["climb to 1.7 m and stop"]["total"] > totals[0] + 2.0
 
 
-def test_params_reach_the_reward():
-    # without the cruise-altitude term, flying high costs nothing: the 2.2 m crossing nets more
-    flat = study.main(["--param", "altitude_weight=0", "--param", "yaw_count_reset=forward"])
-    assert flat["cross at 2.2 m and descend to 1.2 m"]["total"] > -5.0
+def test_the_literal_paper_pays_every_extra_metre_of_climb(results):
+    """--literal (no readings): Eq. 9 pays the climb for as long as the bar is anywhere in
+    L2/L3 and nothing charges flying high, so the highest crossing pays most. With the default
+    readings the climb pays the same at every height (clearance gating: the up zone ends once
+    the bar is out of the 0.45 m clearance band) and the cruise-altitude term charges the height."""
+    literal = study.main(["--literal"])
+    heights = (1.85, 2.0, 2.2)
+    crossings = [f"cross at {h} m and descend to 1.2 m" for h in heights]
+    up = [literal[k]["per_zone"]["up"] for k in crossings]
+    assert up[0] < up[1] < up[2]
+    default_up = [results[k]["per_zone"]["up"] for k in crossings]
+    assert default_up == pytest.approx([default_up[0]] * 3) and default_up[0] < up[2]
+    totals = [literal[k]["total"] for k in crossings]
+    assert totals[0] < totals[1] < totals[2]
+    assert all(literal[k]["steps"] == results[k]["steps"] for k in results)  # the same flights
+
+
+def test_paper_params_reach_the_reward(results):
+    """lambda = 1 (default 2): the vertical speed costs half in the high-speed and turning
+    zones, so going under the high bar nets more; turning back, at level, pays the same."""
+    half = study.main(["--param", "lam=1"])
+    assert half[HIGH_UNDER]["total"] > results[HIGH_UNDER]["total"] + 5.0
+    assert half[HIGH_TURN]["total"] == pytest.approx(results[HIGH_TURN]["total"])
+
+
+def test_unknown_params_and_readings_are_refused_with_the_reason():
+    with pytest.raises(SystemExit, match="(?s)unknown proposed reward parameter.*altitude_weight.*--reading"):
+        study.main(["--param", "altitude_weight=0.5"])  # a reading's parameter, not the paper's
+    with pytest.raises(SystemExit, match="unknown reward reading 'vertical_penalty'"):
+        study.main(["--reading", "vertical_penalty"])  # removed: no kept result used it
     with pytest.raises(SystemExit, match="key=value"):
-        study.main(["--param", "altitude_weight"])
-
-
-def test_a_free_return_to_cruise_pays_every_crossing(results):
-    """vertical_penalty=away_from_cruise: the descent after the bar is no longer charged, so
-    every crossing nets more than under the literal reading and more than stopping; the
-    stop (no return) pays the same."""
-    free = study.main(["--param", "vertical_penalty=away_from_cruise"])
-    stop = "climb to 1.7 m and stop"
-    assert free[stop]["total"] == pytest.approx(results[stop]["total"])
-    for h in (1.85, 2.0, 2.2):
-        key = f"cross at {h} m and descend to 1.2 m"
-        assert free[key]["total"] > results[key]["total"]
-        assert free[key]["total"] > free[stop]["total"] + 5.0
-        assert free[key]["per_zone"]["up"] == pytest.approx(results[key]["per_zone"]["up"])  # Eq. 9 unchanged
-
-
-HIGH_TURN = "at 2.2 m before a high bar: turn back"
-HIGH_UNDER = "at 2.2 m before a high bar: descend, pass under, climb to 1.2 m"
+        study.main(["--param", "lam"])
+    with pytest.raises(SystemExit, match="key=value"):
+        study.main(["--reading", "cruise_altitude:weight"])
+    with pytest.raises(SystemExit, match="takes no readings"):
+        study.main(["--reward", "baseline", "--reading", "swept_path"])
 
 
 def test_high_bar_flights_end_where_planned(results):
@@ -72,7 +87,7 @@ def test_high_bar_flights_end_where_planned(results):
     assert not under["contact"] and under["x"] > 20.5 and 1.1 < under["z"] < 1.3  # past the bar (x = 19)
 
 
-def test_literal_reading_pays_turning_back_at_a_high_bar_from_above(results):
+def test_without_face_toward_cruise_turning_back_at_a_high_bar_from_above_pays_more(results):
     """Round 7's mechanism (studies/journal.md), scripted: from 2.2 m a high bar fills L2 and
     L3 alike, Eq. 8 reads it as a wall, and turning back nets more than going under it."""
     assert results[HIGH_TURN]["total"] > results[HIGH_UNDER]["total"]
@@ -80,7 +95,9 @@ def test_literal_reading_pays_turning_back_at_a_high_bar_from_above(results):
 
 
 def test_toward_cruise_pays_going_under_and_leaves_low_bars_alone(results):
-    gated = study.main(["--param", "off_level_face=toward_cruise"])
+    """face_toward_cruise: from above the flight level the high bar's face is the way back
+    down (Eq. 9's down zone), not a wall to turn at."""
+    gated = study.main(["--reading", "face_toward_cruise"])
     assert gated[HIGH_UNDER]["total"] > gated[HIGH_TURN]["total"] + 10.0
     assert gated[HIGH_UNDER]["per_zone"]["down"] > 5.0  # Eq. 9 pays the descent
     for key, r in results.items():

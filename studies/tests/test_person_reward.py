@@ -8,8 +8,8 @@ import person_reward as study
 from scripted import fly
 from vertinav.envs import NavSimulator
 
-COMBO = ["--param", "turning_path_half_width=0.5", "--param", "off_level_face=toward_cruise",
-         "--param", "face_min_span_deg=36"]
+# the combined reading of studies/config/combined.yaml
+COMBO = ["--reading", "swept_path:half_width=0.5", "--reading", "face_toward_cruise:min_span_deg=36"]
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,8 @@ def test_both_reference_passes_get_by_the_pillar(quick):
         assert sum(r["zone_steps"].values()) == r["steps"]
 
 
-def test_literal_reading_only_a_pass_through_the_collision_zone_pays(quick):
-    """Default reward: the clean pass rides the turning zone (Eq. 8 charges -v_x) and nets less
+def test_default_readings_only_a_pass_through_the_collision_zone_pays(quick):
+    """Default readings (the turning zone from every L2/L3 hit): the clean pass rides the turning zone (Eq. 8 charges -v_x) and nets less
     than turning back; the pass that pays enters the 0.8 m Lidar collision zone, which ends a
     training episode under terminate_on_lidar (studies/journal.md, round 14)."""
     clean, touching = quick["best"]["clean"], quick["best"]["through the collision zone"]
@@ -48,10 +48,10 @@ def test_a_plan_with_an_unknown_action_is_refused():
 
 
 def test_swept_path_zones_make_the_clean_pass_pay_most(quick):
-    """turning_path_half_width=0.5: the walls beside the gap no longer make it a turning zone, so
-    the pass that stays out of the collision zone nets more than turning back, and more than the
-    same pass under the literal reading."""
-    path = study.main(["--quick", "--param", "turning_path_half_width=0.5"])
+    """swept_path (half-width 0.5 m): the walls beside the gap no longer make it a turning zone,
+    so the pass that stays out of the collision zone nets more than turning back, and more than
+    the same pass under the default readings."""
+    path = study.main(["--quick", "--reading", "swept_path:half_width=0.5"])
     clean = path["best"]["clean"]["total"]
     assert clean == pytest.approx(29.20, abs=0.01)
     assert path["turn_back"]["total"] == pytest.approx(19.20, abs=0.01)
