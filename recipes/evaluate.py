@@ -1,14 +1,16 @@
 """Reproduce Table I (paper §V-B): TD and T of random / baseline / proposed on maps A, B, C.
 
-    python recipes/evaluate.py [--trials N] [--maps map_a,path/to/map.yaml] [--no-generalisation]
-                               [--config F] [Hydra overrides: key=value, +key=value ...]
+    python recipes/evaluate.py [--quick] [--trials N] [--maps map_a,path/to/map.yaml] [--no-generalisation]
+                               [--config-name NAME | --config F] [Hydra overrides: key=value, +key=value ...]
 
 The settings are ``recipes/config/evaluate.yaml``, composed by Hydra: overrides use the
 training recipe's syntax (``out_dir=docs/results``, ``methods.baseline=null``,
 ``+methods.proposed_s1=runs/s1/checkpoint.pt``). ``--trials`` and ``--maps`` are short
-forms for quick looks (``--trials`` sets the generalisation maps' trials too).
-Outputs go to ``out_dir`` (``runs/eval`` by default, git-ignored); the committed table in
-``docs/results/`` is rewritten only with ``out_dir=docs/results``.
+forms (``--trials`` sets the generalisation maps' trials too); ``--quick`` flies 2 trials per
+map and method to a 60 s cap (it prints what it cuts).
+Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
+grows as each job ends. The committed table in ``docs/results/`` is rewritten only by the
+named config that says so: ``python recipes/evaluate.py --config-name table1``.
 
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
@@ -31,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import tqdm
 from scipy import stats
 
 from vertinav.envs.disturbance import AirDisturbance
@@ -44,7 +47,9 @@ PAPER_TABLE1 = {  # TD (m), T (s)
     "map_c": {"random": (6.45, 88.19), "baseline": (105.72, 450.46), "proposed": (183.34, 576.33)},
 }
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
-CONFIG = Path(__file__).resolve().parent / "config" / "evaluate.yaml"
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+CONFIG = CONFIG_DIR / "evaluate.yaml"
+QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0}  # what --quick flies
 
 
 def load_config(path, overrides) -> dict:
@@ -85,17 +90,30 @@ def summarise(values) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(CONFIG))
+    ap.add_argument("--config", default=None, help="an evaluation config file (default: recipes/config/evaluate.yaml)")
+    ap.add_argument("--config-name", default=None, help="an evaluation config in recipes/config, e.g. table1")
+    ap.add_argument("--quick", action="store_true", help="2 trials per map and method, 60 s cap")
     ap.add_argument("--trials", type=int, default=None, help="trials per map and method (quick looks)")
     ap.add_argument("--maps", default=None, help="comma-separated maps (default: the config's)")
     ap.add_argument("--no-generalisation", action="store_true")
     args, overrides = ap.parse_known_args(argv)
+    if args.config and args.config_name:
+        raise SystemExit("give --config or --config-name, not both")
+    config = Path(args.config) if args.config else CONFIG_DIR / f"{args.config_name or 'evaluate'}.yaml"
+    if args.config_name and not config.is_file():
+        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
+                       "- evaluate\n" in p.read_text())
+        raise SystemExit(f"no evaluation config {args.config_name!r} in {CONFIG_DIR}; known: {known}")
+    if args.quick:
+        overrides = [f"{k}={v}" for k, v in QUICK.items()] + overrides
+        print("quick look: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()) + " (the protocol: 35 trials, "
+              "1000 s)", flush=True)
     if args.trials is not None:
         if args.trials < 1:
             raise SystemExit(f"--trials must be >= 1, got {args.trials}")
         # the short form goes first: an explicit override (generalisation.trials=2) still wins
         overrides = [f"trials={args.trials}", f"generalisation.trials={args.trials}"] + overrides
-    cfg = load_config(args.config, overrides)
+    cfg = load_config(config, overrides)
     if args.maps:
         cfg["maps"] = args.maps.split(",")
     torch.set_num_threads(int(cfg["threads"]))
@@ -135,9 +153,15 @@ def main(argv=None):
         pool = multiprocessing.get_context("spawn").Pool(n_jobs)
         done = pool.imap_unordered(evaluate_job, jobs)
     results_by_job = {}
+    bar = tqdm.tqdm(total=len(jobs), desc="evaluation", unit="job", dynamic_ncols=True)
+    partial = out / "trials.csv"
     for map_name, method, results, paths, line in done:
         results_by_job[(map_name, method)] = (results, paths)
-        print(line, flush=True)
+        bar.write(line)
+        bar.update(1)
+        append_rows(partial, [{"map": map_name, "method": method, "trial": i, **r} for i, r in enumerate(results)],
+                    first=bar.n == 1)
+    bar.close()
     if n_jobs > 1:
         pool.close()
         pool.join()
@@ -171,6 +195,15 @@ def main(argv=None):
     write_outputs(out, cfg, summary, all_rows, paths_by_map, elapsed)
     print(f"evaluation took {elapsed:.0f} s; results in {out}/")
     return summary
+
+
+def append_rows(path: Path, rows: list[dict], first: bool):
+    """Write one finished job's trials to ``trials.csv`` at once (a new file for the first job)."""
+    with open(path, "w" if first else "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        if first:
+            w.writeheader()
+        w.writerows(rows)
 
 
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):

@@ -177,12 +177,17 @@ def test_default_outputs_go_to_an_ignored_run_folder():
     import subprocess
 
     cfg = EVALUATE.load_config(EVALUATE.CONFIG, [])
-    assert cfg["out_dir"] == "runs/eval"
-    ignored = subprocess.run(["git", "check-ignore", "-q", "runs/eval/table1.md"], cwd=ROOT)
+    assert cfg["out_dir"].startswith("runs/eval/20")  # runs/eval/<date_time>
+    ignored = subprocess.run(["git", "check-ignore", "-q", cfg["out_dir"] + "/table1.md"], cwd=ROOT)
     assert ignored.returncode == 0
-    assert EVALUATE.load_config(EVALUATE.CONFIG, ["out_dir=docs/results"])["out_dir"] == "docs/results"
+    # only the named config of the committed table writes into docs/results/
+    assert EVALUATE.load_config(EVALUATE.CONFIG_DIR / "table1.yaml", [])["out_dir"] == "docs/results"
+    assert {k: v for k, v in EVALUATE.load_config(EVALUATE.CONFIG_DIR / "table1.yaml", []).items()
+            if k != "out_dir"} == {k: v for k, v in cfg.items() if k != "out_dir"}
     with pytest.raises(SystemExit, match="--trials"):
         EVALUATE.main(["--trials", "-3"])
+    with pytest.raises(SystemExit, match="known: .*table1"):
+        EVALUATE.main(["--config-name", "tabel1"])
 
 
 def test_a_map_given_by_path_evaluates_and_draws(tmp_path, tiny_checkpoint):
@@ -197,6 +202,15 @@ def test_a_map_given_by_path_evaluates_and_draws(tmp_path, tiny_checkpoint):
     assert str(nested / "my_map.yaml") in summary
     assert (out / "trajectories_my_map.png").stat().st_size > 5000
     assert EVALUATE.picture_name("procedural:90001") == "procedural_90001"
+
+
+def test_quick_look_flies_two_short_trials_and_writes_rows_per_job(tmp_path, tiny_checkpoint, capsys):
+    summary = EVALUATE.main(["--quick", "--maps", "map_a", "--no-generalisation", f"methods.proposed={tiny_checkpoint}",
+                             "methods.baseline=null", "flight_time_cap=4", f"out_dir={tmp_path}", "record.trials=0"])
+    assert "quick look: trials=2" in capsys.readouterr().out
+    assert all(summary["map_a"][m]["trials"] == 2 for m in ("random", "baseline", "proposed"))
+    rows = (tmp_path / "trials.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 2 and rows[0].startswith("map,method,trial,")
 
 
 def test_a_method_is_added_with_hydras_plus(tmp_path, tiny_checkpoint):

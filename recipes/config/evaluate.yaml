@@ -12,7 +12,7 @@ methods:
 generalisation:                 # procedurally generated maps never used in training
   seeds: [90001, 90002, 90003]
   trials: 12
-out_dir: runs/eval                # git-ignored; out_dir=docs/results rewrites the committed table
+out_dir: runs/eval/${now:%Y-%m-%d_%H-%M-%S}   # git-ignored; --config-name table1 rewrites the committed table
 record:                         # MCAP recordings of a few trials (runs/ is git-ignored)
   dir: runs/recordings
   trials: 1                     # the first N trials of each agent on each map; 0: none

@@ -51,8 +51,12 @@ class RandomPolicy:
 
 
 @torch.no_grad()
-def fly_trials(env, policy, trials, seed, desc, recorder=None) -> tuple[list[dict], list[np.ndarray]]:
-    """Fly every trial once, in lockstep; returns per-trial results and xy trajectories."""
+def fly_trials(env, policy, trials, seed, desc, recorder=None, progress: bool = True
+               ) -> tuple[list[dict], list[np.ndarray]]:
+    """Fly every trial once, in lockstep; returns per-trial results and xyz trajectories.
+
+    ``progress``: a step bar for this job (off in worker processes, whose bars would share a line).
+    """
     env.set_seed(seed)
     td = env.reset()
     n_act = env.action_spec.shape[-1]
@@ -61,7 +65,8 @@ def fly_trials(env, policy, trials, seed, desc, recorder=None) -> tuple[list[dic
     results: list[dict | None] = [None] * trials
     paths = [[td["pose"][i, :3].numpy().copy()] for i in range(trials)]
     names = env.base_env.action_names
-    bar = tqdm.tqdm(desc=desc, unit="step", leave=False, dynamic_ncols=True, disable=None, mininterval=1.0)
+    bar = tqdm.tqdm(desc=desc, unit="step", leave=False, dynamic_ncols=True, disable=None if progress else True,
+                    mininterval=1.0)
     while active.any():
         td = policy(td)
         a = td["action"].float().argmax(-1).numpy()
@@ -144,7 +149,8 @@ def evaluate_job(job):
         policy = with_eval_epsilon(policy, env.action_spec, float(cfg.get("epsilon") or 0.0))
         rec = _recorder_factory(cfg)(map_name, method)
     torch.manual_seed(int(cfg["seed"]))  # the epsilon draws: the same for every method and run
-    results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec)
+    results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec,
+                                progress=int(cfg["jobs"]) == 1)
     add_circuit_progress(map_name, results, paths)
     if rec is not None:
         rec.close()
