@@ -350,3 +350,47 @@ def test_qvalue_actor_breaks_exact_ties_to_one_action():
     td = actor(TensorDict({"pixels": torch.zeros(3, 6, 4, 4)}, batch_size=[3]))
     assert td["action"].sum(-1).tolist() == [1, 1, 1]
     assert td["action"].argmax(-1).tolist() == [1, 1, 1]
+
+
+
+def _reference_tsm_forward(w, net, pixels):
+    """The TSM network from its weights ``w`` in the default (NCHW) layout with a concatenating
+    shift: what the channels-last forward must equal."""
+    import torch.nn.functional as F
+
+    def shift(y, b):
+        bt, c, h, wd = y.shape
+        y5 = y.reshape(b, net.frames, c, h, wd)
+        fold = c // 5
+        prev = torch.cat([torch.zeros_like(y5[:, :1, :fold]), y5[:, :-1, :fold]], dim=1)
+        return torch.cat([prev, y5[:, :, fold:]], dim=2).reshape(bt, c, h, wd)
+
+    x = pixels.float() / 255.0
+    b = x.shape[0]
+    y = x.reshape(b * net.frames, 1, net.height, net.width).contiguous()
+    y = F.relu(F.conv2d(y, w["conv1.weight"].contiguous(), w["conv1.bias"], stride=2, padding=2))
+    y = shift(y, b)
+    y = F.relu(F.conv2d(y, w["conv2.weight"].contiguous(), w["conv2.bias"], stride=2, padding=1))
+    y = shift(y, b)
+    y = F.relu(F.conv2d(y, w["conv3.weight"].contiguous(), w["conv3.bias"], stride=2, padding=1))
+    h = F.relu(F.linear(y.reshape(b, -1), w["head.fc.weight"], w["head.fc.bias"]))
+    v = F.linear(h, w["head.value.weight"], w["head.value.bias"])
+    a = F.linear(h, w["head.advantage.weight"], w["head.advantage.bias"])
+    return v + a - a.mean(-1, keepdim=True)
+
+
+def test_channels_last_forward_equals_the_default_layout():
+    """The convolutions run channels-last (the learner's fast layout); outputs and gradients
+    equal a plain NCHW forward with a concatenating shift to 1e-6."""
+    torch.manual_seed(0)
+    net = make_q_network({"channels": [8, 16, 16], "hidden": 128}, num_actions=10, frames=6, height=36, width=48)
+    assert net.conv2.weight.is_contiguous(memory_format=torch.channels_last)
+    pixels = torch.randint(0, 256, (32, 6, 36, 48), dtype=torch.uint8)
+    leaves = {k: p.detach().clone().contiguous().requires_grad_() for k, p in net.named_parameters()}
+    q_ref = _reference_tsm_forward(leaves, net, pixels)
+    q = net(pixels)
+    torch.testing.assert_close(q, q_ref, atol=1e-6, rtol=0)
+    q.square().mean().backward()
+    grads = torch.autograd.grad(q_ref.square().mean(), list(leaves.values()))
+    for (name, p), g in zip(net.named_parameters(), grads):
+        torch.testing.assert_close(p.grad, g, atol=1e-6, rtol=0, msg=name)

@@ -195,6 +195,7 @@ class TSMQNetwork(_FramesQNetworkBase):
             self.shift2 = TemporalShift(shift, fold_div)
         in_features = self.frames * c3 * self.feat_h * self.feat_w
         self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+        self.to(memory_format=torch.channels_last)  # conv weights in the activations' layout
 
     def _shift(self, shift: nn.Module, y: torch.Tensor, b: int) -> torch.Tensor:
         bt, c, h, w = y.shape
@@ -204,7 +205,9 @@ class TSMQNetwork(_FramesQNetworkBase):
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         x, batch_shape = self._prepare(pixels)
         b = x.shape[0]
-        y = x.reshape(b * self.frames, 1, self.height, self.width)
+        # channels-last activations: oneDNN's fastest layout for these small convolutions on CPU
+        # (benchmarks/learner_micro.py); the values are those of the default layout.
+        y = x.reshape(b * self.frames, 1, self.height, self.width).contiguous(memory_format=torch.channels_last)
         y = F.relu(self.conv1(y))
         y = self._shift(self.shift1, y, b)
         y = F.relu(self.conv2(y))
@@ -244,10 +247,11 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
         in_features = c3 * self.feat_h * self.feat_w
         self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+        self.to(memory_format=torch.channels_last)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         x, batch_shape = self._prepare(pixels)
-        y = F.relu(self.conv1(x))
+        y = F.relu(self.conv1(x.contiguous(memory_format=torch.channels_last)))
         y = F.relu(self.conv2(y))
         y = F.relu(self.conv3(y))
         q = self.head(y.reshape(x.shape[0], -1))

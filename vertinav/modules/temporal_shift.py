@@ -73,21 +73,16 @@ class TemporalShift(nn.Module):
                 f"got shape {tuple(x.shape)}"
             )
         fold = x.shape[-3] // self.fold_div
+        # A copy in the input's memory layout (channels-last convolutions stay channels-last),
+        # then the shifted channels written into it: no concatenation, one pass over the data.
+        out = x.clone()
         if fold == 0:
-            return x.clone()
+            return out
         # Channels [0, fold) from the previous frame: zeros at t=0, then 0..T-2.
-        from_prev = torch.cat(
-            [torch.zeros_like(x[..., :1, :fold, :, :]), x[..., :-1, :fold, :, :]],
-            dim=-4,
-        )
-        if self.mode == "forward":
-            return torch.cat([from_prev, x[..., fold:, :, :]], dim=-3)
-        # Bidirectional: channels [fold, 2*fold) from the next frame, zeros at T-1.
-        from_next = torch.cat(
-            [
-                x[..., 1:, fold : 2 * fold, :, :],
-                torch.zeros_like(x[..., :1, fold : 2 * fold, :, :]),
-            ],
-            dim=-4,
-        )
-        return torch.cat([from_prev, from_next, x[..., 2 * fold :, :, :]], dim=-3)
+        out[..., 1:, :fold, :, :] = x[..., :-1, :fold, :, :]
+        out[..., :1, :fold, :, :] = 0
+        if self.mode == "bidirectional":
+            # channels [fold, 2*fold) from the next frame, zeros at T-1.
+            out[..., :-1, fold : 2 * fold, :, :] = x[..., 1:, fold : 2 * fold, :, :]
+            out[..., -1:, fold : 2 * fold, :, :] = 0
+        return out
