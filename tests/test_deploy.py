@@ -259,21 +259,116 @@ def test_int_and_float64_frames_are_accepted(runner):
     assert runner.dropped_frames == 0
 
 
-def test_consecutive_faults_count_and_a_good_frame_resets_them(runner):
+def test_fault_count_rises_per_fault_and_falls_per_flown_frame(runner):
     bad = np.full((H, W), np.nan, np.float32)
     for k in range(4):
-        assert runner.step(bad, k * 0.1).status == "hover"
-    assert runner.faults == 4 and runner.step(_depth(), 0.5).status == "ok" and runner.faults == 0
-    statuses = [runner.step(bad, 0.6 + k * 0.1).status for k in range(6)]
-    assert statuses == ["hover"] * 4 + ["land", "land"]
-    assert runner.dropped_frames == 9  # the frames after land are not even inspected
+        assert runner.step(bad, k * 0.2).status == "hover"
+    assert runner.faults == 4 and runner.step(_depth(), 0.8).status == "ok" and runner.faults == 3
+    assert runner.step(_depth(), 1.0).status == "ok" and runner.faults == 2
+    statuses = [runner.step(bad, 1.2 + k * 0.2).status for k in range(5)]
+    assert statuses == ["hover"] * 2 + ["land"] * 3
+    assert runner.dropped_frames == 7  # the frames after land are not even inspected
+
+
+def test_alternating_bad_and_good_frames_land(runner):
+    """4 bad frames, 1 good, repeated: the count climbs by 3 per cycle and lands (it used to fly for ever)."""
+    bad = np.full((H, W), np.nan, np.float32)
+    statuses = []
+    for k in range(25):
+        cmd = runner.step(_depth(seed=k) if k % 5 == 4 else bad, 0.2 * k)
+        statuses.append(cmd.status)
+        if cmd.status == "land":
+            break
+    assert statuses == ["hover"] * 4 + ["ok"] + ["hover", "land"]
+    # one bad frame in two flies on: the count never passes 1
+    runner.reset()
+    for k in range(40):
+        assert runner.step(_depth(seed=k) if k % 2 else bad, 0.2 * k).status in ("ok", "hover")
+    assert runner.faults <= 1 and not runner.landed
+
+
+@pytest.mark.parametrize("frame, why", [
+    (np.zeros((H, W), np.float32), "0% of the pixels"),
+    (np.full((H, W), -1.0, np.float32), "outside the limits"),
+    (np.full((H, W), 3e38, np.float32), "outside the limits"),
+    (np.where(np.arange(W) < W // 2 + 2, 0.05, 3.0).astype(np.float32) * np.ones((H, 1), np.float32),
+     "of the pixels at or beyond 0.1 m"),
+], ids=["zeros", "negative", "huge", "mostly_too_near"])
+def test_frames_outside_the_depth_range_are_refused(runner, monkeypatch, frame, why):
+    calls = _spy_forward(monkeypatch, runner)
+    cmd = runner.step(frame, 0.0)
+    assert (cmd.status, cmd.reason) == ("hover", "depth_range") and why in cmd.detail and calls == []
+    near = np.full((H, W), 0.1, np.float32)  # every pixel at the lower bound still flies
+    assert runner.step(near, 0.2).status == "ok"
+
+
+@pytest.mark.parametrize("stamp", [1e300, -1.0, 2.0 ** 32, float("inf")])
+def test_a_stamp_outside_ros_time_is_refused(runner, stamp):
+    runner.step(_depth(), 1.0)
+    cmd = runner.step(_depth(), stamp)
+    assert (cmd.status, cmd.reason) == ("hover", "bad_stamp") and runner.faults == 1
+    assert runner.step(_depth(), 1.2).status == "ok"  # the bad stamp did not become the reference
 
 
 def test_out_of_order_stamp_is_dropped(runner):
     runner.step(_depth(), 1.0)
-    cmd = runner.step(_depth(), 0.9)
+    cmd = runner.step(_depth(), 0.95)  # within clock_tolerance: a late frame, not a clock step
     assert (cmd.status, cmd.reason) == ("hover", "out_of_order") and runner.dropped_frames == 1
-    assert runner.step(_depth(), float("nan")).reason == "malformed_frame"
+    assert runner.step(_depth(), float("nan")).reason == "bad_stamp"
+
+
+def test_a_clock_stepping_backwards_hovers_counts_once_and_recovers(runner):
+    """-10 s: one fault, hover, then the frames fly again (it used to freeze: due() refused every frame,
+    tick() returned None and the last command was re-sent for 10 s)."""
+    t = 100.0
+    for k in range(5):
+        assert runner.step(_depth(seed=k), t + 0.2 * k).status == "ok"
+    t = 100.8 - 10.0 + 0.2  # the clock steps back by 10 s
+    assert runner.tick(t) is not None
+    cmd = runner.last_command
+    assert (cmd.status, cmd.reason) == ("hover", "clock_backwards") and runner.faults == 1
+    assert runner.tick(t + 0.05).status == "hover"  # no valid frame in the new time base yet
+    assert runner.due(t + 0.1)
+    flown = [runner.step(_depth(seed=k), t + 0.1 + 0.2 * k).status for k in range(4)]
+    assert flown == ["ok"] * 4 and runner.tick(t + 0.75) is None
+    # a frame stamped back in time is the step itself: due, counted, then the new time base
+    assert runner.due(t - 20.0)
+    cmd = runner.step(_depth(), t - 20.0)
+    assert (cmd.status, cmd.reason) == ("hover", "clock_backwards")
+    assert runner.step(_depth(), t - 19.8).status == "ok" and runner.stats.clock_steps == 2
+
+
+def test_slow_inference_does_not_block_the_watchdog(runner, monkeypatch):
+    """A 1 s inference: tick() answers at once, hovers after inference_timeout, and the late result is dropped."""
+    import threading
+    import time
+
+    assert runner.step(_depth(), 0.0).status == "ok"
+    real = runner.net.forward
+    started = threading.Event()
+
+    def slow(x):
+        started.set()
+        time.sleep(1.0)
+        return real(x)
+
+    monkeypatch.setattr(runner.net, "forward", slow)
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(cmd=runner.step(_depth(seed=1), 0.2)))
+    worker.start()
+    assert started.wait(5.0)
+    t0 = time.monotonic()
+    assert runner.tick(0.25) is None  # a fresh frame, inference still within its budget
+    assert time.monotonic() - t0 < 0.1  # not blocked by the inference
+    time.sleep(runner.inference_timeout + 0.05)
+    cmd = runner.tick(0.5)
+    assert (cmd.status, cmd.reason) == ("hover", "inference_timeout") and runner.faults == 1
+    assert runner.tick(0.55).reason == "inference_timeout" and runner.faults == 1  # counted once
+    worker.join(5.0)
+    assert (result["cmd"].status, result["cmd"].reason) == ("hover", "inference_timeout")
+    assert runner.faults == 1 and runner.stats.inference_timeouts == 1
+    monkeypatch.undo()
+    assert runner.step(_depth(seed=2), 0.6).status == "ok"
 
 
 def test_stale_frames_hover_then_land(runner):
@@ -466,14 +561,21 @@ def test_recorded_message_types_are_ros_compatible(flight):
     with open(flight[0], "rb") as f:
         summary = make_reader(f).get_summary()
     types = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
-    assert types == {"/vertinav/depth": "sensor_msgs/Image", "/vertinav/pose": "geometry_msgs/PoseStamped",
-                     "/bebop/cmd_vel": "geometry_msgs/Twist", "/vertinav/action": "std_msgs/Int32",
-                     "/vertinav/status": "std_msgs/String"}
+    terms = {t for t in types if t.startswith("/vertinav/reward/")}
+    assert terms and all(types[t] == "std_msgs/Float64" for t in terms)
+    assert {t: v for t, v in types.items() if t not in terms} == {
+        "/vertinav/depth": "sensor_msgs/Image", "/vertinav/pose": "geometry_msgs/PoseStamped",
+        "/bebop/cmd_vel": "geometry_msgs/Twist", "/vertinav/command": "geometry_msgs/Twist",
+        "/vertinav/action": "std_msgs/Int32", "/vertinav/status": "std_msgs/String",
+        "/vertinav/reward": "std_msgs/Float64", "/vertinav/zone": "std_msgs/Int32",
+        **{f"/vertinav/lidar/{k}": "sensor_msgs/Range" for k in ("d1", "min_x2", "min_x3", "up", "down")}}
     from vertinav.deploy.recording import message_class
 
-    # MD5 sums of the ROS 1 definitions (what rosbag and rospy check)
+    # MD5 sums of the ROS 1 definitions (what rosbag and rospy check; tests/ros/ compares with ROS's own)
     assert message_class("geometry_msgs/Twist")._md5sum == "9f195f881246fdfa2798d1d3eebca84a"
     assert message_class("sensor_msgs/Image")._md5sum == "060021388200f6f0f447d0fcd9c64743"
+    assert message_class("sensor_msgs/Range")._md5sum == "c005c34273dc426c67a020a87bc24148"
+    assert message_class("std_msgs/Float64")._md5sum == "fdb28210bfa9d7c91146260178d9a584"
 
 
 def test_truncated_and_foreign_files_give_clear_errors(flight, workdir, ckpt):
@@ -568,6 +670,20 @@ def test_replay_respects_timestamps(workdir, ckpt, ros1_ok):
 class _FakeDrone:
     def __init__(self):
         self.twists, self.events = [], []
+        self.mono = 0.0  # the controller's monotonic clock: follows the times the test passes
+
+    def controller(self, runner, **kwargs) -> FlightController:
+        ctl = FlightController(runner, self.twist, self.takeoff, self.land, log=kwargs.pop("log", lambda s: None),
+                               monotonic=lambda: self.mono, **kwargs)
+        for name in ("on_frame", "on_timer", "on_fault"):
+            real = getattr(ctl, name)
+
+            def timed(*args, real=real, name=name):
+                self.mono = args[0] if name == "on_timer" else args[1]
+                return real(*args)
+
+            setattr(ctl, name, timed)
+        return ctl
 
     def twist(self, t):
         self.twists.append(t)
@@ -582,8 +698,7 @@ class _FakeDrone:
 def test_flight_controller_takeoff_fly_watchdog_and_land(runner, workdir):
     drone = _FakeDrone()
     rec = FlightRecorder(workdir / "node.mcap") if HAVE_MCAP_ROS1 else None
-    ctl = FlightController(runner, drone.twist, drone.takeoff, drone.land, recorder=rec, takeoff_settle=1.0,
-                           log=lambda s: None)
+    ctl = drone.controller(runner, recorder=rec, takeoff_settle=1.0)
     ctl.on_frame(_depth(), 0.0)  # idle: processed, nothing sent
     assert drone.twists == [] and drone.events == []
     ctl.engage(1.0)
@@ -616,8 +731,7 @@ def test_flight_controller_estimator_failure_and_shutdown(runner):
     def broken(rgb):
         raise RuntimeError("model exploded")
 
-    ctl = FlightController(runner, drone.twist, drone.takeoff, drone.land, estimator=broken, takeoff_settle=0.0,
-                           log=lambda s: None)
+    ctl = drone.controller(runner, estimator=broken, takeoff_settle=0.0)
     ctl.engage(0.0)
     ctl.on_timer(0.0)
     cmd = ctl.on_frame(np.zeros((480, 856, 3), np.uint8), 0.1)

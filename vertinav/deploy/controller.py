@@ -1,7 +1,7 @@
 """``FlightController``: the ROS node's flight logic, without ROS.
 
 ``ros/vertinav_bebop_node.py`` only wires ``rospy`` subscribers, publishers and a
-timer to this class, so every decision the node makes -- when to send
+watchdog thread to this class, so every decision the node makes -- when to send
 ``cmd_vel``, when to hover, when to land -- is plain Python, testable here.
 
 States: ``idle`` (frames are processed and recorded but nothing is sent: a
@@ -9,21 +9,39 @@ dry run, or the operator flies), ``taking_off`` (takeoff sent, hover for
 ``takeoff_settle`` s), ``flying`` (policy commands are sent), ``landed``
 (land sent; everything else is ignored).
 
-While ``flying`` the timer (:meth:`on_timer`, 10-20 Hz) re-sends the latest
+While ``flying`` the watchdog (:meth:`on_timer`, 20 Hz) re-sends the latest
 command: bebop_autonomy zeroes ``cmd_vel`` that is older than its
-``cmd_vel_timeout`` (0.2 s by default) while the policy decides at 5 Hz; and the
-timer sends hover when frames are stale (:meth:`PolicyRunner.tick`).
+``cmd_vel_timeout`` (0.2 s by default) while the policy decides at 5 Hz; and it
+sends hover when frames are stale (:meth:`PolicyRunner.tick`).
+
+Timing rules kept here (docs/deploy.md §3):
+
+- **Faults after thinning**: a frame that cannot be decoded (:meth:`on_fault`)
+  counts as a fault only when a frame is due (``PolicyRunner.due``), like any
+  frame: at most one per control period.
+- **Clock steps**: every call compares the time it is given (ROS time) with
+  ``time.monotonic()``; when the two advanced by more than
+  ``clock_jump_tolerance`` apart, the clock stepped (backwards or forwards): one
+  fault, hover, and the runner restarts its timers from the new time.
+- **Takeoff timeout**: when the settle ends the runner's watchdog is armed at
+  that time, so a flight that gets no valid frame lands after
+  ``max_faults * frame_timeout`` (2.5 s; 7.5 s after takeoff with the defaults).
+- **Slow processing**: depth estimation and inference run outside this class's
+  lock, so the watchdog keeps running; a frame whose processing overruns the
+  runner's ``inference_timeout`` is a fault, and frames arriving meanwhile are
+  dropped (``busy_drops``), not queued.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 import numpy as np
 
 from vertinav.deploy.envelope import Twist
-from vertinav.deploy.runner import HOVER, LAND, Command, PolicyRunner
+from vertinav.deploy.runner import HOVER, LAND, REJECTED, Command, PolicyRunner
 
 IDLE, TAKING_OFF, FLYING, LANDED = "idle", "taking_off", "flying", "landed"
 ZERO_TWIST = Twist()
@@ -42,12 +60,16 @@ class FlightController:
         record_rgb: also record the camera frames (large).
         takeoff_settle: seconds of hover after takeoff before the policy flies.
         log: ``f(str)`` for warnings (``rospy.logwarn`` in the node).
+        clock_jump_tolerance: seconds by which the given time and the monotonic clock
+            may drift apart between two calls before it counts as a clock step.
+        monotonic: the monotonic clock (``time.monotonic``; tests pass their own).
     """
 
     def __init__(self, runner: PolicyRunner, publish_twist: Callable[[Twist], None],
                  publish_takeoff: Callable[[], None], publish_land: Callable[[], None], estimator=None,
                  recorder=None, record_rgb: bool = False, takeoff_settle: float = 5.0,
-                 log: Callable[[str], None] = print):
+                 log: Callable[[str], None] = print, clock_jump_tolerance: float = 0.25,
+                 monotonic: Callable[[], float] = time.monotonic):
         self.runner = runner
         self.publish_twist, self.publish_takeoff, self.publish_land = publish_twist, publish_takeoff, publish_land
         self.estimator = estimator
@@ -58,13 +80,20 @@ class FlightController:
             self._to_depth = RGBToDepth(estimator, out_size=runner.input_shape)
         self.recorder, self.record_rgb = recorder, record_rgb
         self.takeoff_settle = float(takeoff_settle)
+        if not clock_jump_tolerance > 0:
+            raise ValueError(f"clock_jump_tolerance must be > 0 s, got {clock_jump_tolerance!r}")
+        self.clock_jump_tolerance = float(clock_jump_tolerance)
+        self.monotonic = monotonic
         self.log = log
         self.state = IDLE
         self.last_command: Command | None = None
+        self.busy_drops = 0
         self._twist = ZERO_TWIST
         self._flying_at = None
         self._logged = None
-        self._lock = threading.Lock()
+        self._clock_ref: tuple[float, float] | None = None  # (given time, monotonic) of the last call
+        self._lock = threading.Lock()  # state; held briefly, never during estimation or inference
+        self._frame_lock = threading.Lock()  # one frame in processing at a time
 
     # ------------------------------------------------------------ operator
     def engage(self, now: float):
@@ -110,14 +139,31 @@ class FlightController:
             if self.recorder is not None:
                 self.recorder.close()
 
-    # ------------------------------------------------------------- streams
+    # ------------------------------------------------------------- helpers
+    def _record(self, what: str, *args):
+        if self.recorder is None:
+            return
+        try:
+            getattr(self.recorder, what)(*args)
+        except Exception as err:  # noqa: BLE001 -- a full disk must not stop the flight logic
+            self.log(f"vertinav: recording failed: {err}")
+
+    def _check_clock(self, now: float, mono: float):
+        """Under the lock: a clock step between the previous call and this one -> one fault, re-based."""
+        ref, self._clock_ref = self._clock_ref, (now, mono)
+        if ref is None:
+            return
+        jump = (now - ref[0]) - (mono - ref[1])
+        if abs(jump) > self.clock_jump_tolerance:
+            cmd = self.runner.clock_jump(now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
+            if self.state == TAKING_OFF and self._flying_at is not None:
+                self._flying_at += jump  # the settle lasts its real duration
+            self._apply(cmd)
+
     def _apply(self, cmd: Command):
         self.last_command = cmd
-        if self.recorder is not None and self.state != LANDED:
-            try:
-                self.recorder.write_command(cmd)
-            except Exception as err:  # noqa: BLE001 -- a full disk must not stop the flight logic
-                self.log(f"vertinav: recording failed: {err}")
+        if self.state != LANDED:
+            self._record("write_command", cmd)
         if cmd.status == LAND:
             if self.state in (TAKING_OFF, FLYING):
                 self._land(f"{cmd.reason}: {cmd.detail}")
@@ -130,37 +176,49 @@ class FlightController:
         if self.state == FLYING:
             self.publish_twist(self._twist)
 
+    # ------------------------------------------------------------- streams
     def on_frame(self, image: np.ndarray, stamp: float) -> Command | None:
         """A camera frame (RGB when there is an estimator, else metric depth) received at ``stamp``."""
+        mono, started = self.monotonic(), time.monotonic()  # (clock-step check, processing time)
+        if not self._frame_lock.acquire(blocking=False):
+            self.busy_drops += 1  # the previous frame is still being processed
+            return None
+        try:
+            with self._lock:
+                self._check_clock(stamp, mono)
+                if self.state == LANDED or not self.runner.due(stamp):
+                    return None
+            with self.runner.working(started):
+                if self.record_rgb and self._to_depth is not None:
+                    self._record("write_rgb", stamp, np.asarray(image))
+                if self._to_depth is not None:
+                    try:
+                        depth = self._to_depth.estimate(image)
+                    except Exception as err:  # noqa: BLE001 -- any estimator failure is a fault
+                        cmd = self.runner.report_fault(stamp, "depth_estimation", f"{type(err).__name__}: {err}")
+                        with self._lock:
+                            self._apply(cmd)
+                        return cmd
+                else:
+                    depth = image
+                cmd = self.runner.step(depth, stamp)
+            if isinstance(depth, np.ndarray) and depth.ndim == 2 and depth.dtype.kind in "fiu":
+                self._record("write_rejected" if cmd.reason in REJECTED else "write_depth", stamp, depth)
+            with self._lock:
+                if self.state == LANDED:
+                    return cmd
+                self._apply(cmd)
+            return cmd
+        finally:
+            self._frame_lock.release()
+
+    def on_fault(self, stamp: float, reason: str, detail: str = "") -> Command | None:
+        """A frame that the caller could not decode, at ``stamp``: a fault if a frame is due, else ignored."""
+        mono = self.monotonic()
         with self._lock:
+            self._check_clock(stamp, mono)
             if self.state == LANDED or not self.runner.due(stamp):
                 return None
-            if self.recorder is not None and self.record_rgb and self._to_depth is not None:
-                try:
-                    self.recorder.write_rgb(stamp, np.asarray(image))
-                except Exception as err:  # noqa: BLE001
-                    self.log(f"vertinav: recording failed: {err}")
-            if self._to_depth is not None:
-                try:
-                    depth = self._to_depth.estimate(image)
-                except Exception as err:  # noqa: BLE001 -- any estimator failure is a fault
-                    cmd = self.runner.report_fault(stamp, "depth_estimation", f"{type(err).__name__}: {err}")
-                    self._apply(cmd)
-                    return cmd
-            else:
-                depth = image
-            if self.recorder is not None and isinstance(depth, np.ndarray) and depth.ndim == 2:
-                try:
-                    self.recorder.write_depth(stamp, depth)
-                except Exception as err:  # noqa: BLE001
-                    self.log(f"vertinav: recording failed: {err}")
-            cmd = self.runner.step(depth, stamp)
-            self._apply(cmd)
-            return cmd
-
-    def on_fault(self, stamp: float, reason: str, detail: str = "") -> Command:
-        """A fault found by the caller (e.g. an image message that cannot be decoded)."""
-        with self._lock:
             cmd = self.runner.report_fault(stamp, reason, detail)
             self._apply(cmd)
             return cmd
@@ -174,23 +232,21 @@ class FlightController:
                 self._twist = ZERO_TWIST
 
     def on_pose(self, pose, stamp: float):
-        if self.recorder is not None:
-            with self._lock:
-                try:
-                    self.recorder.write_pose(stamp, pose)
-                except Exception as err:  # noqa: BLE001
-                    self.log(f"vertinav: recording failed: {err}")
+        self._record("write_pose", stamp, pose)
 
     def on_timer(self, now: float) -> Command | None:
         """Watchdog and ``cmd_vel`` keep-alive; call at 10-20 Hz."""
+        mono = self.monotonic()
         with self._lock:
+            self._check_clock(now, mono)
             if self.state == LANDED:
                 return None
             if self.state == TAKING_OFF:
                 if now < self._flying_at:
                     return None
                 self.state = FLYING
-                self.runner.reset()  # frames seen during takeoff do not count as flight history
+                # frames seen during takeoff do not count as flight history; the watchdog starts now
+                self.runner.reset(now)
                 self._twist = ZERO_TWIST
             cmd = self.runner.tick(now)
             if cmd is not None:

@@ -15,7 +15,12 @@ level, the next one the second (slow) level; the sign is kept.
 clips *any* command into them (non-finite values become 0), and the
 :class:`~vertinav.deploy.runner.PolicyRunner` applies it after the network, so
 a command outside the envelope is never produced, whatever the network or the
-action table says.
+action table says. The envelope bounds the ``cmd_vel`` fractions too
+(``max_twist_linear_x``, ``max_twist_linear_z``, ``max_twist_angular_z``):
+:meth:`SafetyEnvelope.clamp_twist` clips the normalised command, so a
+mis-set normaliser (``max_linear = 0.01`` turns 0.2 m/s into 20 x full tilt)
+cannot send more than the limit, and the runner refuses such a configuration
+at start-up (:meth:`SafetyEnvelope.check_twist_scale`).
 
 :func:`to_twist` converts a physical command to bebop_autonomy's ``cmd_vel``
 ``geometry_msgs/Twist``, whose fields are fractions in ``[-1, 1]``:
@@ -51,6 +56,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 
 AXES = ("vx", "wz", "vz")
+# normalised cmd_vel field -> the SafetyEnvelope limit on it
+TWIST_LIMITS = {"linear_x": "max_twist_linear_x", "linear_z": "max_twist_linear_z",
+                "angular_z": "max_twist_angular_z"}
 
 # §V-B2: "the velocity is reduced to [0.2, 0.1] for x velocity, [+-0.3, +-0.15, 0]
 # for angular velocity, and [+-0.2, +-0.1] for z velocity".
@@ -136,12 +144,20 @@ class SafetyEnvelope:
     ``vx_levels``, ``wz_levels``, ``vz_levels``: the speeds that the simulator's
     magnitude ranks map to, fastest first (:meth:`map_actions`). Levels above
     a limit are allowed; :meth:`clamp` cuts them down.
+    ``max_twist_linear_x``, ``max_twist_linear_z``, ``max_twist_angular_z``: limits on
+    ``|linear.x|``, ``|linear.z|``, ``|angular.z|`` of the normalised ``cmd_vel``
+    (fractions of the drone's max tilt, vertical speed and rotation speed;
+    :meth:`clamp_twist`). The paper's speeds with the default normalisers give
+    0.2, 0.2 and 0.172; the limits default to 0.25.
     """
 
     max_vx: float = 0.2
     max_wz: float = 0.3
     max_vz: float = 0.2
     forward_only: bool = False
+    max_twist_linear_x: float = 0.25
+    max_twist_linear_z: float = 0.25
+    max_twist_angular_z: float = 0.25
     vx_levels: tuple[float, ...] = field(default=PAPER_LEVELS["vx"])
     wz_levels: tuple[float, ...] = field(default=PAPER_LEVELS["wz"])
     vz_levels: tuple[float, ...] = field(default=PAPER_LEVELS["vz"])
@@ -151,6 +167,11 @@ class SafetyEnvelope:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"SafetyEnvelope.{name} must be a finite number >= 0, got {v!r}")
+        for name in TWIST_LIMITS.values():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
+                raise ValueError(f"SafetyEnvelope.{name} must be a fraction in [0, 1] of the drone's maximum, "
+                                 f"got {v!r}")
         for axis in AXES:
             name = f"{axis}_levels"
             levels = tuple(float(x) for x in getattr(self, name))
@@ -200,6 +221,33 @@ class SafetyEnvelope:
         return (lo_vx - tol <= v.vx <= self.max_vx + tol and abs(v.wz) <= self.max_wz + tol
                 and abs(v.vz) <= self.max_vz + tol)
 
+    def clamp_twist(self, twist: Twist) -> Twist:
+        """Clip a normalised ``cmd_vel`` into ``max_twist_*``; non-finite fields become 0, ``linear.y`` is 0."""
+        vals = {f: _finite_or_zero(getattr(twist, f)) for f in ("linear_x", "linear_z", "angular_z")}
+        out = {f: min(max(v, -getattr(self, TWIST_LIMITS[f])), getattr(self, TWIST_LIMITS[f])) + 0.0
+               for f, v in vals.items()}
+        return Twist(linear_x=out["linear_x"], linear_y=0.0, linear_z=out["linear_z"], angular_z=out["angular_z"])
+
+    def check_twist_scale(self, actions, **twist_scale):
+        """Raise ``ValueError`` when an action's ``cmd_vel`` under ``twist_scale`` exceeds a ``max_twist_*`` limit.
+
+        ``actions``: :class:`EnvelopeAction` (or velocity) objects; ``twist_scale``: the
+        keyword arguments of :func:`to_twist`. A normaliser set far too low would make the
+        slow speeds of the envelope full-tilt commands; this refuses it before a flight.
+        """
+        scale_key = {"linear_x": "max_linear", "linear_z": "max_vertical", "angular_z": "max_angular"}
+        for a in actions:
+            t = to_twist(a, **twist_scale)
+            for f, limit_name in TWIST_LIMITS.items():
+                value, limit = abs(getattr(t, f)), getattr(self, limit_name)
+                if value > limit + 1e-9:
+                    name = getattr(a, "name", repr(a))
+                    raise ValueError(
+                        f"action {name}: cmd_vel {f} = {getattr(t, f):.4g} exceeds the envelope's {limit_name} = "
+                        f"{limit} with twist scale {scale_key[f]} = "
+                        f"{twist_scale.get(scale_key[f], _DEFAULT_SCALE[scale_key[f]]):.4g}; check the normaliser "
+                        f"(twist/{scale_key[f]}, docs/deploy.md 'Twist scaling') or raise envelope/{limit_name}")
+
     # ----------------------------------------------------------------- mapping
     def map_actions(self, actions) -> list[EnvelopeAction]:
         """Map simulator actions (dicts ``{name, vx, wz, vz}`` or objects with those fields) to real speeds.
@@ -238,6 +286,8 @@ class SafetyEnvelope:
 
 
 PAPER_ENVELOPE = SafetyEnvelope()
+_DEFAULT_SCALE = {"max_linear": DEFAULT_MAX_LINEAR, "max_vertical": DEFAULT_MAX_VERTICAL,
+                  "max_angular": DEFAULT_MAX_ANGULAR}
 
 
 def _clip_unit(x: float) -> float:
