@@ -1,16 +1,25 @@
 """Training throughput of the default recipe: frames/s, updates/s and where the time goes.
 
     python benchmarks/train_throughput.py [--frames 3000] [--config-name d3qn] [key=value ...]
+    python benchmarks/train_throughput.py --against fbf9df7 [--rounds 2]   # side by side with a git revision
 
 Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short
 stretch and times env stepping, policy inference, replay sampling and learning
-separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``.
+separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``. With ``--against REV`` the
+same measurement runs on the code of ``REV`` (a temporary ``git worktree``) and on this
+checkout in alternating subprocesses, and the last line adds ``ratio=<this / REV>`` (median
+frames/s of the rounds): a shared, noisy machine slows both alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -25,11 +34,48 @@ from vertinav.training.learner import gradient_step
 STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _frames_per_s(code_root: Path, argv: list[str]) -> float:
+    """Run this benchmark (the copy in ``code_root``) in a subprocess on the package in ``code_root``."""
+    env = dict(os.environ, PYTHONPATH=str(code_root))
+    out = subprocess.run([sys.executable, str(code_root / "benchmarks" / "train_throughput.py"), *argv],
+                         cwd=code_root, env=env, capture_output=True, text=True, timeout=3600)
+    if out.returncode != 0:
+        raise SystemExit(f"benchmark in {code_root} failed:\n{out.stderr[-2000:]}")
+    print(out.stdout.strip().splitlines()[-1], f"({code_root.name})", flush=True)
+    return float(re.search(r"frames_per_s=([0-9.]+)", out.stdout.strip().splitlines()[-1]).group(1))
+
+
+def against(rev: str, rounds: int, argv: list[str]):
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / f"rev-{rev}"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True,
+                       capture_output=True)
+        try:
+            ours, theirs = [], []
+            for _ in range(rounds):
+                theirs.append(_frames_per_s(tree, argv))
+                ours.append(_frames_per_s(ROOT, argv))
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+    a, b = statistics.median(ours), statistics.median(theirs)
+    print(f"frames_per_s={a:.1f} {rev}_frames_per_s={b:.1f} ratio={a / b:.2f}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=3000)
     ap.add_argument("--config-name", default="d3qn")
+    ap.add_argument("--against", default=None, help="a git revision to measure side by side")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating rounds with --against")
     args, overrides = ap.parse_known_args()
+    if args.frames < 1 or args.rounds < 1:
+        raise SystemExit("--frames and --rounds must be >= 1")
+    if args.against:
+        return against(args.against, args.rounds, ["--frames", str(args.frames), "--config-name", args.config_name,
+                                                   *overrides])
     with initialize_config_dir(str(Path(__file__).resolve().parent.parent / "recipes" / "config"), version_base="1.3"):
         cfg = compose(args.config_name, overrides=overrides)
     torch.set_num_threads(int(cfg.threads))
