@@ -2,14 +2,17 @@
 
     python recipes/replay.py FLIGHT.mcap --checkpoint runs/d3qn_proposed/checkpoint.pt [--out DIR]
 
-The depth frames of the recording (``/vertinav/depth``; or ``/bebop/image_raw``
-through ``--depth-model`` when the recording has RGB only) go through a
+The depth frames of the recording (``/vertinav/depth`` and the refused ones on
+``/vertinav/depth_rejected``, in time order; or ``/bebop/image_raw`` through
+``--depth-model`` when the recording has RGB only) go through a
 :class:`~vertinav.deploy.runner.PolicyRunner` at their recorded stamps, so the
 runner's timing rules act as in flight: frames closer than the training control
 period are skipped (``PolicyRunner.due``), a gap longer than ``--frame-timeout``
 restarts the frame history, and the watchdog (``PolicyRunner.tick``, simulated at
 ``--watchdog-hz`` between frames) hovers and counts faults while frames are
-missing.
+missing. Any recording in vertinav's one format reads (a real flight, a simulated
+one, an evaluation trial); a torn file (the node was killed) is read up to its
+last complete chunk, every chunk CRC-checked.
 
 Writes ``DIR/commands.csv`` (one row per decision or watchdog command, with the
 recorded command at the same time when there is one) and ``DIR/commands.png``
@@ -57,24 +60,36 @@ def parse_args(argv):
 
 
 def _depth_frames(flight, args, runner):
-    if len(flight["depth"]):
-        return flight["depth"], flight["depth_stamps"]
+    """The frames the runner saw in flight, flown and refused, in time order: (list of arrays, stamps)."""
+    if len(flight["depth"]) or len(flight["rejected"]):
+        frames = [(float(t), d) for t, d in zip(flight["depth_stamps"], flight["depth"])]
+        frames += [(float(t), d) for t, d in zip(flight["rejected_stamps"], flight["rejected"])]
+        frames.sort(key=lambda f: f[0])
+        return [d for _, d in frames], np.asarray([t for t, _ in frames], dtype=np.float64)
     if len(flight["rgb"]) and args.depth_model is not None:
         from vertinav.deploy.depth_estimation import OnnxDepthEstimator, RGBToDepth
 
         est = RGBToDepth(OnnxDepthEstimator(args.depth_model, scale=args.depth_scale, shift=args.depth_shift),
                          out_size=runner.input_shape)
-        return np.stack([est.estimate(img) for img in flight["rgb"]]), flight["rgb_stamps"]
+        return [est.estimate(img) for img in flight["rgb"]], flight["rgb_stamps"]
     raise SystemExit(f"{flight['path']}: no depth frames (/vertinav/depth)"
                      + (" -- it has RGB frames: pass --depth-model" if len(flight["rgb"]) else ""))
 
 
 def _recorded_lookup(flight, scale):
-    """stamp_ns -> (action, vx, wz, vz) of the recorded command at exactly that time."""
+    """stamp_ns -> (action, vx, wz, vz) of the recorded command at exactly that time.
+
+    The physical command (``/vertinav/command``) when the recording has it, else ``cmd_vel``
+    converted back with the recording's Twist scale.
+    """
     rec = {}
-    for ns, tw in zip(flight["twist_stamps_ns"], flight["twist"]):
-        v = from_twist(tuple(tw), **scale)
-        rec[int(ns)] = [None, v.vx, v.wz, v.vz]
+    if len(flight["command"]):
+        for ns, (vx, wz, vz) in zip(flight["command_stamps_ns"], flight["command"]):
+            rec[int(ns)] = [None, float(vx), float(wz), float(vz)]
+    else:
+        for ns, tw in zip(flight["twist_stamps_ns"], flight["twist"]):
+            v = from_twist(tuple(tw), **scale)
+            rec[int(ns)] = [None, v.vx, v.wz, v.vz]
     for ns, a in zip(flight["action_stamps_ns"], flight["action"]):
         rec.setdefault(int(ns), [None, math.nan, math.nan, math.nan])[0] = int(a)
     return rec
@@ -155,7 +170,12 @@ def plot(rows, path: Path, title: str):
 
 def main(argv=None) -> dict:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    flight = read_flight(args.recording)
+    try:
+        flight = read_flight(args.recording, allow_truncated=True)
+    except (FileNotFoundError, ValueError) as err:
+        raise SystemExit(f"replay: {err}") from err
+    if flight["truncated"]:
+        print(f"{args.recording}: truncated (no MCAP footer); replaying its complete chunks")
     meta = flight["metadata"]
     frame_timeout = args.frame_timeout if args.frame_timeout is not None else float(meta.get("frame_timeout", 0.5))
     scale = {"max_linear": DEFAULT_MAX_LINEAR, "max_angular": DEFAULT_MAX_ANGULAR,
@@ -174,7 +194,8 @@ def main(argv=None) -> dict:
     agree = sum(r["action_index"] == r["rec_action"] for r in decided)
     agreement = agree / len(decided) if decided else math.nan
     statuses = {s: sum(r["status"] == s for r in rows) for s in ("ok", "hover", "land")}
-    print(f"{args.recording}: {len(depth)} frames, {len(rows)} commands ({statuses}), "
+    print(f"{args.recording}: {len(depth)} frames ({len(flight['rejected'])} refused in flight), "
+          f"{len(rows)} commands ({statuses}), "
           f"{runner.dropped_frames} dropped, {runner.stats.history_resets} history resets")
     print(f"wrote {csv_path}" + ("" if args.no_plot or not rows else f" and {png_path}"))
     print(f"replay_commands={len(rows)} agreement={agreement:.4f}")

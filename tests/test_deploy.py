@@ -666,20 +666,50 @@ def test_replay_respects_timestamps(workdir, ckpt, ros1_ok):
     assert (out / "commands.csv").exists() and not (out / "commands.png").exists()
 
 
+def test_a_recording_with_refused_frames_reads_and_replays(ckpt, workdir, ros1_ok):
+    """Frames the runner refused (another size, zeros) are recorded apart and replayed in their place."""
+    path = workdir / "refused.mcap"
+    drone = _FakeDrone()
+    runner = PolicyRunner(ckpt)
+    ctl = drone.controller(runner, recorder=FlightRecorder(path), takeoff_settle=0.0)
+    _fly(ctl)
+    odd = {3: np.full((40, 40), 2.0, np.float32), 4: np.full((40, 40), 2.0, np.float32),
+           6: np.zeros((H, W), np.float32)}
+    for k in range(10):
+        ctl.on_frame(odd.get(k, _depth(seed=k)), 0.2 * k)
+    ctl.shutdown()
+    got = read_flight(path)
+    assert got["depth"].shape == (7, H, W) and [r.shape for r in got["rejected"]] == [(40, 40), (40, 40), (H, W)]
+    np.testing.assert_allclose(got["rejected_stamps"], [0.6, 0.8, 1.2])
+    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(workdir / "refused_replay"),
+                                 "--no-plot"])
+    frames = [(round(r["stamp"], 3), r["status"], r["reason"]) for r in res["rows"] if r["source"] == "frame"]
+    assert frames[3:7] == [(0.6, "hover", "malformed_frame"), (0.8, "hover", "malformed_frame"),
+                           (1.0, "ok", ""), (1.2, "hover", "depth_range")]
+    assert res["agreement"] == 1.0  # the replayed decisions are the flown ones, faults included
+    # a file from another writer whose depth topic changes size reads too: the odd frames join "rejected"
+    mixed = workdir / "mixed.mcap"
+    with FlightRecorder(mixed) as rec:
+        for k in range(5):
+            rec.write_depth(0.2 * k, _depth(seed=k) if k != 2 else np.ones((40, 40), np.float32))
+    got = read_flight(mixed)
+    assert got["depth"].shape == (4, H, W) and [r.shape for r in got["rejected"]] == [(40, 40)]
+
+
 # ------------------------------------------------------------- the ROS node's logic
 class _FakeDrone:
     def __init__(self):
         self.twists, self.events = [], []
         self.mono = 0.0  # the controller's monotonic clock: follows the times the test passes
 
-    def controller(self, runner, **kwargs) -> FlightController:
+    def controller(self, runner, follow_clock=True, **kwargs) -> FlightController:
         ctl = FlightController(runner, self.twist, self.takeoff, self.land, log=kwargs.pop("log", lambda s: None),
                                monotonic=lambda: self.mono, **kwargs)
-        for name in ("on_frame", "on_timer", "on_fault"):
+        for name in ("on_frame", "on_timer", "on_fault") if follow_clock else ():
             real = getattr(ctl, name)
 
             def timed(*args, real=real, name=name):
-                self.mono = args[0] if name == "on_timer" else args[1]
+                self.mono = args[1] if name == "on_frame" else args[0]
                 return real(*args)
 
             setattr(ctl, name, timed)
@@ -738,6 +768,90 @@ def test_flight_controller_estimator_failure_and_shutdown(runner):
     assert (cmd.status, cmd.reason) == ("hover", "depth_estimation") and drone.twists[-1] == Twist()
     ctl.shutdown()
     assert drone.events == ["takeoff", "land"]
+
+
+def _fly(ctl, t0=0.0):
+    ctl.engage(t0)
+    ctl.on_timer(t0 + ctl.takeoff_settle)
+    assert ctl.state == FLYING
+
+
+def test_undecodable_frames_are_thinned_before_they_count(runner):
+    """30 Hz of undecodable frames: one fault per control period; 0.13 s of them used to land the drone."""
+    drone = _FakeDrone()
+    ctl = drone.controller(runner, takeoff_settle=0.0)
+    _fly(ctl)
+    t = 0.0
+    for k in range(3):  # 0.1 s of good frames
+        t = k / 30
+        ctl.on_frame(_depth(seed=k), t)
+    faults = [ctl.on_fault(t + (k + 1) / 30, "malformed_frame", "unsupported image encoding 'yuv422'")
+              for k in range(5)]  # 5 bad messages in 0.13 s
+    assert sum(f is not None for f in faults) == 1 and ctl.state == FLYING and runner.faults == 1
+    t += 5 / 30
+    landed_at = None
+    for k in range(1, 60):  # sustained: lands at the 5th due bad frame
+        ctl.on_fault(t + k / 30, "malformed_frame", "yuv422")
+        if ctl.state == LANDED:
+            landed_at = k / 30
+            break
+    assert landed_at is not None and 0.5 < landed_at <= 1.0 and drone.events == ["takeoff", "land"]
+
+
+def test_no_frames_after_takeoff_lands_after_the_timeout(runner):
+    drone = _FakeDrone()
+    ctl = drone.controller(runner, takeoff_settle=5.0)
+    ctl.engage(0.0)
+    t, landed_at = 0.0, None
+    while t < 20.0:
+        t = round(t + 0.05, 2)
+        ctl.on_timer(t)
+        if ctl.state == LANDED:
+            landed_at = t
+            break
+    # the watchdog starts at the end of the settle (5 s): 5 periods of 0.5 s without a frame
+    assert landed_at == pytest.approx(5.0 + 2.5, abs=0.06) and drone.events == ["takeoff", "land"]
+    assert set(drone.twists) == {Twist()}
+
+
+@pytest.mark.parametrize("jump", [-10.0, +10.0])
+def test_a_clock_step_hovers_counts_one_fault_and_flies_on(runner, jump):
+    """ROS time steps against the monotonic clock: hover and one fault, never a frozen command, no landing."""
+    drone = _FakeDrone()
+    ctl = drone.controller(runner, follow_clock=False, takeoff_settle=0.0)
+    drone.mono = 100.0
+    _fly(ctl, 100.0)
+    got = []
+    for k in range(1, 61):  # 2 s of a 30 Hz camera and a watchdog call per frame; the clock steps at 1 s
+        drone.mono = 100.0 + k / 30
+        now = drone.mono + (jump if k > 30 else 0.0)
+        n = len(drone.twists)
+        got.append((k, ctl.on_frame(_depth(seed=k), now), drone.twists[n:]))
+        n = len(drone.twists)
+        got.append((k, ctl.on_timer(now), drone.twists[n:]))
+    assert ctl.state == FLYING and drone.events == ["takeoff"] and runner.stats.clock_steps == 1
+    step = [(k, sent) for k, c, sent in got if c is not None and c.reason == "clock_jump"]
+    assert len(step) == 1 and step[0][0] == 31 and step[0][1] == [Twist()]  # hover at once
+    assert runner.faults <= 1
+    after = [c.status for k, c, _ in got if c is not None and k > 31]
+    assert after.count("ok") >= 4  # the policy flies again in the new time base
+
+
+def test_a_twist_scale_beyond_the_envelope_is_refused(ckpt):
+    with pytest.raises(ValueError, match=r"forward_fast: cmd_vel linear_x = 20 exceeds the envelope's "
+                                         r"max_twist_linear_x = 0.25 with twist scale max_linear = 0.01"):
+        PolicyRunner(ckpt, twist_scale={"max_linear": 0.01})
+    with pytest.raises(ValueError, match=r"max_twist_angular_z must be a fraction in \[0, 1\]"):
+        SafetyEnvelope(max_twist_angular_z=1.5)
+    # the clamp on the normalised command, whatever produced it
+    env = SafetyEnvelope(max_twist_linear_x=0.1)
+    assert env.clamp_twist(Twist(1.0, 0.5, -1.0, float("nan"))) == Twist(0.1, 0.0, -0.25, 0.0)
+    runner = PolicyRunner(ckpt, envelope={"max_twist_linear_x": 0.2, "max_twist_linear_z": 0.2,
+                                          "max_twist_angular_z": 0.2})
+    for i in range(10):
+        runner.actions[i] = EnvelopeAction(runner.actions[i].name, vx=5.0, wz=5.0, vz=5.0)
+        t = runner._make(0.0, "ok", index=i).twist
+        assert max(abs(t.linear_x), abs(t.linear_z), abs(t.angular_z)) <= 0.2
 
 
 def test_ros_node_imports_without_ros_and_decodes_images():

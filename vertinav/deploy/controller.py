@@ -148,17 +148,20 @@ class FlightController:
         except Exception as err:  # noqa: BLE001 -- a full disk must not stop the flight logic
             self.log(f"vertinav: recording failed: {err}")
 
-    def _check_clock(self, now: float, mono: float):
+    def _check_clock(self, now: float, mono: float) -> Command | None:
         """Under the lock: a clock step between the previous call and this one -> one fault, re-based."""
         ref, self._clock_ref = self._clock_ref, (now, mono)
         if ref is None:
-            return
+            return None
         jump = (now - ref[0]) - (mono - ref[1])
-        if abs(jump) > self.clock_jump_tolerance:
-            cmd = self.runner.clock_jump(now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
-            if self.state == TAKING_OFF and self._flying_at is not None:
-                self._flying_at += jump  # the settle lasts its real duration
+        if not abs(jump) > self.clock_jump_tolerance:
+            return None
+        cmd = self.runner.clock_jump(now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
+        if self.state == TAKING_OFF and self._flying_at is not None:
+            self._flying_at += jump  # the settle lasts its real duration
+        if self.state != LANDED:
             self._apply(cmd)
+        return cmd
 
     def _apply(self, cmd: Command):
         self.last_command = cmd
@@ -185,7 +188,9 @@ class FlightController:
             return None
         try:
             with self._lock:
-                self._check_clock(stamp, mono)
+                step = self._check_clock(stamp, mono)
+                if step is not None:  # the frame that shows a clock step is not flown
+                    return step
                 if self.state == LANDED or not self.runner.due(stamp):
                     return None
             with self.runner.working(started):
@@ -216,7 +221,9 @@ class FlightController:
         """A frame that the caller could not decode, at ``stamp``: a fault if a frame is due, else ignored."""
         mono = self.monotonic()
         with self._lock:
-            self._check_clock(stamp, mono)
+            step = self._check_clock(stamp, mono)
+            if step is not None:
+                return step
             if self.state == LANDED or not self.runner.due(stamp):
                 return None
             cmd = self.runner.report_fault(stamp, reason, detail)
@@ -238,7 +245,9 @@ class FlightController:
         """Watchdog and ``cmd_vel`` keep-alive; call at 10-20 Hz."""
         mono = self.monotonic()
         with self._lock:
-            self._check_clock(now, mono)
+            step = self._check_clock(now, mono)
+            if step is not None:
+                return step
             if self.state == LANDED:
                 return None
             if self.state == TAKING_OFF:

@@ -236,16 +236,20 @@ class SafetyEnvelope:
         slow speeds of the envelope full-tilt commands; this refuses it before a flight.
         """
         scale_key = {"linear_x": "max_linear", "linear_z": "max_vertical", "angular_z": "max_angular"}
+        scale = {**_DEFAULT_SCALE, **twist_scale}
+        to_twist(Velocity(), **scale)  # validates the scale
         for a in actions:
-            t = to_twist(a, **twist_scale)
+            v = _as_velocity(a)
+            raw = {"linear_x": v.vx / scale["max_linear"], "linear_z": v.vz / scale["max_vertical"],
+                   "angular_z": v.wz / scale["max_angular"]}  # before to_twist's clip to [-1, 1]
             for f, limit_name in TWIST_LIMITS.items():
-                value, limit = abs(getattr(t, f)), getattr(self, limit_name)
+                value, limit = abs(raw[f]), getattr(self, limit_name)
                 if value > limit + 1e-9:
                     name = getattr(a, "name", repr(a))
                     raise ValueError(
-                        f"action {name}: cmd_vel {f} = {getattr(t, f):.4g} exceeds the envelope's {limit_name} = "
+                        f"action {name}: cmd_vel {f} = {raw[f]:.4g} exceeds the envelope's {limit_name} = "
                         f"{limit} with twist scale {scale_key[f]} = "
-                        f"{twist_scale.get(scale_key[f], _DEFAULT_SCALE[scale_key[f]]):.4g}; check the normaliser "
+                        f"{scale[scale_key[f]]:.4g}; check the normaliser "
                         f"(twist/{scale_key[f]}, docs/deploy.md 'Twist scaling') or raise envelope/{limit_name}")
 
     # ----------------------------------------------------------------- mapping
