@@ -8,11 +8,15 @@ import math
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 import torch
 import yaml
 
-from vertinav.eval import FlightRecording, RecordingError, read_recording, write_recording
+from vertinav.deploy.recording import read_flight
+from vertinav.envs import DEFAULT_ACTIONS
+from vertinav.envs.simulator import parse_actions
+from vertinav.eval.trial_recorder import TrialRecorder
 from vertinav.eval.video import write_trial_video
 from vertinav.modules import make_q_network
 from vertinav.policy import save_atomic
@@ -23,60 +27,74 @@ EVALUATE = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(EVALUATE)
 
 
-def make_recording(n=7, h=4, w=5) -> FlightRecording:
-    g = torch.Generator().manual_seed(0)
-    lidar = torch.rand(n, 5, generator=g) * 3
+ACTIONS = parse_actions(DEFAULT_ACTIONS)
+
+
+def make_steps(n=7, h=4, w=5) -> list[dict]:
+    """What TrialRecorder keeps of each simulator step, with a Lidar that saw nothing once (inf)."""
+    g = np.random.default_rng(0)
+    lidar = (g.random((n, 5)) * 3).astype(np.float32)
     lidar[2, 1] = math.inf
-    return FlightRecording(
-        time=torch.arange(1, n + 1, dtype=torch.float64) * 0.2,
-        depth=torch.rand(n, h, w, generator=g) * 6,
-        pose=torch.randn(n, 4, generator=g),
-        action=torch.randint(10, (n,), generator=g),
-        action_names=[f"a{i}" for i in range(10)],
-        command=torch.randn(n, 3, generator=g),
-        reward=torch.randn(n, generator=g),
-        terms={"high_speed": torch.randn(n, generator=g), "collision": torch.zeros(n)},
-        lidar=lidar,
-        metadata={"map": "map_a", "trial": "3"},
-    )
+    return [{"time": float(np.float32(0.2 * (i + 1))), "depth": (g.random((h, w)) * 6).astype(np.float32),
+             "pose": g.standard_normal(4).astype(np.float32), "action": int(g.integers(10)),
+             "reward": float(np.float32(g.standard_normal())),
+             "terms": {"high_speed": float(np.float32(g.standard_normal())), "collision": 0.0},
+             "lidar": lidar[i], "zone": int(g.integers(-1, 5))} for i in range(n)]
+
+
+def write_trial(path, steps):
+    TrialRecorder(path.with_suffix(""), 1, "map_a", ACTIONS, video=False).write(path, steps, 3)
+    return path
 
 
 def test_recording_round_trip_is_identical(tmp_path):
-    rec = make_recording()
-    write_recording(tmp_path / "f.mcap", rec)
-    back = read_recording(tmp_path / "f.mcap")
-    torch.testing.assert_close(back.depth, rec.depth, rtol=0, atol=0)
-    torch.testing.assert_close(back.pose, rec.pose, rtol=0, atol=0)
-    torch.testing.assert_close(back.time, rec.time, rtol=0, atol=1e-9)
-    assert torch.equal(back.action, rec.action)
-    torch.testing.assert_close(back.command, rec.command, rtol=0, atol=0)
-    torch.testing.assert_close(back.reward, rec.reward, rtol=0, atol=0)
-    for k in rec.terms:
-        torch.testing.assert_close(back.terms[k], rec.terms[k], rtol=0, atol=0)
-    torch.testing.assert_close(back.lidar, rec.lidar, rtol=0, atol=0)
-    assert back.action_names == rec.action_names and back.metadata == rec.metadata
+    """A simulated trial in the one flight format (ROS 1 messages) reads back exactly."""
+    steps = make_steps()
+    back = read_flight(write_trial(tmp_path / "f.mcap", steps))
+    np.testing.assert_array_equal(back["depth"], np.stack([s["depth"] for s in steps]))
+    pose = np.stack([s["pose"] for s in steps]).astype(np.float64)
+    np.testing.assert_array_equal(back["pose"][:, :3], pose[:, :3])
+    np.testing.assert_allclose(back["pose_yaw"], np.angle(np.exp(1j * pose[:, 3])), atol=1e-6)
+    for key in ("depth", "pose", "action", "command", "reward", "lidar", "zone"):
+        np.testing.assert_allclose(back[key + "_stamps"], [s["time"] for s in steps], rtol=0, atol=1e-9)
+    assert back["action"].tolist() == [s["action"] for s in steps]
+    np.testing.assert_array_equal(back["command"], [[ACTIONS[s["action"]].vx, ACTIONS[s["action"]].wz,
+                                                     ACTIONS[s["action"]].vz] for s in steps])
+    np.testing.assert_array_equal(back["reward"], [s["reward"] for s in steps])
+    for k in steps[0]["terms"]:
+        np.testing.assert_array_equal(back["reward_terms"][k], [s["terms"][k] for s in steps])
+    np.testing.assert_array_equal(back["lidar"], np.stack([s["lidar"] for s in steps]))
+    assert back["lidar"][2, 1] == math.inf
+    assert back["zone"].tolist() == [s["zone"] for s in steps]
+    assert set(back["status"].tolist()) == {"ok:"}
+    meta = back["metadata"]
+    assert (meta["map"], meta["trial"], meta["action_names"]) == ("map_a", 3, [a.name for a in ACTIONS])
+    assert meta["zone_names"][0] == "high_speed" and len(back["twist"]) == 0  # no cmd_vel: not a Bebop
 
 
 def test_truncated_recording_is_a_clear_error(tmp_path):
-    write_recording(tmp_path / "f.mcap", make_recording())
+    write_trial(tmp_path / "f.mcap", make_steps(n=120, h=36, w=48))  # 3 chunks of 256 KiB
     data = (tmp_path / "f.mcap").read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
-    with pytest.raises(RecordingError, match="cut.mcap"):
-        read_recording(tmp_path / "cut.mcap")
+    with pytest.raises(ValueError, match=r"cut\.mcap is truncated"):
+        read_flight(tmp_path / "cut.mcap")
+    torn = read_flight(tmp_path / "cut.mcap", allow_truncated=True)  # the complete chunks
+    assert torn["truncated"] and 0 < len(torn["depth"]) < 120 and torn["metadata"]["map"] == "map_a"
 
 
 def test_foreign_file_is_a_clear_error(tmp_path):
     (tmp_path / "x.mcap").write_bytes(b"\x89PNG\r\n\x1a\n" + b"0" * 100)
-    with pytest.raises(RecordingError, match="x.mcap"):
-        read_recording(tmp_path / "x.mcap")
-    with pytest.raises(RecordingError, match="does not exist"):
-        read_recording(tmp_path / "none.mcap")
+    with pytest.raises(ValueError, match=r"x\.mcap is not an MCAP recording"):
+        read_flight(tmp_path / "x.mcap")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_flight(tmp_path / "none.mcap")
 
 
 def test_trial_video(tmp_path):
-    rec = make_recording(n=6, h=36, w=48)
-    rec.pose[:, :2] = torch.tensor([[1.0 + 0.2 * i, 0.0] for i in range(6)])
-    n = write_trial_video(tmp_path / "t.mp4", rec, "map_a")
+    steps = make_steps(n=6, h=36, w=48)
+    for i, s in enumerate(steps):
+        s["pose"][:2] = (1.0 + 0.2 * i, 0.0)
+    n = write_trial_video(tmp_path / "t.mp4", read_flight(write_trial(tmp_path / "t.mcap", steps)), "map_a")
     cap = cv2.VideoCapture(str(tmp_path / "t.mp4"))
     frames = 0
     while cap.read()[0]:
@@ -128,8 +146,9 @@ def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
     assert "net progress (m)" in (out / "table1.md").read_text()
     for pic in ("td_distributions.png", "trajectories_map_a.png"):
         assert (out / pic).stat().st_size > 5000
-    rec = read_recording(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
-    assert rec.depth.shape[1:] == (36, 48) and len(rec.time) == len(rec.action) > 0
+    rec = read_flight(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
+    assert rec["depth"].shape[1:] == (36, 48) and len(rec["depth"]) == len(rec["action"]) == len(rec["reward"]) > 0
+    assert rec["lidar"].shape == (len(rec["depth"]), 5) and rec["metadata"]["method"] == "proposed"
     assert (tmp_path / "rec" / "proposed_map_a_trial0.mp4").exists()
 
 
@@ -146,8 +165,8 @@ def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
                              "methods.baseline=null", "flight_time_cap=3", f"out_dir={tmp_path / 'out'}",
                              "record.trials=1", f"record.dir={tmp_path / 'rec'}"])
     assert "map_a" in summary
-    rec = read_recording(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
-    assert rec.depth.shape[1:] == (24, 32)
+    rec = read_flight(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
+    assert rec["depth"].shape[1:] == (24, 32)
     with pytest.raises(SystemExit, match="different observation pipelines"):
         EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", f"methods.proposed={small}",
                        f"methods.baseline={tiny_checkpoint}", "flight_time_cap=3", f"out_dir={tmp_path / 'out2'}"])

@@ -1,5 +1,5 @@
-"""Evaluation tools: MCAP flight recordings (Foxglove schemas) and trial videos."""
+"""Evaluation tools: the Table I protocol's flying part, trial recordings and trial videos.
 
-from vertinav.eval.recording import FlightRecording, RecordingError, read_recording, write_recording
-
-__all__ = ["FlightRecording", "RecordingError", "read_recording", "write_recording"]
+Trials are recorded in vertinav's one flight format (``vertinav.deploy.recording``:
+MCAP of ROS 1 messages, read back with ``read_flight``).
+"""

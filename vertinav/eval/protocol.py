@@ -176,6 +176,8 @@ def add_circuit_progress(map_name, results, paths):
 
 
 def _recorder_factory(cfg):
+    """``f(map_name, method)`` -> a :class:`~vertinav.eval.trial_recorder.TrialRecorder` of the first
+    ``record.trials`` trials (vertinav's one flight format: ROS 1 messages in MCAP), or None."""
     n = int((cfg.get("record") or {}).get("trials", 0))
     if n <= 0:
         return lambda map_name, method: None
@@ -184,5 +186,6 @@ def _recorder_factory(cfg):
     from vertinav.eval.trial_recorder import TrialRecorder
 
     rec_dir = Path(cfg["record"]["dir"])
-    return lambda map_name, method: TrialRecorder(rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name,
-                                                  parse_actions(DEFAULT_ACTIONS))
+    return lambda map_name, method: TrialRecorder(
+        rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name, parse_actions(DEFAULT_ACTIONS),
+        metadata={"method": method, "checkpoint": str(cfg["methods"][method]), "seed": int(cfg["seed"])})

@@ -1,20 +1,27 @@
-"""Records chosen trials of a batched evaluation to MCAP (and the first one to mp4)."""
+"""Records chosen trials of a batched evaluation (and the first one to mp4).
+
+Each trial is written in vertinav's one flight format (``vertinav.deploy.recording``:
+MCAP of ROS 1 messages), the same as a real flight's: depth, pose, action,
+the commanded velocity, status, plus the simulator's reward and its terms, the
+Lidar summaries and the reward zone. ``recipes/replay.py`` replays it and
+Foxglove opens it.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import torch
-
-from vertinav.eval.recording import FlightRecording, write_recording
+from vertinav.deploy.recording import FlightRecorder, read_flight
 
 
 class TrialRecorder:
     """Called after every batched ``env.step``; keeps trials ``0..n-1`` until they end."""
 
-    def __init__(self, prefix: str | Path, n_trials: int, map_name: str, actions, video: bool = True):
+    def __init__(self, prefix: str | Path, n_trials: int, map_name: str, actions, video: bool = True,
+                 metadata: dict | None = None):
         self.prefix, self.n, self.map_name, self.video = Path(prefix), n_trials, map_name, video
         self.actions = actions
+        self.metadata = dict(metadata or {})
         self.steps: dict[int, list] = {i: [] for i in range(n_trials)}
 
     def __call__(self, td, active):
@@ -22,33 +29,40 @@ class TrialRecorder:
         a = td["action"].float().argmax(-1)
         for i in range(min(self.n, td.batch_size[0])):
             if active[i]:
-                self.steps[i].append((nxt["flight_time"][i, 0].item(), nxt["depth"][i].clone(), nxt["pose"][i].clone(),
-                                      int(a[i]), float(nxt["reward"][i]), {k: float(v[i]) for k, v in
-                                                                           nxt["reward_terms"].items()},
-                                      nxt["lidar"][i].clone()))
+                self.steps[i].append({
+                    "time": float(nxt["flight_time"][i, 0]), "depth": nxt["depth"][i].numpy().copy(),
+                    "pose": nxt["pose"][i].numpy().copy(), "action": int(a[i]), "reward": float(nxt["reward"][i]),
+                    "terms": {k: float(v[i]) for k, v in nxt["reward_terms"].items()},
+                    "lidar": nxt["lidar"][i].numpy().copy(), "zone": int(nxt["zone"][i])})
+
+    def write(self, path: Path, steps: list[dict], trial: int):
+        from vertinav.envs.rewards.paper import ZONE_NAMES
+
+        metadata = {"source": "evaluation", "map": self.map_name, "trial": trial,
+                    "action_names": [act.name for act in self.actions], "zone_names": list(ZONE_NAMES),
+                    **self.metadata}
+        with FlightRecorder(path, metadata=metadata) as rec:
+            for s in steps:
+                t, act = s["time"], self.actions[s["action"]]
+                rec.write_depth(t, s["depth"])
+                rec.write_pose(t, s["pose"])
+                rec.write_velocity(t, act.vx, act.wz, act.vz)
+                rec.write_action(t, s["action"], "ok")
+                rec.write_reward(t, s["reward"], s["terms"])
+                rec.write_lidar(t, s["lidar"])
+                rec.write_zone(t, s["zone"])
 
     def close(self) -> list[Path]:
         written = []
-        names = [act.name for act in self.actions]
         for i, steps in self.steps.items():
             if not steps:
                 continue
-            rec = FlightRecording(
-                time=torch.tensor([s[0] for s in steps], dtype=torch.float64),
-                depth=torch.stack([s[1] for s in steps]), pose=torch.stack([s[2] for s in steps]),
-                action=torch.tensor([s[3] for s in steps]), action_names=names,
-                command=torch.tensor([[self.actions[s[3]].vx, self.actions[s[3]].wz, self.actions[s[3]].vz]
-                                      for s in steps]),
-                reward=torch.tensor([s[4] for s in steps]),
-                terms={k: torch.tensor([s[5][k] for s in steps]) for k in steps[0][5]},
-                lidar=torch.stack([s[6] for s in steps]),
-                metadata={"map": self.map_name, "trial": str(i)},
-            )
             path = self.prefix.parent / f"{self.prefix.name}_trial{i}.mcap"
-            write_recording(path, rec)
+            self.write(path, steps, i)
             written.append(path)
             if self.video and i == 0:
                 from vertinav.eval.video import write_trial_video
 
-                write_trial_video(path.with_suffix(".mp4"), rec, self.map_name)
+                write_trial_video(path.with_suffix(".mp4"), read_flight(path), self.map_name)
         return written
+

@@ -14,24 +14,38 @@ import numpy as np  # noqa: E402
 from vertinav.envs.mapviz import plot_map  # noqa: E402
 
 
-def write_trial_video(path: str | Path, recording, map_name: str, fps: int = 5, max_frames: int = 600,
+def write_trial_video(path: str | Path, flight: dict, map_name: str, fps: int = 5, max_frames: int = 600,
                       max_depth: float = 6.0):
-    """Render ``recording`` (a :class:`~vertinav.eval.recording.FlightRecording`) to ``path`` (mp4)."""
-    n = min(len(recording.time), max_frames)
+    """Render a recorded flight (as :func:`~vertinav.deploy.recording.read_flight` returns it) to ``path`` (mp4).
+
+    One video frame per depth frame; the pose and the action shown are the ones
+    recorded at the same stamp (the last one before it when a stamp has none).
+    """
+    depth, stamps = flight["depth"], flight["depth_stamps_ns"]
+    n = min(len(depth), max_frames)
+    if n == 0:
+        raise ValueError(f"{flight.get('path', 'the recording')} has no depth frames to render")
+    names = flight["metadata"].get("action_names") or []
+
+    def at(key, i):  # the last sample of `key` at or before depth frame i
+        k = int(np.searchsorted(flight[key + "_stamps_ns"], stamps[i], side="right")) - 1
+        return flight[key][k] if k >= 0 else None
+
     fig, (ax_fpv, ax_map) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1, 1.6]})
     plot_map(map_name, ax_map, show_starts=False)
-    xy = recording.pose[:, :2].numpy()
+    xy = np.array([p[:2] if p is not None else (np.nan, np.nan) for p in (at("pose", i) for i in range(n))])
     (line,) = ax_map.plot([], [], "b-", lw=1.2)
     (dot,) = ax_map.plot([], [], "bo", ms=5)
-    img = ax_fpv.imshow(recording.depth[0].numpy(), cmap="viridis_r", vmin=0, vmax=max_depth)
+    img = ax_fpv.imshow(depth[0], cmap="viridis_r", vmin=0, vmax=max_depth)
     ax_fpv.axis("off")
     writer = None
     try:
         for i in range(n):
-            img.set_data(recording.depth[i].numpy())
-            a = int(recording.action[i])
-            ax_fpv.set_title(f"t={float(recording.time[i]):6.1f} s  z={float(recording.pose[i, 2]):.2f} m\n"
-                             f"{recording.action_names[a]}", fontsize=9)
+            img.set_data(depth[i])
+            pose, a = at("pose", i), at("action", i)
+            z = f"{float(pose[2]):.2f} m" if pose is not None else "?"
+            label = names[int(a)] if a is not None and 0 <= int(a) < len(names) else ("hover" if a == -1 else "?")
+            ax_fpv.set_title(f"t={stamps[i] / 1e9:6.1f} s  z={z}\n{label}", fontsize=9)
             line.set_data(xy[: i + 1, 0], xy[: i + 1, 1])
             dot.set_data([xy[i, 0]], [xy[i, 1]])
             fig.canvas.draw()
