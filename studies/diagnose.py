@@ -27,12 +27,31 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from vertinav.envs.maps import load_map
 from vertinav.envs.rewards import ZONE_NAMES
 from vertinav.eval.progress import circuit_progress, turn_backs
-from vertinav.eval.protocol import trial_env
+from vertinav.eval.protocol import fly_trials, trial_env
 from vertinav.modules import make_qvalue_actor
 from vertinav.policy import load_q_network
 
 
 @torch.no_grad()
+class _Trace:
+    """What the protocol's flight loop (``fly_trials``) shows at each step, kept per drone."""
+
+    def __init__(self):
+        self.poses, self.zones, self.actions, self.dists, self.qvalues = [], [], [], [], []
+        self.done, self.terminated = [], []
+
+    def __call__(self, td, active):
+        nxt = td["next"]
+        n = len(active)
+        self.actions.append(td["action"].float().argmax(-1).numpy().copy())
+        self.qvalues.append(td["action_value"].reshape(n, -1).numpy().copy())
+        self.poses.append(nxt["pose"].numpy().copy())
+        self.zones.append(nxt["zone"].numpy().reshape(n).copy())
+        self.dists.append(nxt["travel_distance"].numpy().reshape(n).copy())
+        self.done.append(nxt["done"].numpy().reshape(n).copy())
+        self.terminated.append(nxt["terminated"].numpy().reshape(n).copy())
+
+
 def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: int, seed: int,
              disturbance: dict | None = None) -> list[dict]:
     net, info = load_q_network(checkpoint)
@@ -41,24 +60,12 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
                     disturbance=disturbance, camera=info["camera"])
     actor = make_qvalue_actor(net, env.action_spec)
     names = env.base_env.action_names
-    env.set_seed(seed)
-    td = env.reset()
-    poses, zones, actions, dists, qvalues = [], [], [], [], []
-    ended = np.full(trials, steps)
+    trace = _Trace()
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for t in range(steps):
-            td = actor(td)
-            actions.append(td["action"].float().argmax(-1).numpy())
-            qvalues.append(td["action_value"].reshape(trials, -1).numpy().copy())
-            td, nxt = env.step_and_maybe_reset(td)
-            poses.append(td["next", "pose"].numpy().copy())
-            zones.append(td["next", "zone"].numpy().reshape(trials).copy())
-            dists.append(td["next", "travel_distance"].numpy().reshape(trials).copy())
-            done = td["next", "done"].numpy().reshape(trials)
-            ended[(ended == steps) & done] = t + 1
-            td = nxt
-            if (ended < steps).all():
-                break
+        fly_trials(env, actor, trials, seed, f"diagnose {map_name}", recorder=trace)
+    poses, zones, actions, dists, qvalues = trace.poses, trace.zones, trace.actions, trace.dists, trace.qvalues
+    done = np.array(trace.done)  # [steps, trials]
+    ended = np.where(done.any(0), done.argmax(0) + 1, len(done))
     spec = load_map(map_name)
     bars = [spec.corridor.project(o.xy)[0] for o in spec.obstacles if o.kind == "bar"]
     out = []
@@ -67,7 +74,8 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
         lo = max(0, n - window)
         z = [p[i][2] for p in poses[:n]]
         out.append({
-            "trial": i, "steps": n, "collided": n < steps, "pose": [round(float(v), 2) for v in poses[n - 1][i]],
+            "trial": i, "steps": n, "collided": bool(trace.terminated[n - 1][i]),
+            "pose": [round(float(v), 2) for v in poses[n - 1][i]],
             "travel_distance": round(float(dists[n - 1][i]), 1),
             **dict(zip(("net_progress", "bars_crossed"),
                        circuit_progress(spec.corridor, np.array([p[i][:2] for p in poses[:n]]), bars))),
