@@ -1,32 +1,40 @@
 """Train the D3QN agent (paper §III-B, §IV): ``python recipes/d3qn.py [--config-name baseline] [key=value ...]``.
 
-Reads like TorchRL's sota-implementations/dqn: build env, model, loss, collector
-and replay buffer, then alternate collection and gradient steps. Checkpoints are
-atomic; a killed run resumes from ``run_dir/checkpoint.pt``.
+Reads like TorchRL's sota-implementations/dqn: build env, model, loss, collector and replay
+buffer, then alternate collection and gradient steps. Settings are typed and range-checked before
+anything is built (``--help`` lists them). A run writes to ``run_dir``; started again, it resumes
+from ``run_dir/checkpoint.pt`` exactly where the checkpoint was (docs/training.md). Ctrl-C writes a
+checkpoint and stops.
 """
 
 from __future__ import annotations
 
 import math
 import random
+import sys
 import time
-from pathlib import Path
 
 import hydra
 import numpy as np
 import torch
-import tqdm
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import MultiStepTransform, RewardSum
-from torchrl.record.loggers import get_logger
+from torchrl.envs import RewardSum
 
-from vertinav.training.builders import make_eval_env, make_exploration, make_loss, make_model, make_train_env
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
-from vertinav.training.checkpoint import rng_state, set_rng_state
+from vertinav.training.builders import (make_eval_env, make_exploration, make_logger, make_loss, make_model,
+                                        make_replay, make_train_env)
+from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
+                                          load_env_state, load_multistep_state, load_plain_state, multistep_state,
+                                          plain_state, rng_state, set_rng_state)
+from vertinav.training.cli import check_command_line, one_line_errors, resume_command
+from vertinav.training.config import validate
 from vertinav.training.evaluation import fly_greedy
+from vertinav.training.interrupt import StopRequest
 from vertinav.training.learner import gradient_step
+from vertinav.training.progress import Progress, quiet_library_logs
+from vertinav.training.replay import dump_buffer, load_buffer, prune_dumps
+from vertinav.training.rundir import RunDir
 
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
                ("next", "truncated")]
@@ -39,15 +47,38 @@ def load_weights(module: torch.nn.Module, state: dict, what: str, path):
         raise CheckpointError(f"checkpoint {path}: {what} does not fit this config: {err}") from err
 
 
+def crossed(before: int, now: int, every: int) -> bool:
+    """True when a multiple of ``every`` lies in (before, now]: the schedule is a function of the frame count."""
+    return every > 0 and now // every > before // every
+
+
+def store(buffer, n_step, data):
+    """A collector batch [drones, time] into the replay buffer, through the n-step transform."""
+    stored = data.select(*STORED_KEYS)
+    if n_step is not None:  # works along the last (time) dimension of [drones, time]
+        stored = n_step.inv(stored if stored.ndim > 1 else stored.unsqueeze(0))
+    if stored is not None and stored.numel():
+        stored = stored.reshape(-1)
+        if "steps_to_next_obs" in stored.keys():  # [N] -> [N, 1], the shape of the reward
+            stored["steps_to_next_obs"] = stored["steps_to_next_obs"].reshape(-1, 1)
+        buffer.extend(stored)
+
+
 def main(cfg: DictConfig):
+    with StopRequest() as stop:  # Ctrl-C / SIGTERM: checkpoint after the batch, then return
+        return train(cfg, stop)
+
+
+def train(cfg: DictConfig, stop: StopRequest):
+    validate(cfg)  # ranges and cross-key rules (the schema checked the types), before anything is built
+    quiet_library_logs()
     torch.set_num_threads(int(cfg.threads))
     seed = int(cfg.seed)
     torch.manual_seed(seed)
     np.random.seed(seed)
     random.seed(seed)
-    run_dir = Path(cfg.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    ckpt_path = run_dir / "checkpoint.pt"
+    run = RunDir(cfg.run_dir)
+    ckpt = run.open(cfg)  # the checkpoint to resume from; refuses a changed config or an unasked overwrite
 
     env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
@@ -55,32 +86,33 @@ def main(cfg: DictConfig):
     policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
     loss_module, target_updater = make_loss(actor, cfg.loss)
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    # n-step returns: TorchRL's MultiStepTransform on the buffer keeps the last n steps of every
-    # drone across collector batches; DQNLoss then discounts by gamma ** steps_to_next_obs.
-    n_steps = int(cfg.loss.n_steps)
-    n_step = MultiStepTransform(n_steps, float(cfg.loss.gamma)) if n_steps > 1 else None
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer.size)),
-                                    batch_size=int(cfg.optim.batch_size))
+    buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss)
 
     counters = {"frames": 0, "updates": 0, "episodes": 0}
     learn_from = int(cfg.collector.init_random_frames)  # frames collected before the first gradient step
-    if cfg.checkpoint.init_from:
-        load_weights(loss_module, load_checkpoint(cfg.checkpoint.init_from)["loss"], "the loss module",
-                     cfg.checkpoint.init_from)
-    if cfg.checkpoint.resume and ckpt_path.exists():
-        ckpt = load_checkpoint(ckpt_path)
-        load_weights(loss_module, ckpt["loss"], "the loss module (online + target network)", ckpt_path)
-        load_weights(policy[-1], ckpt["exploration"], "the exploration module", ckpt_path)
+    term_keys = list(env.observation_spec["reward_terms"].keys())
+    window = {k: [] for k in ["return", "td", "loss", *(f"term_{k}" for k in term_keys)]}
+    if ckpt is None and cfg.checkpoint.init_from:  # fine-tuning: another run's weights, a fresh run otherwise
+        src = load_checkpoint(cfg.checkpoint.init_from)
+        if "loss" in src:
+            load_weights(loss_module, src["loss"], "the loss module", cfg.checkpoint.init_from)
+        else:  # a slim policy file: the online network; the target starts as its copy
+            load_weights(net, src["model"], "the network", cfg.checkpoint.init_from)
+            target_updater.init_()
+        check_finite(loss_module, f"checkpoint {cfg.checkpoint.init_from}")
+    if ckpt is not None:
+        load_weights(loss_module, ckpt["loss"], "the loss module (online + target network)", run.checkpoint)
+        load_weights(policy[-1], ckpt["exploration"], "the exploration module", run.checkpoint)
         optimizer.load_state_dict(ckpt["optimizer"])
+        load_plain_state(target_updater, ckpt.get("target_updater", {}))
         counters.update(ckpt["counters"])
-        set_rng_state(ckpt["rng"])
-        if (run_dir / "buffer").exists():
-            buffer.loads(run_dir / "buffer")
+        window = ckpt.get("window", window)
+        if ckpt.get("buffer"):  # only a dump this checkpoint names, checked against its hashes
+            load_buffer(buffer, run.path, ckpt["buffer"])
         else:  # refill the empty buffer (with the current policy) before learning again
             learn_from = counters["frames"] + int(cfg.collector.init_random_frames)
-        print(f"resumed from {ckpt_path} at {counters['frames']} frames, {counters['updates']} updates")
-    # a resumed run re-seeds the env from its progress, so it is still a function of the seed
-    env.set_seed(seed + counters["frames"])
+    # a resume without the drones' states re-seeds the env from its progress (still a function of the seed)
+    env.set_seed(seed if ckpt is None or ckpt.get("env") else seed + counters["frames"])
 
     total = int(cfg.collector.total_frames)
     if counters["frames"] >= total:
@@ -90,32 +122,55 @@ def main(cfg: DictConfig):
                           total_frames=total - counters["frames"],
                           init_random_frames=max(0, int(cfg.collector.init_random_frames) - counters["frames"]),
                           device="cpu", auto_register_policy_transforms=False)
-    logger = get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name="logs")
+    if ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks and n-step window as they were
+        load_env_state(env, ckpt["env"])
+        load_collector_state(collector, ckpt["collector"])
+        load_multistep_state(n_step, ckpt.get("n_step"))
+    logger = make_logger(cfg.logger, run.path)
     eval_env = make_eval_env(cfg.env, cfg.logger.eval_map, cfg.logger.eval_max_steps) \
         if cfg.logger.eval_interval else None
+    if ckpt is not None:
+        set_rng_state(ckpt["rng"])  # last: building the collector draws from torch's generator
+
+    def save(frames: int):
+        check_finite(loss_module, f"weights at {frames} frames (nothing written)")
+        dump = dump_buffer(buffer, run.path, frames) if cfg.checkpoint.save_buffer else None
+        save_atomic({
+            "format": FORMAT,
+            "config": OmegaConf.to_yaml(cfg, resolve=True),
+            "model": net.state_dict(),
+            "loss": loss_module.state_dict(),
+            "exploration": policy[-1].state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "target_updater": plain_state(target_updater),
+            "counters": dict(counters),
+            "rng": rng_state(),
+            "env": env_state(env),  # None for env.num_workers > 1
+            "collector": collector_state(collector),
+            "n_step": multistep_state(n_step),
+            "window": window,
+            "buffer": dump,
+        }, run.checkpoint)
+        prune_dumps(run.path, keep=dump and dump["dir"])  # the dumps older checkpoints named
 
     timers = {"collect": 0.0, "learn": 0.0}
-    window = {"return": [], "td": [], "loss": []}
-    term_keys = list(env.observation_spec["reward_terms"].keys())
-    window.update({f"term_{k}": [] for k in term_keys})
-    next_log, next_eval, next_ckpt = (counters["frames"] // n * n + n for n in (
-        int(cfg.logger.log_interval), int(cfg.logger.eval_interval) or 10**12, int(cfg.checkpoint.interval)))
-    bar = tqdm.tqdm(total=total, initial=counters["frames"], unit="frame", dynamic_ncols=True)
+    progress = Progress(total, counters["frames"], counters["updates"], learn_from)
+    for note in run.notes:
+        progress.write(note)
+    if ckpt is not None:
+        how = "exactly" if ckpt.get("buffer") and ckpt.get("env") else \
+            f"the replay buffer refills until {learn_from} frames"
+        progress.write(f"resumed from {run.checkpoint} at {counters['frames']} frames, "
+                       f"{counters['updates']} updates ({how})")
     start = dict(counters)  # rates count this process's work only (a resumed run starts mid-way)
-    t_last = time.perf_counter()
+    stop.armed = True
+    t_last = last_save = time.perf_counter()
     for data in collector:
         t0 = time.perf_counter()
         timers["collect"] += t0 - t_last
+        before = counters["frames"]
         counters["frames"] += data.numel()
-        bar.update(data.numel())
-        stored = data.select(*STORED_KEYS)
-        if n_step is not None:  # works along the last (time) dimension of [drones, time]
-            stored = n_step.inv(stored if stored.ndim > 1 else stored.unsqueeze(0))
-        if stored.numel():
-            stored = stored.reshape(-1)
-            if "steps_to_next_obs" in stored.keys():  # [N] -> [N, 1], the shape of the reward
-                stored["steps_to_next_obs"] = stored["steps_to_next_obs"].reshape(-1, 1)
-            buffer.extend(stored)
+        store(buffer, n_step, data)
         data = data.reshape(-1)
         done = data["next", "done"].squeeze(-1)
         counters["episodes"] += int(done.sum())
@@ -124,19 +179,23 @@ def main(cfg: DictConfig):
         for k in term_keys:
             window[f"term_{k}"].append(float(data["next", "reward_terms", k].mean()))
 
-        if counters["frames"] >= learn_from:
+        if counters["frames"] >= learn_from and len(buffer):
             for _ in range(int(cfg.optim.updates_per_batch)):
                 loss = gradient_step(loss_module, optimizer, target_updater, buffer.sample(),
                                      cfg.optim.max_grad_norm)
                 counters["updates"] += 1
+                if not torch.isfinite(loss):
+                    raise TrainingError(
+                        f"non-finite loss ({float(loss)}) at update {counters['updates']}, {counters['frames']} "
+                        f"frames: stopped before writing anything (the last checkpoint stays); lower optim.lr "
+                        f"({cfg.optim.lr}) or optim.max_grad_norm ({cfg.optim.max_grad_norm})")
                 window["loss"].append(float(loss))
             policy[-1].step(data.numel())
         t_last = time.perf_counter()
         timers["learn"] += t_last - t0
 
         frames = counters["frames"]
-        if frames >= next_log:
-            next_log += int(cfg.logger.log_interval)
+        if crossed(before, frames, int(cfg.logger.log_interval)):
             elapsed = sum(timers.values())
             metrics = {"eps": float(policy[-1].eps), "episodes": counters["episodes"],
                        "updates": counters["updates"],
@@ -148,47 +207,43 @@ def main(cfg: DictConfig):
                         float(np.mean(values))
             for key, value in metrics.items():
                 logger.log_scalar(key, value, step=frames)
-            bar.set_postfix(ret=f"{metrics.get('episode_return', math.nan):.1f}",
-                            td=f"{metrics.get('episode_travel_distance', math.nan):.1f}",
-                            eps=f"{metrics['eps']:.2f}", ups=f"{metrics['updates_per_s']:.0f}",
-                            ep=counters["episodes"])
+            progress.set(eps=f"{metrics['eps']:.2f}", ret=f"{metrics.get('episode_return', math.nan):.1f}",
+                         td=f"{metrics.get('episode_travel_distance', math.nan):.1f} m")
             window = {k: [] for k in window}
-        if eval_env is not None and frames >= next_eval:
-            next_eval += int(cfg.logger.eval_interval)
+        if eval_env is not None and crossed(before, frames, int(cfg.logger.eval_interval)):
             trials = fly_greedy(eval_env, actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
-            logger.log_scalar("eval_travel_distance", float(np.mean([t["travel_distance"] for t in trials])), step=frames)
+            eval_td = float(np.mean([t["travel_distance"] for t in trials]))
+            logger.log_scalar("eval_travel_distance", eval_td, step=frames)
             logger.log_scalar("eval_flight_time", float(np.mean([t["flight_time"] for t in trials])), step=frames)
-        if frames >= next_ckpt or frames >= total:
-            next_ckpt += int(cfg.checkpoint.interval)
-            save_checkpoint(ckpt_path, cfg, net, loss_module, policy, optimizer, counters)
-            if cfg.checkpoint.snapshots:  # slim weights per interval, to compare stages of a run afterwards
-                export_policy(ckpt_path, run_dir / "snapshots" / f"frames_{frames:07d}.pt")
-            if cfg.checkpoint.save_buffer:
-                buffer.dumps(run_dir / "buffer")
-    bar.close()
+            progress.set(eval=f"{cfg.logger.eval_map} {eval_td:.1f} m @ {frames}")
+        progress.update(frames, counters["updates"])
+
+        by_frames = crossed(before, frames, int(cfg.checkpoint.interval)) or frames >= total
+        by_time = time.perf_counter() - last_save >= 60.0 * float(cfg.checkpoint.interval_minutes)
+        if by_frames or by_time or stop.requested:
+            save(frames)
+            last_save = time.perf_counter()
+            if by_frames and cfg.checkpoint.snapshots:  # slim weights per interval, to compare stages of a run
+                export_policy(run.checkpoint, run.snapshots / f"frames_{frames:07d}.pt")
+        if stop.requested:
+            break
+    progress.close()
     collector.shutdown()
-    print(f"done: {counters['frames']} frames, {counters['updates']} updates, {counters['episodes']} episodes; "
-          f"collect {timers['collect']:.0f}s, learn {timers['learn']:.0f}s; checkpoint {ckpt_path}")
+    if stop.requested:
+        print(f"{stop.requested}: stopped at {counters['frames']} frames; checkpoint {run.checkpoint}; "
+              f"resume with: {resume_command()}")
+    else:
+        print(f"done: {counters['frames']} frames, {counters['updates']} updates, {counters['episodes']} episodes; "
+              f"collect {timers['collect']:.0f}s, learn {timers['learn']:.0f}s; checkpoint {run.checkpoint}")
     return counters
-
-
-def save_checkpoint(path, cfg, net, loss_module, policy, optimizer, counters):
-    save_atomic({
-        "format": FORMAT,
-        "config": OmegaConf.to_yaml(cfg, resolve=True),
-        "model": net.state_dict(),
-        "loss": loss_module.state_dict(),
-        "exploration": policy[-1].state_dict(),
-        "optimizer": optimizer.state_dict(),
-        "counters": dict(counters),
-        "rng": rng_state(),
-    }, path)
 
 
 @hydra.main(config_path="config", config_name="d3qn", version_base="1.3")
 def hydra_main(cfg: DictConfig):
-    main(cfg)
+    with one_line_errors():  # the library's errors as one line (HYDRA_FULL_ERROR=1: the traceback)
+        main(cfg)
 
 
 if __name__ == "__main__":
+    check_command_line(sys.argv[1:])  # unknown recipe or key ("did you mean"), wrong types: before Hydra
     hydra_main()

@@ -125,14 +125,25 @@ def test_checkpoint_of_other_network_is_refused(tmp_path, smoke_run):
         run_smoke(tmp_path, f"checkpoint.init_from={run_dir / 'checkpoint.pt'}", "network.hidden=32")
 
 
-def test_frames_mismatch_names_both(tmp_path):
+def test_network_keys_the_env_decides_are_refused():
+    """The recipe's network has no frames / num_actions: the env decides them; '+' cannot add them."""
+    from vertinav.training.config import ConfigError, check_overrides
+
+    for override in ("+network.frames=4", "+network.num_actions=7"):
+        with pytest.raises(ConfigError, match="adds a key nothing reads"):
+            check_overrides([override])
+
+
+def test_make_model_names_both_numbers_on_a_mismatch():
+    """Called as a library with a plain dict, make_model still checks frames and actions against the env."""
+    from vertinav.envs import make_env
+    from vertinav.training.builders import make_model
+
+    env = make_env({"env": {"camera": {"height": 12, "width": 16}}})
     with pytest.raises(ValueError, match="network.frames=4 but the env stacks 6"):
-        run_smoke(tmp_path, "+network.frames=4")
-
-
-def test_action_count_mismatch_names_both(tmp_path):
+        make_model({"frames": 4, "hidden": 8, "channels": [4, 4, 4]}, env)
     with pytest.raises(ValueError, match="network.num_actions=7 but the env has 10"):
-        run_smoke(tmp_path, "+network.num_actions=7")
+        make_model({"num_actions": 7, "hidden": 8, "channels": [4, 4, 4]}, env)
 
 
 def test_unknown_key_is_an_error_naming_it(tmp_path):

@@ -1,6 +1,12 @@
 # D3QN with temporal shift and the proposed Lidar-zone reward (paper §III-B, §IV).
 # Values the paper does not give follow its lineage (Xie et al. 2017, Kim et al. 2022)
 # or were measured here; each is marked and explained in docs/training.md.
+# Every key is typed and range-checked (vertinav/training/config.py); `--help` documents them.
+defaults:
+  - optional schema: d3qn  # the typed schema, registered when recipes/d3qn.py imports vertinav.training.config
+  - override hydra/job_logging: none  # the recipe prints; no empty d3qn.log
+  - _self_
+
 name: d3qn_proposed
 seed: 0
 threads: 2                 # torch intra-op threads for the learner
@@ -62,16 +68,21 @@ logger:
 
 checkpoint:
   interval: 10000          # frames
+  interval_minutes: 5.0    # also every 5 minutes of wall time (inf: only by frames)
   snapshots: true          # also keep slim weights of every interval in run_dir/snapshots (1.5 MB each)
   save_buffer: false       # also dump the replay buffer (large) for an exact resume
   resume: true             # continue from run_dir/checkpoint.pt when it exists
+  overwrite: false         # with resume=false on a run that has a checkpoint: delete it, its snapshots and logs
   init_from: null          # start from another run's weights (fine-tuning)
 
 run_dir: runs/${name}
 
 hydra:
   run:
-    dir: ${run_dir}
-  output_subdir: hydra
+    dir: .                 # the recipe makes run_dir itself, once the config is accepted
+  output_subdir: null      # the recipe writes run_dir/hydra/{config,overrides}.yaml after its checks
   job:
     chdir: false
+  help:
+    app_name: d3qn
+    template: ${vertinav_train_help:${hydra.runtime.config_sources}}

@@ -1,13 +1,23 @@
-"""Builders for the recipes (TorchRL sota style ``make_env`` / ``make_model``)."""
+"""Builders for the recipes (TorchRL sota style ``make_env`` / ``make_model``).
+
+An env that cannot be built from its config (unknown key, bad value, bad map) is a
+:class:`~vertinav.training.config.ConfigError` naming the config section.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import MultiStepTransform
+from torchrl.record.loggers import get_logger
 
 from vertinav.envs import make_env
 from vertinav.modules import make_egreedy, make_q_network, make_qvalue_actor
 from vertinav.objectives import make_d3qn_loss
+from vertinav.training.config import ConfigError
 
 
 def to_dict(cfg) -> dict:
@@ -16,8 +26,16 @@ def to_dict(cfg) -> dict:
     return dict(cfg)
 
 
+def _build_env(cfg: dict, where: str):
+    try:
+        return make_env(cfg)
+    except (KeyError, ValueError, TypeError) as err:  # MapError is a ValueError
+        text = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
+        raise ConfigError(f"{where}: {text}") from err
+
+
 def make_train_env(env_cfg) -> torch.nn.Module:
-    return make_env(to_dict(env_cfg))
+    return _build_env(to_dict(env_cfg), "env")
 
 
 def make_eval_env(env_cfg, map_name: str, max_steps: int):
@@ -28,7 +46,7 @@ def make_eval_env(env_cfg, map_name: str, max_steps: int):
     cfg["env"] = sim
     cfg["num_envs"] = None
     cfg["num_workers"] = 1
-    return make_env(cfg)
+    return _build_env(cfg, f"logger.eval_map={map_name!r}")
 
 
 def make_model(net_cfg, env) -> tuple[torch.nn.Module, torch.nn.Module]:
@@ -60,3 +78,25 @@ def make_loss(actor, loss_cfg):
     c = to_dict(loss_cfg)
     return make_d3qn_loss(actor, gamma=c["gamma"], tau=c["tau"], target_update=c["target_update"],
                           hard_update_period=c["hard_update_period"], loss_function=c["loss_function"])
+
+
+def make_replay(buffer_cfg, batch_size: int, loss_cfg):
+    """Uniform replay (``LazyTensorStorage``) and, for ``loss.n_steps > 1``, TorchRL's ``MultiStepTransform``.
+
+    The n-step transform keeps the last n steps of every drone across collector batches; DQNLoss
+    then discounts by ``gamma ** steps_to_next_obs``.
+    """
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(buffer_cfg.size)), batch_size=int(batch_size))
+    n_steps = int(loss_cfg.n_steps)
+    n_step = MultiStepTransform(n_steps, float(loss_cfg.gamma)) if n_steps > 1 else None
+    return buffer, n_step
+
+
+def make_logger(logger_cfg, run_dir):
+    """TorchRL's CSV (or TensorBoard) logger under ``run_dir/logs``, without its empty texts/videos folders."""
+    logger = get_logger(logger_cfg.backend, logger_name=str(run_dir), experiment_name="logs")
+    for empty in ("texts", "videos"):
+        folder = Path(run_dir) / "logs" / empty
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()  # the logger makes it again before writing a text or a video
+    return logger

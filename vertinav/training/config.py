@@ -1,0 +1,527 @@
+"""The training recipe's settings: a typed schema, its range rules, and the keys a resume may change.
+
+``recipes/config/d3qn.yaml`` starts its defaults list with ``optional schema: d3qn``. Importing this
+module (``recipes/d3qn.py`` does) registers :class:`TrainConfig` under that name in Hydra's
+``ConfigStore``, so every recipe (``d3qn``, ``baseline``, ``smoke``, the ablations and the
+``studies/config`` files that extend them) is composed onto the schema: OmegaConf checks the type of
+every yaml value and every command-line override, and a key the schema does not have is an error.
+:func:`validate` then checks ranges and the rules that tie keys together, before anything is built.
+
+The simulator's own settings (``env.env``) stay a free-form mapping here: the simulator validates
+them (:mod:`vertinav.envs.config`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, get_args, get_origin, get_type_hints
+
+from omegaconf import DictConfig, OmegaConf
+
+
+try:  # one error type for the library's configs: the simulator's, where it has one, and the recipe's
+    from vertinav.envs.config import ConfigError as _ConfigBase
+except ImportError:
+    _ConfigBase = ValueError
+
+
+class ConfigError(_ConfigBase):
+    """A setting of the training recipe is missing, of the wrong type or out of range; the message names it."""
+
+
+def _key(doc: str, rule: str = "") -> Any:
+    """A schema field without a value of its own (the recipe yaml gives it), with its documentation."""
+    return field(default="???", metadata={"doc": doc, "rule": rule})
+
+
+# ----------------------------------------------------------------------------------------- schema
+@dataclass
+class ImageConfig:
+    mode: str = _key("depth -> uint8: 'scale' (near dark) or 'invert' (near bright, disparity-like)",
+                     "'scale' or 'invert'")
+    min_depth: float = _key("depth clipped below this (m)", ">= 0")
+    max_depth: float = _key("depth clipped above this (m)", "> min_depth")
+    size: Optional[List[int]] = _key("[height, width] the depth image is resized to; null: the camera's size",
+                                     "null or two integers >= 1")
+
+
+@dataclass
+class EnvConfig:
+    frames: int = _key("depth frames stacked into one observation (paper: 6)", ">= 1")
+    image: ImageConfig = field(default_factory=ImageConfig)
+    depth_noise: Optional[Dict[str, Any]] = _key(
+        "DepthNoise arguments (monocular-estimator-like depth); null: exact depth", "null or a mapping")
+    num_envs: Optional[int] = _key("drones flown side by side in one env; null: one drone", "null or >= 1")
+    num_workers: int = _key("> 1: that many env processes, each with num_envs drones", ">= 1")
+    parallel: bool = _key("num_workers > 1 in processes (ParallelEnv) or in this one (SerialEnv)")
+    env: Dict[str, Any] = _key("the simulator's settings (vertinav/envs/config.py), checked by the simulator")
+
+
+@dataclass
+class NetworkConfig:
+    arch: str = _key("'tsm' (temporal shift, paper Fig. 1) or 'stacked' (frames as channels)", "'tsm' or 'stacked'")
+    shift: str = _key("temporal shift: 'forward' (paper), 'bidirectional' or 'none'",
+                      "'forward', 'bidirectional' or 'none' ('none' with arch=stacked)")
+    channels: List[int] = _key("widths of the three conv layers", "three integers >= 1")
+    hidden: int = _key("width of the dueling head's hidden layer", ">= 1")
+
+
+@dataclass
+class LossConfig:
+    gamma: float = _key("discount factor", "in [0, 1]")
+    tau: float = _key("soft target update factor (Eq. 6)", "in (0, 1]")
+    target_update: str = _key("'soft' (Eq. 6, every step) or 'hard' (copy every hard_update_period)", "'soft' or 'hard'")
+    hard_update_period: int = _key("gradient steps between hard target copies", ">= 1")
+    loss_function: str = _key("TD loss: 'smooth_l1' (Huber), 'l2' or 'l1'", "'smooth_l1', 'l2' or 'l1'")
+    n_steps: int = _key("n-step returns (1: the paper's one-step target, Eq. 5)", ">= 1")
+
+
+@dataclass
+class OptimConfig:
+    lr: float = _key("Adam learning rate", "> 0 and finite")
+    max_grad_norm: float = _key("gradient norm clip", "> 0")
+    batch_size: int = _key("transitions per gradient step", ">= 1")
+    updates_per_batch: int = _key("gradient steps per collected batch", ">= 1")
+
+
+@dataclass
+class CollectorConfig:
+    total_frames: int = _key("frames (drone steps) of the whole run", ">= 1")
+    frames_per_batch: int = _key("frames collected between learning phases",
+                                 ">= 1, a multiple of the drones (env.num_envs x env.num_workers)")
+    init_random_frames: int = _key("frames of random actions before the first gradient step", ">= 0")
+    eps_init: float = _key("epsilon at the start of the annealing", "in [0, 1]")
+    eps_end: float = _key("epsilon after annealing_frames", "in [0, 1]")
+    annealing_frames: int = _key("frames over which epsilon anneals linearly", ">= 1")
+
+
+@dataclass
+class BufferConfig:
+    size: int = _key("replay buffer capacity (transitions)", ">= optim.batch_size")
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = _key("'csv' (run_dir/logs/scalars/*.csv) or 'tensorboard'", "'csv' or 'tensorboard'")
+    log_interval: int = _key("frames between logged scalars", ">= 1")
+    eval_interval: int = _key("frames between greedy evaluations; 0: none", ">= 0")
+    eval_map: str = _key("map of the greedy evaluation (a test map, never the training maze)", "a map name or path")
+    eval_episodes: int = _key("greedy trials per evaluation", ">= 1")
+    eval_max_steps: int = _key("step cap of an evaluation trial", ">= 1")
+
+
+@dataclass
+class CheckpointConfig:
+    interval: int = _key("frames between checkpoints (and snapshots)", ">= 1")
+    interval_minutes: float = _key("minutes between checkpoints besides the frame interval; inf: none", "> 0")
+    snapshots: bool = _key("keep slim weights of every frame interval in run_dir/snapshots")
+    save_buffer: bool = _key("also dump the replay buffer with each checkpoint (exact resume; large)")
+    resume: bool = _key("continue from run_dir/checkpoint.pt when it exists")
+    overwrite: bool = _key("with resume=false: delete the run's checkpoint, snapshots and logs and start over")
+    init_from: Optional[str] = _key("start from another checkpoint's weights (fine-tuning); null: none",
+                                    "null or a checkpoint file")
+
+
+@dataclass
+class TrainConfig:
+    name: str = _key("the run's name: run_dir is runs/<name>", "a non-empty name without '..'")
+    seed: int = _key("seed of weights, exploration, replay sampling and the env", "in [0, 2^31)")
+    threads: int = _key("torch threads of the learner", ">= 1")
+    env: EnvConfig = field(default_factory=EnvConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    run_dir: str = _key("where the run writes (checkpoint, snapshots, logs, config)", "a non-empty path")
+
+
+SCHEMA_GROUP, SCHEMA_NAME = "schema", "d3qn"
+
+
+def register() -> None:
+    """Store :class:`TrainConfig` in Hydra's ConfigStore as ``schema/d3qn`` (the recipes' first default)."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(group=SCHEMA_GROUP, name=SCHEMA_NAME, node=TrainConfig, package="_global_")
+
+
+# Keys a resumed run may change: they steer logging, the run's length, checkpointing and the CPU
+# threads, not what is learned from a given frame. A resume that changes any other key is refused.
+RESUMABLE_KEYS = ("name", "run_dir", "threads", "logger", "collector.total_frames", "checkpoint")
+
+
+# ------------------------------------------------------------------------------------- the schema's keys
+def _fields(cls) -> dict:
+    hints = get_type_hints(cls)
+    return {f.name: (hints[f.name], f) for f in fields(cls)}
+
+
+def _is_mapping(tp) -> bool:
+    args = [a for a in get_args(tp) if a is not type(None)]
+    return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
+
+
+def schema_keys(cls=TrainConfig, prefix: str = "") -> dict[str, tuple[Any, dict]]:
+    """Every leaf key of the schema, dotted, with its type and metadata (doc, rule)."""
+    out = {}
+    for name, (tp, f) in _fields(cls).items():
+        key = prefix + name
+        if is_dataclass(tp):
+            out.update(schema_keys(tp, key + "."))
+        else:
+            out[key] = (tp, dict(f.metadata))
+    return out
+
+
+def _free_prefixes() -> list[str]:
+    """Keys whose value is a free-form mapping (``env.env``, ``env.depth_noise``): any sub-key goes."""
+    return [k for k, (tp, _) in schema_keys().items() if _is_mapping(tp)]
+
+
+def _type_name(tp) -> str:
+    one = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    many = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
+    args = [a for a in get_args(tp) if a is not type(None)]
+    optional = type(None) in get_args(tp)
+    base = args[0] if optional and len(args) == 1 else tp
+    if get_origin(base) in (list, List):
+        text = f"a list of {many.get(get_args(base)[0], 'values')}"
+    elif _is_mapping(base):
+        text = "a mapping"
+    else:
+        text = one.get(base, str(base))
+    return text + (" or null" if optional else "")
+
+
+def suggest(key: str) -> str:
+    """`` (did you mean optim.lr?)`` for a mistyped key, or ``""``."""
+    keys = list(schema_keys())
+    groups = sorted({k.rsplit(".", 1)[0] for k in keys if "." in k})
+    match = difflib.get_close_matches(key, keys + groups, n=1, cutoff=0.6)
+    if not match and "." in key:  # the right leaf under a wrong or mistyped section
+        leaf = key.rsplit(".", 1)[1]
+        match = difflib.get_close_matches(leaf, [k.rsplit(".", 1)[-1] for k in keys], n=1, cutoff=0.75)
+        match = [k for k in keys if k.rsplit(".", 1)[-1] == match[0]][:1] if match else []
+    return f" (did you mean {match[0]}?)" if match else ""
+
+
+def check_overrides(overrides: list[str]) -> None:
+    """Command-line overrides against the schema, before Hydra composes anything.
+
+    A key the recipe does not have is a :class:`ConfigError` with a suggestion (``optim.lrr`` ->
+    ``optim.lr``), also with ``+`` (which would only add a key nothing reads); a value of the wrong
+    type names the key and the type. Keys under ``env.env`` / ``env.depth_noise`` and ``hydra.*``
+    pass through (their owners check them); what the override grammar cannot parse is left to Hydra.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except Exception:  # noqa: BLE001 - a grammar error: Hydra reports it with its position
+        return
+    keys, free = schema_keys(), _free_prefixes()
+    sections = {k.rsplit(".", 1)[0] for k in keys if "." in k} | {k.split(".")[0] for k in keys}
+    for o in parsed:
+        key = o.key_or_group
+        if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
+            continue
+        if any(key == p or key.startswith(p + ".") for p in free):
+            continue
+        if key not in keys:
+            if key in sections and not o.is_add():
+                continue  # a whole section, e.g. 'optim={lr: 1e-3}': OmegaConf checks its keys below
+            what = "adds a key nothing reads" if o.is_add() or o.is_force_add() else "is not a setting of this recipe"
+            raise ConfigError(f"'{o.input_line}': {key} {what}{suggest(key)}; "
+                              "`python recipes/d3qn.py --help` lists every key")
+        if o.is_sweep_override():
+            continue
+        value = o.value()
+        if isinstance(value, str) and "${" in value:
+            continue
+        probe = OmegaConf.structured(TrainConfig)
+        try:
+            OmegaConf.update(probe, key, value, merge=True)
+        except OmegaConfBaseException:
+            tp, meta = keys[key]
+            rule = f", {meta['rule']}" if meta.get("rule") else ""
+            raise ConfigError(f"'{o.input_line}': {key} must be {_type_name(tp)}{rule}") from None
+
+
+# ------------------------------------------------------------------------------------ range rules
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _gt(lo) -> Callable:
+    return lambda v: _num(v) and v > lo
+
+
+def _ge(lo) -> Callable:
+    return lambda v: _num(v) and v >= lo
+
+
+def _unit(v) -> bool:
+    return _num(v) and 0.0 <= v <= 1.0
+
+
+def _one_of(*choices) -> Callable:
+    return lambda v: v in choices
+
+
+RULES: dict[str, Callable[[Any], bool]] = {
+    "seed": lambda v: _num(v) and 0 <= v < 2**31,
+    "threads": _ge(1),
+    "env.frames": _ge(1),
+    "env.image.mode": _one_of("scale", "invert"),
+    "env.image.min_depth": lambda v: _num(v) and math.isfinite(v) and v >= 0,
+    "env.image.size": lambda v: v is None or (len(v) == 2 and all(_num(x) and x >= 1 for x in v)),
+    "env.num_envs": lambda v: v is None or _ge(1)(v),
+    "env.num_workers": _ge(1),
+    "network.arch": _one_of("tsm", "stacked"),
+    "network.shift": _one_of("forward", "bidirectional", "none"),
+    "network.channels": lambda v: len(v) == 3 and all(_num(x) and x >= 1 for x in v),
+    "network.hidden": _ge(1),
+    "loss.gamma": _unit,
+    "loss.tau": lambda v: _num(v) and 0.0 < v <= 1.0,
+    "loss.target_update": _one_of("soft", "hard"),
+    "loss.hard_update_period": _ge(1),
+    "loss.loss_function": _one_of("smooth_l1", "l2", "l1"),
+    "loss.n_steps": _ge(1),
+    "optim.lr": lambda v: _num(v) and math.isfinite(v) and v > 0,
+    "optim.max_grad_norm": _gt(0),
+    "optim.batch_size": _ge(1),
+    "optim.updates_per_batch": _ge(1),
+    "collector.total_frames": _ge(1),
+    "collector.frames_per_batch": _ge(1),
+    "collector.init_random_frames": _ge(0),
+    "collector.eps_init": _unit,
+    "collector.eps_end": _unit,
+    "collector.annealing_frames": _ge(1),
+    "buffer.size": _ge(1),
+    "logger.backend": _one_of("csv", "tensorboard"),
+    "logger.log_interval": _ge(1),
+    "logger.eval_interval": _ge(0),
+    "logger.eval_map": lambda v: bool(v),
+    "logger.eval_episodes": _ge(1),
+    "logger.eval_max_steps": _ge(1),
+    "checkpoint.interval": _ge(1),
+    "checkpoint.interval_minutes": _gt(0),
+    "name": lambda v: bool(v) and ".." not in Path(v).parts and not Path(v).is_absolute(),
+    "run_dir": lambda v: bool(v),
+}
+
+
+def _short(value) -> str:
+    text = repr(value) if isinstance(value, str) else str(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def validate(cfg) -> None:
+    """Range and cross-key rules of the training recipe; a :class:`ConfigError` lists every broken one.
+
+    Each line names the key, its value and the rule, e.g. ``optim.lr=inf: must be > 0 and finite``.
+    """
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
+    keys = schema_keys()
+    errors = []
+
+    def get(key):
+        node = plain
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise KeyError(key)
+            node = node[part]
+        return node
+
+    for key in keys:
+        try:
+            get(key)
+        except KeyError:
+            errors.append(f"{key}: missing (every recipe extends recipes/config/d3qn.yaml, which sets it)")
+    if errors:
+        raise ConfigError("\n".join(errors))
+    for key, ok in RULES.items():
+        value = get(key)
+        try:
+            good = ok(value)
+        except TypeError:
+            good = False
+        if not good:
+            errors.append(f"{key}={_short(value)}: must be {keys[key][1]['rule']}")
+
+    def check(good: bool, message: str):
+        if not good:
+            errors.append(message)
+
+    image, env = plain["env"]["image"], plain["env"]
+    if _num(image["min_depth"]) and _num(image["max_depth"]):
+        check(image["max_depth"] > image["min_depth"] and math.isfinite(image["max_depth"]),
+              f"env.image.max_depth={image['max_depth']}: must be > env.image.min_depth ({image['min_depth']})")
+    net = plain["network"]
+    check(not (net["arch"] == "stacked" and net["shift"] != "none"),
+          f"network.shift={net['shift']!r}: must be 'none' with network.arch='stacked' (no temporal shift)")
+    batch, size = plain["optim"]["batch_size"], plain["buffer"]["size"]
+    if _num(batch) and _num(size) and batch >= 1 and size >= 1:
+        check(size >= batch, f"buffer.size={size}: must be >= optim.batch_size ({batch})")
+    drones = (env["num_envs"] or 1) * env["num_workers"] if _ge(1)(env["num_workers"]) and \
+        (env["num_envs"] is None or _ge(1)(env["num_envs"])) else None
+    fpb = plain["collector"]["frames_per_batch"]
+    if drones and _ge(1)(fpb):
+        check(fpb % drones == 0, f"collector.frames_per_batch={fpb}: must be a multiple of the drones flown "
+                                 f"(env.num_envs x env.num_workers = {drones})")
+    if plain["logger"]["backend"] == "tensorboard":
+        import importlib.util
+
+        check(importlib.util.find_spec("tensorboard") is not None,
+              "logger.backend='tensorboard': needs the tensorboard package (pip install -e '.[tensorboard]')")
+    if not errors:
+        errors += _memory_errors(plain)
+    if errors:
+        raise ConfigError("\n".join(errors))
+
+
+def _memory_errors(plain: dict) -> list[str]:
+    """A replay buffer that cannot fit in this machine's memory is refused before it is allocated."""
+    import os
+
+    from vertinav.envs.config import DEFAULT_ENV_CONFIG
+
+    env = plain["env"]
+    camera = {**DEFAULT_ENV_CONFIG["camera"], **((env.get("env") or {}).get("camera") or {})}
+    h, w = env["image"]["size"] or (camera.get("height"), camera.get("width"))
+    if not (_num(h) and _num(w)):
+        return []  # the simulator names a bad camera
+    per_transition = 2 * int(env["frames"]) * int(h) * int(w)  # uint8 observation and next observation
+    need = per_transition * int(plain["buffer"]["size"])
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return []
+    if need > have:
+        return [f"buffer.size={plain['buffer']['size']}: {need / 1e9:.1f} GB of {int(env['frames'])} x {h} x {w} "
+                f"uint8 frames (observation and next) does not fit in this machine's {have / 1e9:.1f} GB; "
+                "lower buffer.size or the image size"]
+    return []
+
+
+# -------------------------------------------------------------------------------- resume: what differs
+def flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def training_differences(saved: dict, now: dict) -> list[str]:
+    """``key: old -> new`` for every key outside :data:`RESUMABLE_KEYS` whose value differs."""
+    a, b = flatten(saved), flatten(now)
+    diffs = []
+    for key in sorted(set(a) | set(b)):
+        if any(key == p or key.startswith(p + ".") for p in RESUMABLE_KEYS):
+            continue
+        if a.get(key, "<unset>") != b.get(key, "<unset>"):
+            diffs.append(f"{key}: {_short(a.get(key, '<unset>'))} -> {_short(b.get(key, '<unset>'))}")
+    return diffs
+
+
+# ------------------------------------------------------------------------------------ recipes and help
+RECIPES_DIR = Path(__file__).resolve().parents[2] / "recipes" / "config"
+
+
+def _defaults_of(path: Path) -> list[str]:
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        return []
+    return [d for d in data.get("defaults", []) if isinstance(d, str) and d != "_self_"] \
+        if isinstance(data, dict) else []
+
+
+def training_recipes(config_dirs=()) -> dict[str, Path]:
+    """Training recipes by name: ``d3qn`` and every yaml whose defaults lead to it (evaluate.yaml is not one)."""
+    files = {}
+    for directory in [*map(Path, config_dirs), RECIPES_DIR]:  # --config-dir goes first, as Hydra searches
+        for path in sorted(directory.glob("*.yaml")) if directory.is_dir() else []:
+            files.setdefault(path.stem, path)
+
+    def trains(name, seen=()):
+        if name == SCHEMA_NAME:
+            return True
+        return name in files and name not in seen and any(trains(d, (*seen, name)) for d in _defaults_of(files[name]))
+
+    return {name: path for name, path in files.items() if trains(name)}
+
+
+def check_config_name(name: str | None, config_dirs=()) -> None:
+    """An unknown ``--config-name`` is a :class:`ConfigError` listing the recipes there are."""
+    if name is None:
+        return
+    recipes = training_recipes(config_dirs)
+    stem = name[:-5] if name.endswith(".yaml") else name
+    if stem in recipes:
+        return
+    listing = ", ".join(f"{n} ({_rel(p.parent)})" for n, p in sorted(recipes.items()))
+    close = difflib.get_close_matches(stem, list(recipes), n=1)
+    hint = f" (did you mean {close[0]}?)" if close else ""
+    raise ConfigError(f"--config-name {name}: not a training recipe{hint}; the recipes: {listing}")
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def help_text(config_sources=None) -> str:
+    """``--help`` of recipes/d3qn.py: usage, the recipes, every key with its type, rule and meaning.
+
+    Hydra fills in ``$CONFIG`` (the composed config with its values) and ``$FLAGS_HELP``.
+    """
+    dirs = []
+    for src in config_sources or []:  # hydra.runtime.config_sources: --config-dir is the command line's
+        if src.get("provider") == "command-line" and src.get("schema") == "file":
+            dirs.append(str(src.get("path")))
+    recipes = training_recipes(dirs)
+    lines = ["Train the D3QN agent: python recipes/d3qn.py [--config-name RECIPE] [--config-dir DIR] [KEY=VALUE ...]",
+             "",
+             "Recipes (--config-name; --config-dir studies/config adds the studies' recipes):"]
+    for name, path in sorted(recipes.items()):
+        first = next((ln[1:].strip() for ln in path.read_text().splitlines() if ln.startswith("#")), "")
+        lines.append(f"  {name:<16} {first}  [{_rel(path)}]")
+    lines += ["", "Settings (KEY=VALUE; every key below exists in every recipe):"]
+    section = None
+    for key, (tp, meta) in schema_keys().items():
+        top = key.split(".")[0] if "." in key else ""
+        if top != section:
+            section = top
+            lines.append(f"  {top}:" if top else "")
+        rule = f", {meta['rule']}" if meta.get("rule") else ""
+        lines.append(f"    {key:<30} {meta['doc']} ({_type_name(tp)}{rule})")
+    lines += ["",
+              "Resuming: a run continues from run_dir/checkpoint.pt; it may change only "
+              + ", ".join(RESUMABLE_KEYS) + " (docs/training.md).",
+              "Errors show one line; HYDRA_FULL_ERROR=1 shows the traceback.",
+              "", "Composed config (this recipe with your overrides):", "", "$CONFIG", "Hydra flags:", "$FLAGS_HELP"]
+    return "\n".join(ln.replace("$", "$$") if not ln.startswith("$") else ln for ln in lines)
+
+
+def register_help_resolver() -> None:
+    OmegaConf.register_new_resolver("vertinav_train_help", help_text, replace=True)
+
+
+register()
+register_help_resolver()

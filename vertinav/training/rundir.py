@@ -1,0 +1,131 @@
+"""A run's folder: which start it accepts, what it remembers, and logs kept in step with the checkpoint.
+
+``runs/<name>/`` holds ``checkpoint.pt`` (the training state), ``snapshots/``, ``logs/``, the buffer
+dump of ``checkpoint.save_buffer`` and ``hydra/config.yaml`` + ``hydra/overrides.yaml`` (the config of
+the last accepted start). :meth:`RunDir.open` decides, before anything is built or written:
+
+* a checkpoint and ``checkpoint.resume=true``: resume, but only when the training config is the
+  checkpoint's (every key outside :data:`vertinav.training.config.RESUMABLE_KEYS`); otherwise a
+  :class:`ConfigError` naming the keys that differ and the two ways out;
+* a checkpoint and ``checkpoint.resume=false``: refused unless ``checkpoint.overwrite=true``, which
+  deletes the checkpoint, snapshots, logs and buffer dumps first;
+* then temp files of a killed write and buffer dumps no checkpoint names are removed, and CSV log
+  rows past the checkpoint's frame count are cut, so a resumed run's logs continue without repeats.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from vertinav.policy import CheckpointError, load_checkpoint
+from vertinav.training.config import ConfigError, training_differences
+from vertinav.training.replay import prune_dumps
+
+TRAINING_KEYS = ("loss", "optimizer", "exploration", "counters", "rng")
+
+
+def _write_atomic(path: Path, text: str):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class RunDir:
+    def __init__(self, path):
+        self.path = Path(path)
+        self.checkpoint = self.path / "checkpoint.pt"
+        self.snapshots = self.path / "snapshots"
+        self.logs = self.path / "logs"
+        self.notes: list[str] = []  # one-line remarks for the user (e.g. an ignored legacy buffer)
+
+    # --------------------------------------------------------------------------------- the start
+    def open(self, cfg: DictConfig) -> dict | None:
+        """Accept or refuse this start; returns the checkpoint to resume from (``None``: a fresh start)."""
+        ckpt = None
+        if self.checkpoint.exists():
+            if not cfg.checkpoint.resume:
+                if not cfg.checkpoint.overwrite:
+                    raise ConfigError(
+                        f"{self.path} already holds a run (checkpoint.pt) and checkpoint.resume=false would start "
+                        "it over: add checkpoint.overwrite=true to delete its checkpoint, snapshots and logs first, "
+                        "or give the new run its own folder with name=NEW_NAME")
+                self.clear()
+            else:
+                ckpt = self._resumable(cfg)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._remove_temp_files()
+        prune_dumps(self.path, keep=(ckpt.get("buffer") or {}).get("dir") if ckpt else None)
+        if (self.path / "buffer").is_dir():
+            self.notes.append(f"{self.path / 'buffer'}: a replay buffer this checkpoint does not name; "
+                              "not loaded (resume never unpickles): the buffer refills")
+        self.truncate_logs(ckpt["counters"]["frames"] if ckpt else 0)
+        self.remember(cfg)
+        return ckpt
+
+    def _resumable(self, cfg) -> dict:
+        ckpt = load_checkpoint(self.checkpoint)
+        missing = [k for k in (*TRAINING_KEYS, "config") if k not in ckpt]
+        if missing:
+            raise CheckpointError(f"checkpoint {self.checkpoint} is not a training checkpoint (no {', '.join(missing)}; "
+                                  "a slim policy file?): start over with checkpoint.resume=false checkpoint.overwrite=true, "
+                                  "or fine-tune from it with checkpoint.init_from=FILE name=NEW_NAME")
+        try:
+            saved = yaml.safe_load(ckpt["config"])
+        except yaml.YAMLError as err:
+            raise CheckpointError(f"checkpoint {self.checkpoint}: its config is not YAML ({err})") from None
+        now = OmegaConf.to_container(cfg, resolve=True)
+        diffs = training_differences(saved if isinstance(saved, dict) else {}, now)
+        if diffs:
+            shown = "; ".join(diffs[:8]) + (f"; and {len(diffs) - 8} more" if len(diffs) > 8 else "")
+            raise ConfigError(
+                f"{self.path} was trained with another config ({shown}): resuming would mix two runs. "
+                "Start a new run with name=NEW_NAME, or start this one over with checkpoint.resume=false "
+                "checkpoint.overwrite=true")
+        return ckpt
+
+    def clear(self):
+        """Delete what a run wrote: checkpoint, snapshots, logs, buffer dumps and the remembered config."""
+        self.checkpoint.unlink(missing_ok=True)
+        for folder in (self.snapshots, self.logs, self.path / "hydra", self.path / "buffer"):
+            shutil.rmtree(folder, ignore_errors=True)
+        prune_dumps(self.path, keep=None)
+
+    def _remove_temp_files(self):
+        for pattern in ("*.tmp", "snapshots/*.tmp", "hydra/*.tmp"):
+            for p in self.path.glob(pattern):
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+
+    # ------------------------------------------------------------------------------- remembering
+    def remember(self, cfg: DictConfig):
+        """``hydra/config.yaml`` and ``hydra/overrides.yaml`` of this (accepted) start."""
+        from hydra.core.hydra_config import HydraConfig
+
+        _write_atomic(self.path / "hydra" / "config.yaml", OmegaConf.to_yaml(cfg))
+        if HydraConfig.initialized():
+            overrides = list(HydraConfig.get().overrides.task)
+            _write_atomic(self.path / "hydra" / "overrides.yaml", yaml.safe_dump(overrides, default_flow_style=False))
+
+    # ----------------------------------------------------------------------------------------- logs
+    def truncate_logs(self, frames: int):
+        """Cut CSV rows logged after ``frames`` (and a torn last line), so a resumed run does not repeat them."""
+        for path in sorted((self.logs / "scalars").glob("*.csv")) if (self.logs / "scalars").is_dir() else []:
+            kept, changed = [], False
+            for line in path.read_text(errors="replace").splitlines():
+                step, _, value = line.partition(",")
+                try:
+                    ok = float(step) <= frames
+                    float(value)  # a torn last line has no value
+                except ValueError:
+                    ok = False
+                if ok:
+                    kept.append(line)
+                else:
+                    changed = True
+            if changed:
+                _write_atomic(path, "".join(f"{ln}\n" for ln in kept))
