@@ -14,7 +14,7 @@ A land or emergency (``/bebop/land``, ``/bebop/reset``) published by anyone also
 stops the node. Monitoring: ``/vertinav/action`` (std_msgs/Int32),
 ``/vertinav/status`` (std_msgs/String, ``status:reason``).
 
-Parameters (private):
+Parameters (private; the launch file sets every one and clears the node's namespace first):
   ~checkpoint           recipe checkpoint (required)
   ~depth_model          ONNX depth model (required unless ~frames_are_depth)
   ~depth/input_size     [256, 256]   ~depth/output  relative_inverse | metric
@@ -23,7 +23,8 @@ Parameters (private):
   ~frames_are_depth     false: the image topic already carries metric depth (32FC1)
   ~envelope/*           SafetyEnvelope fields (max_vx, max_wz, max_vz, forward_only, *_levels)
   ~twist/max_linear 1.0 (m/s at full tilt), ~twist/max_angular 1.7453 (rad/s), ~twist/max_vertical 1.0 (m/s)
-  ~frame_timeout 0.5, ~max_faults 5, ~watchdog_hz 20, ~takeoff_settle 5.0, ~auto_engage false
+  ~frame_timeout 0.5, ~max_faults 5, ~inference_timeout 0.25, ~clock_jump_tolerance 0.25,
+  ~watchdog_hz 20, ~takeoff_settle 5.0, ~auto_engage false
   ~record               MCAP path ("" = no recording); ~record_rgb false
   ~image_topic /bebop/image_raw, ~cmd_vel_topic /bebop/cmd_vel, ~takeoff_topic /bebop/takeoff,
   ~land_topic /bebop/land, ~reset_topic /bebop/reset, ~odom_topic /bebop/odom ("" = none)
@@ -33,23 +34,32 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
+import time
 
 import numpy as np
 
 
 def image_msg_to_array(msg) -> np.ndarray:
-    """sensor_msgs/Image -> numpy without cv_bridge: RGB uint8 [H, W, 3] or float32 [H, W] (32FC1 / 16UC1 mm)."""
+    """sensor_msgs/Image -> numpy without cv_bridge: RGB uint8 [H, W, 3] or float32 [H, W] (32FC1 / 16UC1 mm).
+
+    Raises ``ValueError`` for an unsupported encoding or a message whose data does not fit its header.
+    """
     h, w, step, enc = int(msg.height), int(msg.width), int(msg.step), msg.encoding
     data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
     big = bool(msg.is_bigendian)
-    if enc in ("rgb8", "bgr8", "rgba8", "bgra8"):
-        c = 4 if enc.endswith("a8") else 3
-        arr = np.frombuffer(data, np.uint8).reshape(h, step)[:, : w * c].reshape(h, w, c)[..., :3]
-        return np.ascontiguousarray(arr[..., ::-1] if enc.startswith("bgr") else arr)
-    if enc == "32FC1":
-        return np.frombuffer(data, ">f4" if big else "<f4").reshape(h, step // 4)[:, :w].astype(np.float32)
-    if enc == "16UC1":
-        return np.frombuffer(data, ">u2" if big else "<u2").reshape(h, step // 2)[:, :w].astype(np.float32) / 1000.0
+    try:
+        if enc in ("rgb8", "bgr8", "rgba8", "bgra8"):
+            c = 4 if enc.endswith("a8") else 3
+            arr = np.frombuffer(data, np.uint8).reshape(h, step)[:, : w * c].reshape(h, w, c)[..., :3]
+            return np.ascontiguousarray(arr[..., ::-1] if enc.startswith("bgr") else arr)
+        if enc == "32FC1":
+            return np.frombuffer(data, ">f4" if big else "<f4").reshape(h, step // 4)[:, :w].astype(np.float32)
+        if enc == "16UC1":
+            return np.frombuffer(data, ">u2" if big else "<u2").reshape(h, step // 2)[:, :w].astype(
+                np.float32) / 1000.0
+    except ValueError as err:
+        raise ValueError(f"a {h} x {w} {enc} image with step {step} does not fit its {len(data)} bytes") from err
     raise ValueError(f"unsupported image encoding {enc!r} (rgb8, bgr8, rgba8, bgra8, 32FC1, 16UC1)")
 
 
@@ -78,7 +88,8 @@ def main(argv=None):  # pragma: no cover - needs ROS
                    "max_angular": float(p("twist/max_angular", math.radians(100.0))),
                    "max_vertical": float(p("twist/max_vertical", 1.0))}
     runner = PolicyRunner(checkpoint, envelope=p("envelope", {}) or None, frame_timeout=float(p("frame_timeout", 0.5)),
-                          max_faults=int(p("max_faults", 5)), twist_scale=twist_scale)
+                          max_faults=int(p("max_faults", 5)), twist_scale=twist_scale,
+                          inference_timeout=float(p("inference_timeout", 0.25)))
     estimator = None
     if not p("frames_are_depth", False):
         from vertinav.deploy.depth_estimation import OnnxDepthEstimator
@@ -116,7 +127,8 @@ def main(argv=None):  # pragma: no cover - needs ROS
     ctl = FlightController(runner, publish_twist, lambda: takeoff_pub.publish(Empty()),
                            lambda: land_pub.publish(Empty()), estimator=estimator, recorder=recorder,
                            record_rgb=bool(p("record_rgb", False)), takeoff_settle=float(p("takeoff_settle", 5.0)),
-                           log=rospy.logwarn)
+                           log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)),
+                           clock=rospy.get_time)
 
     def report(cmd):
         if cmd is not None:
@@ -131,7 +143,7 @@ def main(argv=None):  # pragma: no cover - needs ROS
             return
         try:
             image = image_msg_to_array(msg)
-        except ValueError as err:
+        except Exception as err:  # noqa: BLE001 -- an undecodable message is a (thinned) fault
             report(ctl.on_fault(now, "malformed_frame", str(err)))
             return
         report(ctl.on_frame(image, now))
@@ -148,12 +160,27 @@ def main(argv=None):  # pragma: no cover - needs ROS
     if p("odom_topic", "/bebop/odom"):
         rospy.Subscriber(p("odom_topic", "/bebop/odom"), Odometry,
                          lambda m: ctl.on_pose(odom_to_pose(m), m.header.stamp.to_sec()), queue_size=10)
-    rospy.Timer(rospy.Duration(1.0 / float(p("watchdog_hz", 20.0))), lambda _e: report(ctl.on_timer(rospy.get_time())))
+    # The watchdog runs on the monotonic clock, not on a rospy.Timer: a ROS clock that steps backwards
+    # (or a paused /clock) would stall a Timer; the controller sees the step and counts it as a fault.
+    period = 1.0 / float(p("watchdog_hz", 20.0))
+
+    def watchdog():
+        due = time.monotonic()
+        while not rospy.is_shutdown():
+            try:
+                report(ctl.on_timer(rospy.get_time()))
+            except Exception as err:  # noqa: BLE001 -- keep the watchdog alive; the log says why
+                rospy.logerr_throttle(1.0, f"vertinav: watchdog error {type(err).__name__}: {err}")
+            due += period
+            time.sleep(max(0.0, due - time.monotonic()))
+            due = max(due, time.monotonic() - period)  # after a stall, do not catch up in a burst
+
+    threading.Thread(target=watchdog, name="vertinav_watchdog", daemon=True).start()
     rospy.on_shutdown(ctl.shutdown)
-    rospy.loginfo(f"vertinav: ready; actions {[(a.name, a.vx, a.wz, a.vz) for a in runner.actions]}; "
+    rospy.loginfo(f"vertinav: ready; frames_are_depth={estimator is None}; actions {[(a.name, a.vx, a.wz, a.vz) for a in runner.actions]}; "
                   f"publish std_msgs/Empty on /vertinav/engage to take off")
     if p("auto_engage", False):
-        rospy.sleep(1.0)
+        time.sleep(1.0)
         ctl.engage(rospy.get_time())
     rospy.spin()
 

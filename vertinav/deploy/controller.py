@@ -19,10 +19,13 @@ Timing rules kept here (docs/deploy.md §3):
 - **Faults after thinning**: a frame that cannot be decoded (:meth:`on_fault`)
   counts as a fault only when a frame is due (``PolicyRunner.due``), like any
   frame: at most one per control period.
-- **Clock steps**: every call compares the time it is given (ROS time) with
-  ``time.monotonic()``; when the two advanced by more than
-  ``clock_jump_tolerance`` apart, the clock stepped (backwards or forwards): one
-  fault, hover, and the runner restarts its timers from the new time.
+- **Clock steps**: every call reads the ROS clock (``clock``, else the time it is
+  given) and ``time.monotonic()`` together; when their difference moved by more
+  than ``clock_jump_tolerance`` and the next call confirms the new difference,
+  the clock stepped (backwards or forwards): one fault, hover, and the runner
+  restarts its timers from the new time. The call that first sees the step is
+  not passed on (a thread stalled between the two reads shows a one-call blip,
+  which the next call does not confirm).
 - **Takeoff timeout**: when the settle ends the runner's watchdog is armed at
   that time, so a flight that gets no valid frame lands after
   ``max_faults * frame_timeout`` (2.5 s; 7.5 s after takeoff with the defaults).
@@ -60,8 +63,10 @@ class FlightController:
         record_rgb: also record the camera frames (large).
         takeoff_settle: seconds of hover after takeoff before the policy flies.
         log: ``f(str)`` for warnings (``rospy.logwarn`` in the node).
-        clock_jump_tolerance: seconds by which the given time and the monotonic clock
-            may drift apart between two calls before it counts as a clock step.
+        clock_jump_tolerance: seconds by which the ROS clock and the monotonic clock
+            may move apart before it counts as a clock step.
+        clock: the ROS clock (``rospy.get_time``), read back to back with ``monotonic``
+            for the clock-step check; None: the times given to each call are used.
         monotonic: the monotonic clock (``time.monotonic``; tests pass their own).
     """
 
@@ -69,7 +74,7 @@ class FlightController:
                  publish_takeoff: Callable[[], None], publish_land: Callable[[], None], estimator=None,
                  recorder=None, record_rgb: bool = False, takeoff_settle: float = 5.0,
                  log: Callable[[str], None] = print, clock_jump_tolerance: float = 0.25,
-                 monotonic: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] | None = None, monotonic: Callable[[], float] = time.monotonic):
         self.runner = runner
         self.publish_twist, self.publish_takeoff, self.publish_land = publish_twist, publish_takeoff, publish_land
         self.estimator = estimator
@@ -83,7 +88,7 @@ class FlightController:
         if not clock_jump_tolerance > 0:
             raise ValueError(f"clock_jump_tolerance must be > 0 s, got {clock_jump_tolerance!r}")
         self.clock_jump_tolerance = float(clock_jump_tolerance)
-        self.monotonic = monotonic
+        self.monotonic, self.clock = monotonic, clock
         self.log = log
         self.state = IDLE
         self.last_command: Command | None = None
@@ -91,7 +96,8 @@ class FlightController:
         self._twist = ZERO_TWIST
         self._flying_at = None
         self._logged = None
-        self._clock_ref: tuple[float, float] | None = None  # (given time, monotonic) of the last call
+        self._offset: float | None = None  # ROS time - monotonic time, as last accepted
+        self._pending: tuple[float, int] | None = None  # a new offset awaiting confirmation, runner's clock_steps
         self._lock = threading.Lock()  # state; held briefly, never during estimation or inference
         self._frame_lock = threading.Lock()  # one frame in processing at a time
 
@@ -148,20 +154,33 @@ class FlightController:
         except Exception as err:  # noqa: BLE001 -- a full disk must not stop the flight logic
             self.log(f"vertinav: recording failed: {err}")
 
-    def _check_clock(self, now: float, mono: float) -> Command | None:
-        """Under the lock: a clock step between the previous call and this one -> one fault, re-based."""
-        ref, self._clock_ref = self._clock_ref, (now, mono)
-        if ref is None:
-            return None
-        jump = (now - ref[0]) - (mono - ref[1])
-        if not abs(jump) > self.clock_jump_tolerance:
-            return None
-        cmd = self.runner.clock_jump(now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
+    def _read_clocks(self, now: float) -> tuple[float, float]:
+        if self.clock is not None:
+            return float(self.clock()), float(self.monotonic())
+        return float(now), float(self.monotonic())
+
+    def _check_clock(self, ros_now: float, mono: float) -> tuple[bool, Command | None]:
+        """Under the lock: (skip this call, the clock-step command). See the module docstring."""
+        off = ros_now - mono
+        if self._offset is None:
+            self._offset = off
+            return False, None
+        if abs(off - self._offset) <= self.clock_jump_tolerance:
+            self._offset, self._pending = off, None  # follows a slow drift (a simulator's clock)
+            return False, None
+        if self._pending is None or abs(off - self._pending[0]) > self.clock_jump_tolerance:
+            self._pending = (off, self.runner.stats.clock_steps)  # first sight: wait for the next call
+            return True, None
+        jump, steps_before = off - self._offset, self._pending[1]
+        self._offset, self._pending = off, None
         if self.state == TAKING_OFF and self._flying_at is not None:
             self._flying_at += jump  # the settle lasts its real duration
+        if self.runner.stats.clock_steps > steps_before:  # the runner saw this step itself
+            return True, None
+        cmd = self.runner.clock_jump(ros_now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
         if self.state != LANDED:
             self._apply(cmd)
-        return cmd
+        return True, cmd
 
     def _apply(self, cmd: Command):
         self.last_command = cmd
@@ -182,14 +201,14 @@ class FlightController:
     # ------------------------------------------------------------- streams
     def on_frame(self, image: np.ndarray, stamp: float) -> Command | None:
         """A camera frame (RGB when there is an estimator, else metric depth) received at ``stamp``."""
-        mono, started = self.monotonic(), time.monotonic()  # (clock-step check, processing time)
+        started = time.monotonic()  # processing time
         if not self._frame_lock.acquire(blocking=False):
             self.busy_drops += 1  # the previous frame is still being processed
             return None
         try:
             with self._lock:
-                step = self._check_clock(stamp, mono)
-                if step is not None:  # the frame that shows a clock step is not flown
+                skip, step = self._check_clock(*self._read_clocks(stamp))
+                if skip:  # the frame that shows a clock step is not flown
                     return step
                 if self.state == LANDED or not self.runner.due(stamp):
                     return None
@@ -219,10 +238,9 @@ class FlightController:
 
     def on_fault(self, stamp: float, reason: str, detail: str = "") -> Command | None:
         """A frame that the caller could not decode, at ``stamp``: a fault if a frame is due, else ignored."""
-        mono = self.monotonic()
         with self._lock:
-            step = self._check_clock(stamp, mono)
-            if step is not None:
+            skip, step = self._check_clock(*self._read_clocks(stamp))
+            if skip:
                 return step
             if self.state == LANDED or not self.runner.due(stamp):
                 return None
@@ -243,10 +261,11 @@ class FlightController:
 
     def on_timer(self, now: float) -> Command | None:
         """Watchdog and ``cmd_vel`` keep-alive; call at 10-20 Hz."""
-        mono = self.monotonic()
         with self._lock:
-            step = self._check_clock(now, mono)
-            if step is not None:
+            skip, step = self._check_clock(*self._read_clocks(now))
+            if skip:
+                if step is None and self.state == FLYING:
+                    self.publish_twist(self._twist)  # keep-alive while a step is being confirmed
                 return step
             if self.state == LANDED:
                 return None
