@@ -147,7 +147,14 @@ def main(argv=None):
     jobs = [(m, method, trials, cfg, image, frames, camera) for m, trials in eval_maps for method in agents]
     jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
     n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
-    if n_jobs == 1:
+    backend = cfg.get("backend", "local")
+    if backend not in ("local", "ray"):
+        raise SystemExit(f"evaluation config: backend must be 'local' or 'ray', got {backend!r}")
+    if backend == "ray":  # every job a Ray task (one CPU each): a local Ray, or the cluster of RAY_ADDRESS
+        from vertinav.training.sweep import ray_imap_unordered
+
+        done, n_jobs = ray_imap_unordered(evaluate_job, jobs), 1  # n_jobs = 1: no process pool to close
+    elif n_jobs == 1:
         done = map(evaluate_job, jobs)
     else:  # separate processes (spawned: no forked torch / MuJoCo state), each on one thread
         pool = multiprocessing.get_context("spawn").Pool(n_jobs)

@@ -1,0 +1,32 @@
+# recipes/sweep.py: a grid of training runs as Ray tasks, each run evaluated, one table
+# (docs/scale-out.md). The training recipe is the --config-name (d3qn, baseline, smoke, ...);
+# any key not named here is an override of that recipe.
+defaults:
+  - evaluate@evaluation      # the Table I protocol (recipes/config/evaluate.yaml): evaluation.trials=12 ...
+  - _self_
+
+seeds: [0, 1, 2]
+grid: null                   # {override key: [values]}, e.g. {env.env.reward: [proposed, baseline]}: one group per point
+sweep_dir: null              # null: runs/sweep_<config name>; each run in sweep_dir/<group>_s<seed>
+
+address: null                # null: a local Ray on this machine (or the cluster of RAY_ADDRESS); auto / HOST:PORT: join it
+ray:                         # ray.init of a local Ray
+  num_cpus: null             # the CPUs it may use (null: all)
+  include_dashboard: false
+
+resources:                   # Ray resources of each task
+  num_cpus: 1                # per training run
+  num_gpus: 0                # per training run
+  threads: 1                 # torch threads of each run (the recipe's threads key)
+  eval_num_cpus: 1           # per (run, map) evaluation job
+
+eval_generalisation: false   # also fly evaluation.generalisation's procedural maps
+evaluation:
+  trials: 12                 # per map (Table I: 35)
+  record: {trials: 0}        # no MCAP recordings
+
+compare:
+  metric: travel_distance    # a trial column: travel_distance (TD), flight_time (T), net_progress, bars_crossed
+  pair: null                 # [A, B]: the groups whose ratio of seed means is reported; null: the grid's first two
+  bootstrap_samples: 10000
+  bootstrap_seed: 0

@@ -1,0 +1,151 @@
+"""Train a grid of runs as Ray tasks, fly each through the Table I protocol, one table (docs/scale-out.md).
+
+    python recipes/sweep.py [--config-name RECIPE] [--config-dir DIR] [sweep keys] [recipe overrides]
+    python recipes/sweep.py --config-name smoke 'seeds=[0,1]' sweep_dir=runs/sweep_smoke
+    python recipes/sweep.py 'seeds=[0,1,2,3]' 'grid={env.env.reward: [proposed, baseline]}' evaluation.trials=12
+    python recipes/sweep.py --config-name smoke address=auto ...        # join a running Ray cluster
+
+RECIPE is a config of the training recipe (recipes/config: d3qn, baseline, smoke, ...; with
+``--config-dir studies/config`` also those). The sweep keys are those of
+recipes/config/sweep.yaml (seeds, grid, sweep_dir, address, ray, resources, evaluation,
+eval_generalisation, compare); every other ``key=value`` is an override of the recipe, given to
+every run. Each (grid point, seed) is one run, ``sweep_dir/<group>_s<seed>``, trained by
+``recipes/d3qn.py`` in a Ray task (``resources.num_cpus``, ``resources.num_gpus``,
+``resources.threads`` torch threads); a run with a checkpoint resumes from it, a finished one is
+not trained again. Each finished run then flies ``evaluation.maps`` (``evaluation.trials`` each)
+as one Ray task per map. Writes ``sweep_dir/sweep.md``, ``sweep.json`` (per-run means, seed
+means per group, the ratio of seed means of ``compare.pair`` with a seed-bootstrap 95 %
+interval) and ``trials.csv``. The last line printed is ``seeds_done=N``: runs trained and
+evaluated. Exit status 0 when every run got there.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import yaml
+
+RECIPES = Path(__file__).resolve().parent
+CONFIG_DIR = RECIPES / "config"
+SWEEP_KEYS = tuple(k for k in yaml.safe_load((CONFIG_DIR / "sweep.yaml").read_text()) if k != "defaults")
+PER_RUN = {"seed": "seeds=[...]", "name": "the grid point and seed", "run_dir": "sweep_dir",
+           "threads": "resources.threads"}
+_KEY = re.compile(r"^[~+]*([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def parse_args(argv: list[str]) -> tuple[str, str | None, list[str], list[str]]:
+    """(config name, config dir, sweep overrides, recipe overrides)."""
+    name, config_dir, sweep, train = "d3qn", None, [], []
+    it = iter(argv)
+    for arg in it:
+        if arg in ("-h", "--help"):
+            print(__doc__)
+            raise SystemExit(0)
+        if arg.startswith("--config-name") or arg.startswith("--config-dir"):
+            flag, _, value = arg.partition("=")
+            value = value or next(it, None)
+            if not value:
+                raise SystemExit(f"{flag} needs a value")
+            if flag == "--config-name":
+                name = value
+            elif flag == "--config-dir":
+                config_dir = str(Path(value).resolve())
+            else:
+                raise SystemExit(f"unknown option {arg!r}")
+            continue
+        if arg.startswith("-"):
+            raise SystemExit(f"unknown option {arg!r} (options: --config-name, --config-dir)")
+        m = _KEY.match(arg)
+        if m is None or "=" not in arg and not arg.startswith("~"):
+            raise SystemExit(f"{arg!r} is not a key=value override")
+        key = m.group(1)
+        if key in SWEEP_KEYS:
+            sweep.append(arg)
+        elif key in PER_RUN:
+            raise SystemExit(f"{key} is set for each run by the sweep ({PER_RUN[key]}); do not give {arg!r}")
+        else:
+            train.append(arg)
+    return name, config_dir, sweep, train
+
+
+def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: str | None = None):
+    from hydra import compose as hydra_compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    if extra_dir:
+        overrides = [*overrides, f"hydra.searchpath=[file://{CONFIG_DIR}]"]
+    try:
+        with initialize_config_dir(str(config_dir), version_base="1.3"):
+            return hydra_compose(name, overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        raise SystemExit(f"config {name}: {err}") from None
+
+
+def main(argv=None) -> int:
+    from omegaconf import OmegaConf
+
+    from vertinav.envs.maps import load_map
+    from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
+    from vertinav.training.sweep import SweepError, SweepSettings, check_resumable, plan_runs, run_sweep
+
+    name, config_dir, sweep_ovr, train_ovr = parse_args(list(sys.argv[1:] if argv is None else argv))
+    recipe_dir = config_dir or str(CONFIG_DIR)
+    # importing vertinav.training.config registered the recipes' schema: keys and types are checked as d3qn.py does
+    try:
+        check_config_name(name, [config_dir] if config_dir else [])
+        check_overrides(train_ovr)
+    except ConfigError as err:
+        raise SystemExit(f"training recipe: {err}") from None
+    cfg = compose(CONFIG_DIR, "sweep", sweep_ovr)
+    s = OmegaConf.to_container(cfg, resolve=True)
+    base = compose(recipe_dir, name, train_ovr, config_dir)
+    sweep_dir = Path(s["sweep_dir"] or f"runs/sweep_{name}").resolve()
+    try:
+        runs = plan_runs(s["seeds"], s["grid"], sweep_dir, str(base.name), int(s["resources"]["threads"]))
+        for run in runs:  # every run's config composes and validates, before Ray starts
+            check_overrides(run.overrides)
+            run_cfg = compose(recipe_dir, name, train_ovr + run.overrides, config_dir)
+            validate(run_cfg)
+            run.total_frames = int(run_cfg.collector.total_frames)
+            run.frames = check_resumable(run, run_cfg)
+    except (SweepError, ConfigError) as err:
+        raise SystemExit(str(err)) from None
+    groups = list(dict.fromkeys(r.group for r in runs))
+    pair = s["compare"]["pair"] or (groups[:2] if len(groups) >= 2 else None)
+    if pair is not None and (len(pair) != 2 or not set(pair) <= set(groups)):
+        raise SystemExit(f"compare.pair={pair}: must name two of the groups {groups}")
+    metrics = ("travel_distance", "flight_time", "net_progress", "bars_crossed")
+    if s["compare"]["metric"] not in metrics:
+        raise SystemExit(f"compare.metric={s['compare']['metric']!r}: must be one of {', '.join(metrics)}")
+    ev = s["evaluation"]
+    maps = [(m, int(ev["trials"])) for m in ev["maps"]]
+    if s["eval_generalisation"] and ev.get("generalisation"):
+        maps += [(f"procedural:{g}", int(ev["generalisation"]["trials"])) for g in ev["generalisation"]["seeds"]]
+    for m, _ in maps:
+        load_map(m)  # an unknown map fails before any training
+    ray_init = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
+    if s["address"]:
+        ray_init["address"] = s["address"]
+    elif s["ray"]["num_cpus"]:
+        ray_init["num_cpus"] = int(s["ray"]["num_cpus"])
+    cmd = [sys.executable, str(RECIPES / "d3qn.py"), *(["--config-dir", config_dir] if config_dir else []),
+           "--config-name", name]
+    settings = SweepSettings(recipe_cmd=cmd, train_overrides=train_ovr, sweep_dir=str(sweep_dir),
+                             num_cpus=s["resources"]["num_cpus"], num_gpus=s["resources"]["num_gpus"],
+                             eval_num_cpus=s["resources"]["eval_num_cpus"], eval_cfg=ev, eval_maps=maps,
+                             metric=s["compare"]["metric"], pair=pair,
+                             bootstrap_samples=int(s["compare"]["bootstrap_samples"]),
+                             bootstrap_seed=int(s["compare"]["bootstrap_seed"]), ray_init=ray_init)
+    print(f"sweep: {len(runs)} runs of {name} ({len(groups)} groups x {len(s['seeds'])} seeds) in {sweep_dir}; "
+          f"{len(maps)} evaluation maps", flush=True)
+    done, _ = run_sweep(runs, settings)
+    print((sweep_dir / "sweep.md").read_text())
+    print(f"seeds_done={done}", flush=True)
+    return 0 if done == len(runs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

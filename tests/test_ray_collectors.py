@@ -1,0 +1,154 @@
+"""A real local Ray in this process (2 CPUs): make_collector's TorchRL Ray collector, evaluation jobs as Ray tasks."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from vertinav.training.builders import make_exploration, make_model
+from vertinav.training.collectors import collector_settings, make_collector, train_env_fn
+
+ROOT = Path(__file__).resolve().parents[1]
+GREEDY_ACTION = 3
+
+
+def smoke_cfg(**collector):
+    """The smoke recipe as a plain config (no schema), with collector keys set."""
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
+        cfg = OmegaConf.create(OmegaConf.to_container(compose("smoke"), resolve=True))
+    for key, value in collector.items():
+        cfg.collector[key] = value
+    return cfg
+
+
+def build(cfg):
+    make_env = train_env_fn(cfg.env)
+    env = make_env()
+    net, actor = make_model(cfg.network, env)
+    policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
+    return make_env, env, net, policy
+
+
+def greedy_to(net, policy, action: int):
+    """Weights whose greedy action is ``action`` everywhere, and epsilon 0."""
+    with torch.no_grad():
+        policy[-1].eps.fill_(0.0)
+        net.head.advantage.weight.zero_()
+        net.head.advantage.bias.zero_()
+        net.head.advantage.bias[action] = 5.0
+
+
+def actions(data) -> torch.Tensor:
+    return data["action"].float().argmax(-1).flatten()
+
+
+def test_the_local_backend_is_the_recipes_collector():
+    from torchrl.collectors import Collector
+
+    cfg = smoke_cfg(total_frames=48, init_random_frames=0)
+    make_env, env, _, policy = build(cfg)
+    collector = make_collector(cfg, make_env, policy, env=env, frames_done=16)
+    assert type(collector) is Collector and collector.env is env
+    batches = list(collector)
+    assert [b.batch_size for b in batches] == [torch.Size([2, 8])] * 2  # 48 - 16 frames left, 2 drones x 8 steps
+    collector.shutdown()
+
+
+@pytest.mark.parametrize("key,value,rule", [("backend", "rey", "must be one of local, ray"),
+                                            ("num_collectors", 0, "integer >= 1"),
+                                            ("weight_update_interval", 1.5, "integer >= 1"),
+                                            ("frames_per_batch", 12, "multiple of collector.num_collectors=8")])
+def test_bad_collector_settings_name_the_key(key, value, rule):
+    cfg = smoke_cfg(backend="ray", num_collectors=8 if key == "frames_per_batch" else 2)
+    cfg.collector[key] = value
+    with pytest.raises(ValueError, match=f"collector.{key}=.*{rule}"):
+        collector_settings(cfg.collector)
+
+
+ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_async_collection_with_n_step_returns_is_refused(local_ray):
+    cfg = smoke_cfg(backend="ray", sync=False)
+    make_env, _, _, policy = build(cfg)
+    with pytest.raises(ValueError, match=r"collector.sync=false .*loss.n_steps=3"):
+        make_collector(cfg, make_env, policy)
+
+
+def test_two_ray_collectors_give_full_batches_and_take_the_pushed_weights(local_ray):
+    """Every batch holds frames_per_batch frames, one drone per row; weights reach the collectors every 2 batches."""
+    cfg = smoke_cfg(backend="ray", num_collectors=2, weight_update_interval=2, init_random_frames=0, total_frames=96)
+    make_env, env, net, policy = build(cfg)
+    local_collector = make_collector(smoke_cfg(total_frames=16, init_random_frames=0), make_env, policy, env=env)
+    local = next(iter(local_collector))
+    local_collector.shutdown()
+    collector = make_collector(cfg, make_env, policy, seed=0)
+    assert type(collector).__name__ == "RayCollector" and collector.num_collectors == 2
+    seen = []
+    for i, data in enumerate(collector):
+        # 2 collectors x 2 drones = 4 rows, 16 / 4 = 4 steps each; the local batch is 2 drones x 8 steps
+        assert data.batch_size == torch.Size([4, 4])
+        assert set(data.keys(True, True)) == set(local.keys(True, True))
+        assert data["pixels"].shape[-3:] == local["pixels"].shape[-3:] and data["pixels"].dtype == torch.uint8
+        seen.append(actions(data))
+        if i == 1:  # the learner changes its weights after batch 1; the next push is before batch 3
+            greedy_to(net, policy, GREEDY_ACTION)
+    collector.shutdown()
+    assert len(seen) == 6  # 96 frames
+    assert not (seen[2] == GREEDY_ACTION).all(), "batch 2 was collected with weights pushed too early"
+    for batch in seen[3:]:
+        assert (batch == GREEDY_ACTION).all(), "the remote collectors did not take the pushed weights"
+
+
+def test_ray_collection_is_a_function_of_the_seed(local_ray):
+    cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=32)
+    runs = []
+    for _ in range(2):
+        torch.manual_seed(0)  # the same initial weights
+        make_env, _, _, policy = build(cfg)
+        collector = make_collector(cfg, make_env, policy, seed=7)
+        runs.append(torch.cat([actions(d) for d in collector]))
+        collector.shutdown()
+    assert torch.equal(runs[0], runs[1])
+
+
+def _evaluate_module():
+    spec = importlib.util.spec_from_file_location("evaluate_recipe_ray", ROOT / "recipes" / "evaluate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_ray_evaluated_job_equals_the_local_one_trial_for_trial(local_ray, tmp_path):
+    evaluate = _evaluate_module()
+    common = ["--trials", "2", "--maps", "map_a", "--no-generalisation", "flight_time_cap=4.0", "record.trials=0",
+              "jobs=1", "threads=1", "~methods",
+              f"+methods={{random: null, proposed: {ROOT / 'checkpoints' / 'd3qn_proposed.pt'}}}"]
+    rows = {}
+    for backend in ("local", "ray"):
+        evaluate.main([*common, f"backend={backend}", f"out_dir={tmp_path / backend}"])
+        with open(tmp_path / backend / "trials.csv", newline="") as f:
+            rows[backend] = sorted(csv.DictReader(f), key=lambda r: (r["method"], int(r["trial"])))
+    assert len(rows["local"]) == 4 and {r["method"] for r in rows["local"]} == {"random", "proposed"}
+    assert rows["ray"] == rows["local"]
+    assert any(float(r["travel_distance"]) > 0 for r in rows["local"])  # something flew
+
+
+def test_an_unknown_evaluation_backend_is_refused(tmp_path):
+    evaluate = _evaluate_module()
+    with pytest.raises(SystemExit, match="backend must be 'local' or 'ray'"):
+        evaluate.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", "flight_time_cap=1.0",
+                       "record.trials=0", "backend=slurm", f"out_dir={tmp_path}"])

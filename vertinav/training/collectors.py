@@ -1,0 +1,182 @@
+"""The training recipe's collector: TorchRL's single-process ``Collector``, or its Ray collector.
+
+``make_collector(cfg, make_env_fn, policy, env=env, frames_done=n)`` reads ``cfg.collector``:
+
+- ``backend: local`` (the default): ``torchrl.collectors.Collector`` over ``env`` in this
+  process, exactly as ``recipes/d3qn.py`` builds it.
+- ``backend: ray``: ``Collector(..., backend="ray")`` (TorchRL's ``RayCollector``) with
+  ``num_collectors`` remote collectors; each is a Ray actor that builds its own batched
+  ``DroneNavEnv`` with ``make_env_fn`` and acts with a copy of ``policy``. The learner stays
+  in this process. Every ``weight_update_interval`` batches of a collector it gets the
+  learner's current weights (the epsilon of the exploration module is a buffer of the policy,
+  so it travels with them).
+
+Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
+
+``num_collectors``
+    remote collectors (each one Ray actor, one batched env).
+``sync``
+    true: every batch holds ``frames_per_batch / num_collectors`` frames of each collector,
+    stacked as ``[num_collectors * num_envs, time]``: row i is the same drone from batch to
+    batch, which is what the recipe's n-step transform needs. false: each batch is one
+    collector's ``frames_per_batch`` frames, first ready first served (collectors keep
+    collecting while the learner learns); batches of different collectors interleave, so
+    it is refused with ``loss.n_steps > 1``.
+``weight_update_interval``
+    batches a collector collects with one set of weights (1: fresh weights before each batch).
+``num_cpus``, ``num_gpus``, ``memory``
+    Ray resources reserved per remote collector (``memory`` in bytes; null: no reservation).
+
+Weights travel through Ray's object store (TorchRL's ``RayWeightUpdater``): TorchRL's default
+``RayWeightSyncScheme`` sends them over a gloo process group, which refuses tensors that are
+not contiguous, and the Q network keeps its convolution weights channels-last.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+BACKENDS = ("local", "ray")
+RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "weight_update_interval": 1, "num_cpus": 1, "num_gpus": 0,
+                "memory": None}
+
+
+def collector_settings(collector_cfg) -> dict:
+    """``cfg.collector`` as a dict with the backend keys filled in and checked.
+
+    A bad value is a ValueError naming the ``collector.<key>`` and the rule.
+    """
+    c = OmegaConf.to_container(collector_cfg, resolve=True) if isinstance(collector_cfg, DictConfig) \
+        else dict(collector_cfg)
+    c.setdefault("backend", "local")
+    if c["backend"] not in BACKENDS:
+        raise ValueError(f"collector.backend={c['backend']!r}: must be one of {', '.join(BACKENDS)}")
+    for key, value in RAY_DEFAULTS.items():
+        c.setdefault(key, value)
+    if c["backend"] == "ray":
+        for key in ("num_collectors", "weight_update_interval"):
+            if isinstance(c[key], bool) or not isinstance(c[key], int) or c[key] < 1:
+                raise ValueError(f"collector.{key}={c[key]!r}: must be an integer >= 1")
+        if not isinstance(c["sync"], bool):
+            raise ValueError(f"collector.sync={c['sync']!r}: must be true or false")
+        for key in ("num_cpus", "num_gpus"):
+            if not isinstance(c[key], (int, float)) or isinstance(c[key], bool) or c[key] < 0:
+                raise ValueError(f"collector.{key}={c[key]!r}: must be a number >= 0")
+        if c["sync"] and int(c["frames_per_batch"]) % int(c["num_collectors"]):
+            raise ValueError(f"collector.frames_per_batch={c['frames_per_batch']} must be a multiple of "
+                             f"collector.num_collectors={c['num_collectors']} with collector.sync=true "
+                             "(each collector gives an equal share of every batch)")
+    return c
+
+
+def train_env(env_cfg: dict):
+    """The recipe's training env: ``make_train_env(cfg.env)`` with ``RewardSum`` appended."""
+    from torchrl.envs import RewardSum
+
+    from vertinav.training.builders import make_train_env
+
+    env = make_train_env(env_cfg)
+    env.append_transform(RewardSum())
+    return env
+
+
+def train_env_fn(env_cfg) -> Callable:
+    """A picklable constructor of the recipe's training env, for remote collectors."""
+    from vertinav.training.builders import to_dict
+
+    return functools.partial(train_env, to_dict(env_cfg))
+
+
+def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done: int = 0, seed: int | None = None,
+                   ray_init_config: dict | None = None):
+    """The collector of a training run that has ``frames_done`` frames behind it.
+
+    ``cfg``: the training config (reads ``cfg.collector`` and ``cfg.loss.n_steps``).
+    ``make_env_fn``: builds one training env (``train_env_fn(cfg.env)``); the local backend
+    calls it only when ``env`` is not given. ``policy``: the exploration policy the learner
+    updates. ``seed``: seeds the collector's envs (remote collectors get consecutive seeds);
+    None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
+    Ray is not running yet (TorchRL starts it then).
+    """
+    c = collector_settings(cfg.collector)
+    total = int(c["total_frames"]) - int(frames_done)
+    init_random = max(0, int(c["init_random_frames"]) - int(frames_done))
+    if c["backend"] == "local":
+        from torchrl.collectors import Collector
+
+        collector = Collector(env if env is not None else make_env_fn(), policy,
+                              frames_per_batch=int(c["frames_per_batch"]), total_frames=total,
+                              init_random_frames=init_random, device="cpu", auto_register_policy_transforms=False)
+    else:
+        collector = _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed)
+    if seed is not None:
+        collector.set_seed(int(seed))
+    return collector
+
+
+def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed):
+    try:
+        import ray  # noqa: F401
+    except ImportError as err:
+        raise ImportError("collector.backend=ray needs Ray: pip install -e '.[ray]'") from err
+    from tensordict import TensorDict
+    from torchrl.collectors import Collector
+    from torchrl.collectors.weight_update import RayWeightUpdater
+
+    n_steps = int(OmegaConf.select(cfg, "loss.n_steps", default=1) if isinstance(cfg, DictConfig)
+                  else cfg.get("loss", {}).get("n_steps", 1))
+    if not c["sync"] and n_steps > 1:
+        raise ValueError(f"collector.sync=false interleaves the batches of {c['num_collectors']} collectors, "
+                         f"which breaks the n-step transform (loss.n_steps={n_steps}) that joins each batch to "
+                         "the previous one; use collector.sync=true or loss.n_steps=1")
+    for p in list(policy.parameters()) + list(policy.buffers()):
+        if p.device.type != "cpu":
+            raise ValueError(f"collector.backend=ray: the collectors act on CPU; give make_collector a CPU policy "
+                             f"(a parameter is on {p.device})")
+    remote = {"num_cpus": c["num_cpus"], "num_gpus": c["num_gpus"] or None}
+    if c["memory"]:
+        remote["memory"] = int(c["memory"])
+    # a placeholder keeps TorchRL from setting up its gloo scheme; the real updater needs the actors
+    placeholder = RayWeightUpdater(policy_weights=TensorDict(), remote_collectors=[])
+    k = int(c["num_collectors"])
+    env_fns = [make_env_fn if seed is None else functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1))
+               for i in range(k)]
+    collector = Collector(
+        env_fns, policy, backend="ray", num_collectors=int(c["num_collectors"]), sync=bool(c["sync"]),
+        frames_per_batch=int(c["frames_per_batch"]), total_frames=total, init_random_frames=init_random,
+        device="cpu",
+        backend_options={
+            "collector_kwargs": {"auto_register_policy_transforms": False},
+            "remote_configs": remote,
+            "ray_init_config": dict(ray_init_config or {}),
+            "weight_updater": placeholder,
+            "max_weight_update_interval": int(c["weight_update_interval"]) - 1,
+            "postproc": _flatten_collectors if c["sync"] else None,
+        })
+    collector.weight_updater = RayWeightUpdater(policy_weights=collector.policy_weights,
+                                                remote_collectors=collector.remote_collectors,
+                                                max_interval=int(c["weight_update_interval"]) - 1)
+    return collector
+
+
+def _seeded_env(make_env_fn, torch_seed: int):
+    """Runs in the remote collector: seed its torch generator, then build its env."""
+    torch.manual_seed(torch_seed)
+    return make_env_fn()
+
+
+def _flatten_collectors(td):
+    """``[collectors, drones, time]`` -> ``[collectors * drones, time]`` (one drone per row, as locally)."""
+    if td.ndim > 2:
+        return td.reshape(-1, td.shape[-1])
+    return td
+
+
+def policy_weights(policy) -> dict[str, torch.Tensor]:
+    """The policy's parameters and buffers by name (for comparing a local and a remote copy)."""
+    return {k: v.detach().clone() for k, v in {**dict(policy.named_parameters()),
+                                                **dict(policy.named_buffers())}.items()}

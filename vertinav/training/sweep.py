@@ -1,0 +1,460 @@
+"""Train a grid of runs as Ray tasks, fly each finished run through the Table I protocol, one table.
+
+The machinery of ``recipes/sweep.py`` (docs/scale-out.md). Ray schedules everything: one task
+per training run (``train_task``: the training recipe as a subprocess, in its own ``run_dir``,
+which resumes from ``run_dir/checkpoint.pt`` when it exists), one task per (run, map)
+evaluation (``evaluate_task``: ``vertinav.eval.protocol.evaluate_job``). Tasks report their
+progress through a ``ray.util.queue.Queue``. ``sweep_dir`` must be a folder every node sees
+(one machine, or a shared file system on a cluster).
+"""
+
+from __future__ import annotations
+
+import csv
+import ctypes
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+_SAFE = re.compile(r"[^A-Za-z0-9.+-]+")
+_PLAIN = re.compile(r"^[A-Za-z0-9_./+-]+$")
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run as configured (the message names the key or folder and the rule)."""
+
+
+# ------------------------------------------------------------------------------------- the plan
+@dataclass
+class Run:
+    name: str                 # <group>_s<seed>: the run's folder and its method name in the tables
+    group: str                # the grid point's label (the training config's name without a grid)
+    seed: int
+    run_dir: str
+    overrides: list[str]      # training overrides of this run (the grid point's, then seed, name, run_dir, threads)
+    total_frames: int = 0     # collector.total_frames of the composed config
+    frames: int | None = None  # frames of its checkpoint when the sweep starts (None: none)
+    grid_point: dict = field(default_factory=dict)
+
+
+def override_value(value) -> str:
+    """A Python value in Hydra's override grammar (``[a,b]``, ``{k:v}``, quoted strings)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        if _PLAIN.match(value) and value not in ("null", "true", "false"):
+            return value
+        return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(override_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{override_value(v)}" for k, v in value.items()) + "}"
+    raise SweepError(f"grid value {value!r}: not a number, string, list or mapping")
+
+
+def grid_points(grid: dict | None) -> list[dict]:
+    """Every combination of the grid's values, in the grid's order (``[{}]`` for no grid)."""
+    if not grid:
+        return [{}]
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise SweepError(f"grid.{key}: must be a non-empty list of values, got {values!r}")
+    keys = list(grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+def group_label(point: dict, default: str) -> str:
+    """A folder-safe label of a grid point: the value for a one-key grid, ``key-value_...`` for more."""
+    if not point:
+        label = default
+    elif len(point) == 1:
+        label = _label(next(iter(point.values())))
+    else:
+        label = "_".join(f"{k.split('.')[-1]}-{_label(v)}" for k, v in point.items())
+    label = _SAFE.sub("-", label).strip("-") or "run"
+    return label
+
+
+def _label(value) -> str:
+    if isinstance(value, (list, tuple)):
+        return "+".join(_label(v) for v in value) or "none"
+    if isinstance(value, dict):
+        return "+".join(f"{k}-{_label(v)}" for k, v in value.items()) or "none"
+    return str(value)
+
+
+def plan_runs(seeds, grid, sweep_dir: str | Path, default_group: str, threads: int) -> list[Run]:
+    """One run per (grid point, seed), named ``<group>_s<seed>`` under ``sweep_dir``."""
+    if not seeds:
+        raise SweepError("seeds: give at least one seed, e.g. 'seeds=[0,1]'")
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise SweepError(f"seeds: {s!r} is not an integer >= 0")
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"seeds={list(seeds)}: a seed is given twice")
+    sweep_dir = Path(sweep_dir)
+    runs, labels = [], {}
+    for point in grid_points(grid):
+        group = group_label(point, default_group)
+        if group in labels and labels[group] != point:
+            raise SweepError(f"grid points {labels[group]} and {point} get the same run name {group!r}")
+        labels[group] = point
+        for seed in seeds:
+            name = f"{group}_s{seed}"
+            run_dir = sweep_dir / name
+            overrides = [f"{k}={override_value(v)}" for k, v in point.items()]
+            overrides += [f"seed={seed}", f"name={name}", f"run_dir={run_dir}", f"threads={int(threads)}"]
+            runs.append(Run(name, group, int(seed), str(run_dir), overrides, grid_point=dict(point)))
+    return runs
+
+
+def check_resumable(run: Run, cfg) -> int | None:
+    """Frames of the run's checkpoint (None: it has none), after checking that ``cfg`` may resume it.
+
+    A checkpoint trained with other settings (``vertinav.training.config.training_differences``:
+    anything beyond the run's length, logging, checkpointing and threads) is a SweepError naming them.
+    """
+    import yaml
+    from omegaconf import OmegaConf
+
+    from vertinav.policy import CheckpointError, load_checkpoint
+    from vertinav.training.config import training_differences
+
+    path = Path(run.run_dir) / "checkpoint.pt"
+    if not path.exists():
+        return None
+    try:
+        ckpt = load_checkpoint(path)
+        saved = yaml.safe_load(ckpt.get("config") or "") or {}
+    except (CheckpointError, yaml.YAMLError) as err:
+        raise SweepError(f"{run.name}: {err}") from None
+    diffs = training_differences(saved, OmegaConf.to_container(cfg, resolve=True))
+    if diffs:
+        raise SweepError(f"{run.name}: {path} was trained with other settings ({'; '.join(diffs)}); "
+                         "resuming it would mix them: use another sweep_dir")
+    return int(ckpt.get("counters", {}).get("frames", 0))
+
+
+def checkpoint_frames(run_dir: str | Path) -> int | None:
+    """Frames of the run's checkpoint, or None when it has none (or an unreadable one)."""
+    from vertinav.policy import CheckpointError, load_checkpoint
+
+    path = Path(run_dir) / "checkpoint.pt"
+    if not path.exists():
+        return None
+    try:
+        return int(load_checkpoint(path).get("counters", {}).get("frames", 0))
+    except CheckpointError:
+        return None
+
+
+# ------------------------------------------------------------------------------------ Ray tasks
+def _die_with_parent():  # the training process must not outlive the Ray worker that started it
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def train_task(run: dict, recipe_cmd: list[str], events, poll_s: float = 0.5) -> dict:
+    """Run (or resume) one training run as a subprocess; report start, checkpoints and the end on ``events``.
+
+    ``recipe_cmd``: the training command before the run's own overrides (python, recipe,
+    --config-name ..., the sweep's recipe overrides).
+    Returns ``{"name", "rc", "frames", "seconds", "log"}``.
+    """
+    import ray
+
+    run_dir = Path(run["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log = run_dir / "train.log"
+    start_frames = checkpoint_frames(run_dir) or 0
+    node = ray.util.get_node_ip_address()
+    events.put({"event": "start", "name": run["name"], "frames": start_frames, "node": node})
+    cmd = [*recipe_cmd, *run["overrides"]]
+    ckpt = run_dir / "checkpoint.pt"
+    seen = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+    t0 = time.perf_counter()
+    with log.open("a") as f:
+        f.write(f"\n# {' '.join(cmd)}\n")
+        f.flush()
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent,
+                                env={**os.environ, "TQDM_MININTERVAL": "5"})
+        try:
+            while proc.poll() is None:
+                time.sleep(poll_s)
+                mtime = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+                if mtime is not None and mtime != seen:
+                    seen = mtime
+                    frames = checkpoint_frames(run_dir)
+                    if frames is not None:
+                        events.put({"event": "checkpoint", "name": run["name"], "frames": frames})
+        finally:
+            if proc.poll() is None:  # the task was cancelled
+                proc.kill()
+                proc.wait()
+    frames = checkpoint_frames(run_dir)
+    return {"name": run["name"], "rc": proc.returncode, "frames": frames, "start_frames": start_frames,
+            "seconds": time.perf_counter() - t0, "log": str(log)}
+
+
+def evaluate_task(name: str, checkpoint: str, map_name: str, trials: int, eval_cfg: dict) -> dict:
+    """Fly one run on one map through the Table I protocol (``evaluate_job``); its trials as dicts."""
+    from vertinav.eval.protocol import evaluate_job
+    from vertinav.policy import load_q_network
+
+    info = load_q_network(checkpoint)[1]
+    cfg = {**eval_cfg, "methods": {name: checkpoint}}
+    _, _, results, _, line = evaluate_job((map_name, name, trials, cfg, info["image"], info["frames"],
+                                           info["camera"]))
+    return {"name": name, "map": map_name, "results": results, "line": line}
+
+
+def ray_imap_unordered(fn, items, num_cpus: float = 1, ray_init: dict | None = None):
+    """``fn(item)`` for every item as Ray tasks; yields each result as its task ends.
+
+    Starts Ray with ``ray_init`` (``ray.init()`` joins ``RAY_ADDRESS`` when set) unless it runs.
+    """
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(**(ray_init or {}))
+    task = ray.remote(num_cpus=num_cpus)(fn)
+    pending = [task.remote(item) for item in items]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ready[0])
+
+
+def _last_error(log: str) -> str:
+    try:
+        errors = [ln for ln in Path(log).read_text(errors="replace").splitlines() if ln.startswith("error:")]
+    except OSError:
+        return ""
+    return f" ({errors[-1]})" if errors else ""
+
+
+# ---------------------------------------------------------------------------------- the tables
+def eval_settings(eval_cfg: dict, maps: list[tuple[str, int]]) -> dict:
+    """The protocol settings an evaluation's trials depend on (a cached evaluation is reused only if equal)."""
+    keys = ("seed", "flight_time_cap", "start_noise", "epsilon", "depth_noise", "disturbance")
+    return {"maps": [list(m) for m in maps], **{k: eval_cfg.get(k) for k in keys}}
+
+
+def settings_key(settings: dict) -> str:
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
+    idx = np.random.default_rng(seed).integers(0, len(a), size=(int(samples), len(a)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = a[idx].mean(1) / b[idx].mean(1)
+    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
+    return float(lo), float(hi)
+
+
+def sweep_table(runs: list[Run], trials: dict, metric: str, pair: list[str] | None, samples: int,
+                boot_seed: int) -> dict:
+    """Per-run means, seed means per group and the ratio of seed means of ``pair`` (A, B) per map.
+
+    ``trials``: ``{(run name, map): [trial dicts]}`` of the evaluated runs.
+    """
+    maps = list(dict.fromkeys(m for (_, m) in trials))
+    groups = list(dict.fromkeys(r.group for r in runs))
+    per_run, per_group, ratio = [], [], []
+    for m in maps:
+        by_group: dict[str, dict[int, float]] = {g: {} for g in groups}
+        for r in runs:
+            res = trials.get((r.name, m))
+            if not res:
+                continue
+            v = float(np.mean([t[metric] for t in res]))
+            by_group[r.group][r.seed] = v
+            per_run.append({"map": m, "run": r.name, "group": r.group, "seed": r.seed, "trials": len(res),
+                            metric: v, "flight_time": float(np.mean([t["flight_time"] for t in res])),
+                            "collisions": sum(t["end"] == "collision" for t in res)})
+        for g in groups:
+            v = np.array([by_group[g][s] for s in sorted(by_group[g])])
+            if len(v):
+                per_group.append({"map": m, "group": g, "seeds": sorted(by_group[g]), "mean": float(v.mean()),
+                                  "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0})
+        if pair:
+            a, b = by_group.get(pair[0], {}), by_group.get(pair[1], {})
+            common = sorted(set(a) & set(b))
+            if common:
+                va, vb = np.array([a[s] for s in common]), np.array([b[s] for s in common])
+                lo, hi = bootstrap_ratio_ci(va, vb, samples, boot_seed)
+                ratio.append({"map": m, "a": pair[0], "b": pair[1], "seeds": common,
+                              "ratio": float(va.mean() / vb.mean()) if vb.mean() else math.inf,
+                              "ci95": [lo, hi], "a_wins": int((va > vb).sum())})
+    return {"metric": metric, "pair": pair, "bootstrap": {"samples": int(samples), "seed": int(boot_seed)},
+            "per_run": per_run, "per_group": per_group, "ratio": ratio}
+
+
+def render_table(table: dict) -> str:
+    metric = table["metric"]
+    lines = [f"| map | run | seed | trials | {metric} | flight_time | collisions |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['map']} | {r['run']} | {r['seed']} | {r['trials']} | {r[metric]:.2f} | {r['flight_time']:.1f} | "
+              f"{r['collisions']}/{r['trials']} |" for r in table["per_run"]]
+    lines += ["", f"| map | group | seeds | {metric}: mean of seed means | std over seeds |", "|---|---|---|---|---|"]
+    lines += [f"| {g['map']} | {g['group']} | {len(g['seeds'])} | {g['mean']:.2f} | {g['std']:.2f} |"
+              for g in table["per_group"]]
+    if table["ratio"]:
+        b = table["bootstrap"]
+        lines += ["", f"| map | {table['pair'][0]} / {table['pair'][1]}: ratio of seed means | 95 % seed-bootstrap "
+                  f"interval ({b['samples']} resamples, seed {b['seed']}) | seeds where {table['pair'][0]} is higher |",
+                  "|---|---|---|---|"]
+        lines += [f"| {r['map']} | {r['ratio']:.2f} | {r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | "
+                  f"{r['a_wins']}/{len(r['seeds'])} |" for r in table["ratio"]]
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(sweep_dir: Path, table: dict, trials: dict, plan: dict):
+    (sweep_dir / "sweep.json").write_text(json.dumps({**table, "plan": plan}, indent=1, default=str))
+    (sweep_dir / "sweep.md").write_text(render_table(table))
+    rows = [{"map": m, "method": name, "trial": i, **t} for (name, m), res in trials.items() for i, t in enumerate(res)]
+    if rows:
+        with open(sweep_dir / "trials.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+
+
+# ---------------------------------------------------------------------------------- the driver
+@dataclass
+class SweepSettings:
+    recipe_cmd: list[str]         # python recipes/d3qn.py [--config-dir D] --config-name X
+    train_overrides: list[str]    # the command line's training overrides (before each run's own)
+    sweep_dir: str
+    num_cpus: float = 1
+    num_gpus: float = 0
+    eval_num_cpus: float = 1
+    eval_cfg: dict = field(default_factory=dict)
+    eval_maps: list = field(default_factory=list)   # [(map, trials)]
+    metric: str = "travel_distance"
+    pair: list | None = None
+    bootstrap_samples: int = 10000
+    bootstrap_seed: int = 0
+    ray_init: dict = field(default_factory=dict)
+
+
+def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict]:
+    """Train, resume or skip every run, evaluate each finished one, write the table; (runs done, table)."""
+    import ray
+    import tqdm
+    from ray.util.queue import Empty, Queue
+
+    sweep_dir = Path(s.sweep_dir)
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    ctx: dict = {}  # Ray starts only when there is a task to run
+
+    def ray_ctx() -> dict:
+        if not ctx:
+            if not ray.is_initialized():
+                ray.init(**s.ray_init)
+            ctx["events"] = Queue(actor_options={"num_cpus": 0})
+            ctx["train"] = ray.remote(train_task).options(num_cpus=s.num_cpus, num_gpus=s.num_gpus, max_retries=0)
+            ctx["evaluate"] = ray.remote(evaluate_task).options(num_cpus=s.eval_num_cpus, max_retries=0)
+        return ctx
+    settings = eval_settings(s.eval_cfg, s.eval_maps)
+    key = settings_key(settings)
+    by_name = {r.name: r for r in runs}
+    trials: dict[tuple[str, str], list] = {}
+    pending: dict = {}   # ref -> ("train", name) | ("eval", name, map)
+    left_maps: dict[str, set] = {}
+    done, failed = 0, []
+    bar = tqdm.tqdm(total=len(runs), desc="sweep", unit="run", dynamic_ncols=True)
+    say = bar.write if write is print else write
+
+    def start_evaluation(run: Run, frames: int):
+        cache = Path(run.run_dir) / f"evaluation_{key}.json"
+        if cache.exists():
+            stored = json.loads(cache.read_text())
+            if stored.get("checkpoint_frames") == frames and stored.get("settings") == json.loads(
+                    json.dumps(settings, default=str)):
+                for m, res in stored["trials"].items():
+                    trials[(run.name, m)] = res
+                finish(run, "evaluation reused")
+                return
+        left_maps[run.name] = {m for m, _ in s.eval_maps}
+        ckpt = str(Path(run.run_dir) / "checkpoint.pt")
+        for m, n in s.eval_maps:
+            pending[ray_ctx()["evaluate"].remote(run.name, ckpt, m, int(n), s.eval_cfg)] = ("eval", run.name, m)
+
+    def finish(run: Run, how: str):
+        nonlocal done
+        done += 1
+        bar.update(1)
+        means = ", ".join(f"{m} {np.mean([t[s.metric] for t in trials[(run.name, m)]]):.2f}"
+                          for m, _ in s.eval_maps)
+        say(f"[done] {run.name}: {how}; {s.metric} {means}")
+
+    for run in runs:
+        frames = run.frames
+        if frames is not None and frames >= run.total_frames:
+            say(f"[trained] {run.name}: complete at {frames} frames (not trained again)")
+            start_evaluation(run, frames)
+            continue
+        c = ray_ctx()
+        pending[c["train"].remote(asdict(run), [*s.recipe_cmd, *s.train_overrides], c["events"])] = ("train", run.name)
+
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+        try:
+            for e in ctx["events"].get_nowait_batch(ctx["events"].qsize()):
+                if e["event"] == "start":
+                    how = f"resumes from {e['frames']} frames" if e["frames"] else "starts"
+                    say(f"[start] {e['name']}: {how} on {e['node']}")
+                else:
+                    say(f"[checkpoint] {e['name']}: {e['frames']}/{by_name[e['name']].total_frames} frames")
+        except Empty:
+            pass
+        for ref in ready:
+            what = pending.pop(ref)
+            run = by_name[what[1]]
+            try:
+                out = ray.get(ref)
+            except ray.exceptions.RayError as err:
+                failed.append(run.name)
+                say(f"[failed] {run.name}: {what[0]} task: {str(err).splitlines()[0]}")
+                continue
+            if what[0] == "train":
+                if out["rc"] != 0 or out["frames"] is None or out["frames"] < run.total_frames:
+                    failed.append(run.name)
+                    say(f"[failed] {run.name}: training exited {out['rc']} at {out['frames']} frames"
+                        f"{_last_error(out['log'])}; see {out['log']}")
+                    continue
+                say(f"[trained] {run.name}: {out['start_frames']} -> {out['frames']} frames in {out['seconds']:.0f} s")
+                start_evaluation(run, out["frames"])
+            else:
+                trials[(run.name, out["map"])] = out["results"]
+                say(f"[evaluated] {out['line'].strip()}")
+                left_maps[run.name].discard(out["map"])
+                if not left_maps[run.name]:
+                    cache = Path(run.run_dir) / f"evaluation_{key}.json"
+                    cache.write_text(json.dumps({"settings": settings, "checkpoint_frames": checkpoint_frames(
+                        run.run_dir), "trials": {m: trials[(run.name, m)] for m, _ in s.eval_maps}}, default=str))
+                    finish(run, "evaluated")
+    bar.close()
+    evaluated = {k: v for k, v in trials.items() if k[0] not in failed}
+    table = sweep_table(runs, evaluated, s.metric, s.pair, s.bootstrap_samples, s.bootstrap_seed)
+    plan = {"recipe_cmd": s.recipe_cmd, "train_overrides": s.train_overrides,
+            "runs": [asdict(r) for r in runs], "evaluation": settings, "failed": failed}
+    write_outputs(sweep_dir, table, evaluated, plan)
+    return done, table
