@@ -84,14 +84,15 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
         raise SystemExit(f"config {name}: {err}") from None
 
 
-def main(argv=None) -> int:
+def prepare(argv: list[str]):
+    """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
     from omegaconf import OmegaConf
 
-    from vertinav.envs.maps import load_map
+    from vertinav.envs.maps import MapError, load_map
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
-    from vertinav.training.sweep import SweepError, SweepSettings, check_resumable, plan_runs, run_sweep
+    from vertinav.training.sweep import SweepError, SweepSettings, check_resumable, plan_runs
 
-    name, config_dir, sweep_ovr, train_ovr = parse_args(list(sys.argv[1:] if argv is None else argv))
+    name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
     recipe_dir = config_dir or str(CONFIG_DIR)
     # importing vertinav.training.config registered the recipes' schema: keys and types are checked as d3qn.py does
     try:
@@ -124,8 +125,11 @@ def main(argv=None) -> int:
     maps = [(m, int(ev["trials"])) for m in ev["maps"]]
     if s["eval_generalisation"] and ev.get("generalisation"):
         maps += [(f"procedural:{g}", int(ev["generalisation"]["trials"])) for g in ev["generalisation"]["seeds"]]
-    for m, _ in maps:
-        load_map(m)  # an unknown map fails before any training
+    for m, _ in maps:  # an unknown map fails before any training
+        try:
+            load_map(m)
+        except MapError as err:
+            raise SystemExit(f"evaluation.maps: {err}") from None
     ray_init = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
     if s["address"]:
         ray_init["address"] = s["address"]
@@ -141,8 +145,15 @@ def main(argv=None) -> int:
                              bootstrap_seed=int(s["compare"]["bootstrap_seed"]), ray_init=ray_init)
     print(f"sweep: {len(runs)} runs of {name} ({len(groups)} groups x {len(s['seeds'])} seeds) in {sweep_dir}; "
           f"{len(maps)} evaluation maps", flush=True)
+    return runs, settings
+
+
+def main(argv=None) -> int:
+    from vertinav.training.sweep import run_sweep
+
+    runs, settings = prepare(sys.argv[1:] if argv is None else argv)
     done, _ = run_sweep(runs, settings)
-    print((sweep_dir / "sweep.md").read_text())
+    print((Path(settings.sweep_dir) / "sweep.md").read_text())
     print(f"seeds_done={done}", flush=True)
     return 0 if done == len(runs) else 1
 

@@ -1,0 +1,141 @@
+"""recipes/sweep.py: seeds x grid as Ray tasks, killed and resumed, each run evaluated, one table."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vertinav.training.sweep import (Run, SweepError, bootstrap_ratio_ci, checkpoint_frames, override_value,
+                                     plan_runs, render_table, sweep_table)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE_FRAMES = 320
+# two seeds of the smoke recipe on a 2-CPU local Ray; a checkpoint every 64 frames leaves time to kill mid-run;
+# 2 short trials on one map
+SWEEP = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--config-name", "smoke", "seeds=[0,1]", "ray.num_cpus=2",
+         "evaluation.trials=2", "evaluation.maps=[map_a]", "evaluation.flight_time_cap=3.0", "checkpoint.interval=64"]
+
+
+def _sweep_module():
+    spec = importlib.util.spec_from_file_location("sweep_recipe", ROOT / "recipes" / "sweep.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# ------------------------------------------------------------------------ the plan and the table (no Ray)
+def test_a_grid_gives_one_group_per_point_and_one_run_per_seed(tmp_path):
+    runs, settings = _sweep_module().prepare(["--config-name", "smoke", "seeds=[0,3]", f"sweep_dir={tmp_path}",
+                                              "grid={env.env.reward: [proposed, baseline]}", "optim.lr=1e-4",
+                                              "resources.threads=2"])
+    assert [r.name for r in runs] == ["proposed_s0", "proposed_s3", "baseline_s0", "baseline_s3"]
+    assert runs[2].overrides == ["env.env.reward=baseline", "seed=0", "name=baseline_s0",
+                                 f"run_dir={tmp_path / 'baseline_s0'}", "threads=2"]
+    assert all(r.total_frames == SMOKE_FRAMES and r.frames is None for r in runs)
+    assert settings.train_overrides == ["optim.lr=1e-4"] and settings.pair == ["proposed", "baseline"]
+    assert settings.recipe_cmd[-2:] == ["--config-name", "smoke"]
+    assert settings.eval_maps == [("map_a", 12), ("map_b", 12), ("map_c", 12)]  # evaluate.yaml's maps, sweep's trials
+    assert settings.eval_cfg["record"]["trials"] == 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["seeds=[0,0]"], "a seed is given twice"),
+    (["seed=3"], "seed is set for each run by the sweep"),
+    (["optim.lrr=1"], "did you mean optim.lr"),
+    (["--config-name", "smokey"], "did you mean smoke"),
+    (["grid={optim.lr: []}"], "grid.optim.lr: must be a non-empty list"),
+    (["compare.pair=[a,b]"], r"compare.pair=\['a', 'b'\]: must name two of the groups \['smoke'\]"),
+    (["compare.metric=speed"], "compare.metric='speed'"),
+    (["evaluation.maps=[map_z]"], "map_z"),
+])
+def test_bad_sweep_settings_are_refused_before_anything_runs(tmp_path, args, message):
+    argv = ["--config-name", "smoke", f"sweep_dir={tmp_path}", *args]
+    with pytest.raises(SystemExit, match=message):
+        _sweep_module().prepare(argv)
+    assert not any(tmp_path.iterdir())
+
+
+def test_override_values_are_written_in_hydras_grammar():
+    assert override_value([1, "a b", None, True]) == "[1,'a b',null,true]"
+    assert override_value({"swept_path": {"half_width": 0.5}}) == "{swept_path:{half_width:0.5}}"
+    with pytest.raises(SweepError, match="get the same run name 'x-y'"):
+        plan_runs([0], {"env.env.reward": ["x y", "x-y"]}, "/tmp/x", "g", 1)
+    with pytest.raises(SweepError, match="-1 is not an integer >= 0"):
+        plan_runs([0, -1], None, "/tmp/x", "g", 1)
+
+
+def test_the_table_has_seed_means_and_a_fixed_seed_bootstrap_interval():
+    runs = [Run(f"{g}_s{s}", g, s, f"/r/{g}_s{s}", []) for g in ("new", "old") for s in range(4)]
+    td = {"new": [10, 12, 8, 14], "old": [5, 6, 5, 4]}
+    trials = {(f"{g}_s{s}", "map_a"): [{"travel_distance": td[g][s] + d, "flight_time": 1.0, "end": "time cap"}
+                                       for d in (-1.0, 1.0)] for g in td for s in range(4)}
+    table = sweep_table(runs, trials, "travel_distance", ["new", "old"], 2000, 0)
+    assert [r["travel_distance"] for r in table["per_run"]] == td["new"] + td["old"]  # per-run means over trials
+    assert [g["mean"] for g in table["per_group"]] == [11.0, 5.0]
+    ratio = table["ratio"][0]
+    assert ratio["ratio"] == pytest.approx(11 / 5) and ratio["a_wins"] == 4 and ratio["seeds"] == [0, 1, 2, 3]
+    lo, hi = ratio["ci95"]
+    assert lo < 11 / 5 < hi and (lo, hi) == bootstrap_ratio_ci(np.array(td["new"], float), np.array(td["old"], float),
+                                                                2000, 0)
+    paired = np.array(td["new"], float)  # seed pairs are resampled together: a run against itself is 1 in every resample
+    assert bootstrap_ratio_ci(paired, paired.copy(), 2000, 1) == (1.0, 1.0)
+    text = render_table(table)
+    assert "new / old: ratio of seed means" in text and "| map_a | 2.20 |" in text
+    assert "| map_a | new | 4 | 11.00 |" in text
+
+
+# ------------------------------------------------------------------------------------ a real local Ray
+ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
+
+
+def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
+    cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
+    with open(tmp_path / "killed.log", "w") as log:
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 300
+            while not list(tmp_path.glob("*/checkpoint.pt")):
+                assert proc.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
+                assert time.monotonic() < deadline, "no checkpoint after 300 s"
+                time.sleep(0.05)
+        finally:  # the sweep, its Ray and its training processes: all of them, at once
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    at_kill = {name: checkpoint_frames(tmp_path / name) for name in ("smoke_s0", "smoke_s1")}
+    resumed = {name: frames for name, frames in at_kill.items() if frames}
+    assert resumed and all(frames < SMOKE_FRAMES for frames in resumed.values()), at_kill
+
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert out.stdout.strip().splitlines()[-1] == "seeds_done=2"
+    for name, frames in at_kill.items():
+        assert checkpoint_frames(tmp_path / name) == SMOKE_FRAMES
+        log = (tmp_path / name / "train.log").read_text()
+        if frames:  # continued from the checkpoint, not trained from 0 again
+            assert f"[start] {name}: resumes from {frames} frames" in out.stdout
+            assert f"[trained] {name}: {frames} -> {SMOKE_FRAMES} frames" in out.stdout
+            assert f"resumed from {tmp_path / name / 'checkpoint.pt'} at {frames} frames" in log
+        assert f"[done] {name}: evaluated" in out.stdout
+    table = json.loads((tmp_path / "sweep.json").read_text())
+    assert sorted(r["run"] for r in table["per_run"]) == ["smoke_s0", "smoke_s1"]
+    assert [r["trials"] for r in table["per_run"]] == [2, 2]
+    assert table["per_group"][0]["group"] == "smoke" and table["per_group"][0]["seeds"] == [0, 1]
+    assert (tmp_path / "sweep.md").read_text() in out.stdout
+    assert len((tmp_path / "trials.csv").read_text().splitlines()) == 1 + 4
+
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and again.stdout.strip().splitlines()[-1] == "seeds_done=2"
+    for name in at_kill:
+        assert f"[trained] {name}: complete at {SMOKE_FRAMES} frames (not trained again)" in again.stdout
+        assert f"[done] {name}: evaluation reused" in again.stdout
+    assert "Started a local Ray" not in again.stdout + again.stderr  # nothing to run: Ray is not started
+    assert json.loads((tmp_path / "sweep.json").read_text())["per_run"] == table["per_run"]
