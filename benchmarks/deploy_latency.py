@@ -25,6 +25,19 @@ import torch
 import yaml
 
 
+def _int_at_least(low: int):
+    """An argparse type: an integer >= ``low`` (a bad value is one usage line, exit 2)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text[:40]!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    return parse
+
+
 def default_checkpoint(path: Path, height: int = 36, width: int = 48) -> Path:
     from vertinav.modules import make_q_network
     from vertinav.policy import save_atomic
@@ -44,17 +57,21 @@ def default_checkpoint(path: Path, height: int = 36, width: int = 48) -> Path:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", type=Path, default=None)
-    p.add_argument("--frames", type=int, default=500)
-    p.add_argument("--warmup", type=int, default=50)
-    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--frames", type=_int_at_least(1), default=500)
+    p.add_argument("--warmup", type=_int_at_least(0), default=50)
+    p.add_argument("--threads", type=_int_at_least(1), default=1)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     torch.set_num_threads(args.threads)
 
     from vertinav.deploy.runner import PolicyRunner
+    from vertinav.policy import CheckpointError
 
     with tempfile.TemporaryDirectory() as tmp:
         ckpt = args.checkpoint or default_checkpoint(Path(tmp) / "checkpoint.pt")
-        runner = PolicyRunner(ckpt)
+        try:
+            runner = PolicyRunner(ckpt)
+        except (CheckpointError, ValueError) as err:
+            raise SystemExit(f"deploy_latency: {err}") from None
     h, w = runner.input_shape
     rng = np.random.default_rng(0)
     frames = rng.uniform(0.2, 6.0, (args.warmup + args.frames, h, w)).astype(np.float32)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torchrl.envs import ParallelEnv
 
-from vertinav.envs import DroneNavEnv, NavSimulator
+from vertinav.envs import DroneNavEnv, MapError, NavSimulator, load_map
 from vertinav.envs.sensors import heading_rotation
 
 
@@ -97,6 +97,12 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--map", default="train")
     args = ap.parse_args()
+    if args.steps < 1:
+        ap.error(f"--steps must be >= 1, got {args.steps}")
+    try:
+        load_map(args.map)  # a bad map: one line before anything runs
+    except MapError as err:
+        ap.error(f"--map: {err}")
     torch.set_num_threads(1)
     results = {}
     for label, cam in (("default", {}), ("128x160", {"height": 128, "width": 160})):

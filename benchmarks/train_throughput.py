@@ -76,11 +76,19 @@ def main():
     if args.against:
         return against(args.against, args.rounds, ["--frames", str(args.frames), "--config-name", args.config_name,
                                                    *overrides])
-    with initialize_config_dir(str(Path(__file__).resolve().parent.parent / "recipes" / "config"), version_base="1.3"):
-        cfg = compose(args.config_name, overrides=overrides)
-    torch.set_num_threads(int(cfg.threads))
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from vertinav.envs import ConfigError, MapError
+
+    try:  # a bad config name, override or env value: one line, no traceback
+        with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
+            cfg = compose(args.config_name, overrides=overrides)
+        torch.set_num_threads(int(cfg.threads))
+        env = make_train_env(cfg.env)
+    except (HydraException, OmegaConfBaseException, ConfigError, MapError) as err:
+        raise SystemExit(f"train_throughput: {err}") from None
     torch.manual_seed(0)
-    env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
     env.set_seed(0)
     net, actor = make_model(cfg.network, env)

@@ -27,6 +27,7 @@ import csv
 import json
 import math
 import multiprocessing
+import os
 import sys
 import time
 from pathlib import Path
@@ -36,10 +37,11 @@ import torch
 import tqdm
 from scipy import stats
 
+from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
-from vertinav.envs.maps import load_map
+from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
-from vertinav.policy import load_q_network
+from vertinav.policy import CheckpointError, load_q_network
 
 PAPER_TABLE1 = {  # TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -71,6 +73,29 @@ def load_config(path, overrides) -> dict:
     except (HydraException, OmegaConfBaseException) as err:
         raise SystemExit(f"evaluation config: {err}") from None
     return OmegaConf.to_container(cfg, resolve=True)
+
+
+def check_config(cfg: dict):
+    """The evaluation settings' types and ranges, before anything flies (``SystemExit`` naming the key)."""
+    try:
+        check_number("trials", cfg["trials"], low=1, high=100_000, integer=True)
+        check_number("flight_time_cap", cfg["flight_time_cap"], low=0.0, high=1e6, low_open=True, unit="s")
+        check_number("seed", cfg["seed"], low=0, high=2**32 - 1, integer=True)
+        check_number("epsilon", cfg.get("epsilon") or 0.0, low=0.0, high=1.0)
+        check_number("threads", cfg["threads"], low=1, high=256, integer=True)
+        check_number("jobs", cfg["jobs"], low=1, high=256, integer=True)
+        check_number("record.trials", (cfg.get("record") or {}).get("trials", 0), low=0, high=100_000, integer=True)
+        gen = cfg.get("generalisation")
+        if gen:
+            check_number("generalisation.trials", gen["trials"], low=1, high=100_000, integer=True)
+            if not isinstance(gen["seeds"], list):
+                raise ConfigError(f"generalisation.seeds must be a list of seeds, got {gen['seeds']!r:.60}")
+    except ConfigError as err:
+        raise SystemExit(f"evaluation config: {err}") from None
+    if not isinstance(cfg["maps"], list) or not cfg["maps"] or not all(isinstance(m, str) and m for m in cfg["maps"]):
+        raise SystemExit(f"evaluation config: maps must be a non-empty list of map names, got {cfg['maps']!r:.80}")
+    if not isinstance(cfg["methods"], dict) or not cfg["methods"]:
+        raise SystemExit("evaluation config: methods must name at least one method (name: checkpoint or null)")
 
 
 def picture_name(map_name: str) -> str:
@@ -114,8 +139,11 @@ def main(argv=None):
         # the short form goes first: an explicit override (generalisation.trials=2) still wins
         overrides = [f"trials={args.trials}", f"generalisation.trials={args.trials}"] + overrides
     cfg = load_config(config, overrides)
-    if args.maps:
-        cfg["maps"] = args.maps.split(",")
+    if args.maps is not None:
+        cfg["maps"] = [m.strip() for m in args.maps.split(",")]
+        if not all(cfg["maps"]):
+            raise SystemExit(f"--maps: give comma-separated map names, e.g. --maps map_a,map_b; got {args.maps!r:.80}")
+    check_config(cfg)
     torch.set_num_threads(int(cfg["threads"]))
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
@@ -285,4 +313,9 @@ def plot_results(out, summary, rows, paths_by_map):
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main() is not None else 1)
+    try:
+        sys.exit(0 if main() is not None else 1)
+    except (MapError, ConfigError, CheckpointError) as err:  # bad input: one line (HYDRA_FULL_ERROR=1: traceback)
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        sys.exit(f"evaluate: {err}")

@@ -2,13 +2,14 @@
 
     python recipes/export_policy.py runs/d3qn_proposed/checkpoint.pt my_policy.pt [--note TEXT]
     python recipes/export_policy.py checkpoints/d3qn_proposed.pt --describe
+    python recipes/export_policy.py OLD.pt NEW.pt --rehash   # a file from before policy files carried a hash
 
 The policy file (vertinav.policy) is what evaluation and deployment read.
 """
 
 import argparse
 
-from vertinav.policy import CheckpointError, describe_policy, export_policy
+from vertinav.policy import CheckpointError, describe_policy, export_policy, rehash_policy
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -16,10 +17,18 @@ if __name__ == "__main__":
     ap.add_argument("dst", nargs="?")
     ap.add_argument("--note", default="")
     ap.add_argument("--describe", action="store_true", help="print what the file holds, write nothing")
+    ap.add_argument("--rehash", action="store_true",
+                    help="copy a file written before policy files carried a content hash, every key kept, with one "
+                         "(only for a file you trust: its damage since then cannot be told)")
     args = ap.parse_args()
     if not args.describe and args.dst is None:
         ap.error("give a destination file, or --describe")
     try:
-        print(describe_policy(args.src) if args.describe else f"wrote {export_policy(args.src, args.dst, args.note)}")
+        if args.describe:
+            print(describe_policy(args.src))
+        elif args.rehash:
+            print(f"wrote {rehash_policy(args.src, args.dst)}")
+        else:
+            print(f"wrote {export_policy(args.src, args.dst, args.note)}")
     except CheckpointError as err:
         raise SystemExit(str(err)) from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import mujoco
@@ -11,7 +12,7 @@ import pytest
 from vertinav.envs import NavSimulator, available_maps, load_map
 from vertinav.envs.config import DEFAULT_ACTIONS
 from vertinav.envs.mapviz import save_map_picture
-from vertinav.envs.maps import Obstacle
+from vertinav.envs.maps import DRONE_HALF_HEIGHT, DRONE_RADIUS, WALL_THICKNESS, Obstacle, parse_map
 from vertinav.envs.procedural import generate_map
 from vertinav.envs.quadrotor import QuadrotorParams
 from vertinav.envs.world import build_world
@@ -220,6 +221,87 @@ def test_procedural_map_builds_and_starts_are_free(seed):
     sim = NavSimulator({"map": f"procedural:{seed}", "actions": ACTIONS, "start_noise": NO_NOISE})
     assert sim.model.ngeom > 20
     _check_starts_collision_free(sim)
+
+
+# ------------------------------------------------------------------ the checks accept what ships
+
+
+def _fingerprint(m) -> str:
+    """A map's loaded geometry (to 1e-9 m / rad): corridor, every obstacle's kind, params and pose, the starts."""
+    def r(a):
+        return np.round(np.asarray(a, dtype=np.float64), 9).tolist()
+
+    parts = [m.name, round(m.height, 9), round(m.corridor.width, 9), r(m.corridor.loop),
+             [(ob.kind, sorted((k, round(v, 9)) for k, v in ob.params.items()), round(ob.heading, 9), r(ob.xy))
+              for ob in m.obstacles],
+             [r(st) for st in m.starts]]
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
+
+
+# Recorded with the loader as it was before maps were checked (no geometry checks, no notch rule).
+GEOMETRY_BEFORE_CHECKS = {
+    "train": "7015b5d3129f1213", "map_a": "a32e64dec7c533bc", "map_b": "d00461b9f58c9f90",
+    "map_c": "70c8ae311852a4bb", "procedural:0": "20d40f36cdeda3a9", "procedural:1": "95fe50f4ac6c7004",
+    "procedural:2": "025a41adf594c4a0", "procedural:3": "4d0a644fde2b0624", "procedural:4": "35935484b6d9ca70",
+    "procedural:5": "192c0aeecceb5dd5", "procedural:7": "5277bb84d3d08599", "procedural:80001": "fe721ba4a2fe41c1",
+    "procedural:80002": "0f9bba3ff81ece2a", "procedural:90001": "777f7a7e987c0f17",
+    "procedural:90002": "bee732b181e91dc6", "procedural:90003": "f370310c3f159d4c",
+}
+# Seeds 0-299 whose U notch was narrower than the corridor plus a wall (its arms overlapped): now widened.
+REPAIRED_SEEDS = {35, 53, 126, 295}
+SEEDS_0_299_BEFORE_CHECKS = "0790be62700bbce4"  # the other 296 seeds' fingerprints, hashed in order
+
+
+@pytest.mark.parametrize("name", list(GEOMETRY_BEFORE_CHECKS))
+def test_checks_accept_the_shipped_and_used_maps_unchanged(name):
+    """Every map the project ships or evaluates on passes the checks with the geometry it always had."""
+    assert _fingerprint(load_map(name)) == GEOMETRY_BEFORE_CHECKS[name]
+
+
+def test_checks_accept_300_procedural_seeds_and_change_only_the_broken_ones():
+    h = hashlib.sha256()
+    for seed in range(300):
+        m = load_map(f"procedural:{seed}")  # every one passes the checks
+        if seed not in REPAIRED_SEEDS:
+            h.update(_fingerprint(m).encode())
+    assert h.hexdigest()[:16] == SEEDS_0_299_BEFORE_CHECKS
+
+
+@pytest.mark.parametrize("seed", sorted(REPAIRED_SEEDS))
+def test_repaired_seeds_have_a_notch_wide_enough(seed):
+    loop = generate_map(seed)["corridor"]["loop"]
+    assert len(loop) == 8  # a U
+    assert loop[3][0] - loop[5][0] >= 3.0 + WALL_THICKNESS
+
+
+@pytest.mark.parametrize("loop", [
+    [[0, 0], [20, 0], [20, 10], [18, 10], [18, 16], [0, 16]],  # a jog sideways shorter than the width
+    [[15 * math.cos(a), 15 * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 36, endpoint=False)],  # a round track
+    [[0, 0], [30, 0], [30, 16], [16.2, 16], [16.2, 6], [13, 6], [13, 16], [0, 16]],  # a U notch of width + wall
+    [[0, 0], [20, 0], [20, 10], [0, 10], [0, 5]],  # a vertex on a straight side
+])
+def test_corridor_shapes_the_checks_accept(loop):
+    m = parse_map({"name": "shape", "corridor": {"loop": loop, "width": 3.0}, "starts": [{"s": 1.0, "z": 1.2}]})
+    build_world(m, QuadrotorParams())
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_checked_wall_boxes_are_the_built_walls(maps, name):
+    """The map checks test the corridor against the very boxes the world builder makes."""
+    m = maps[name]
+    model = build_world(m, QuadrotorParams())
+    for box in m.corridor.wall_boxes():
+        geom = model.geom(box.name)
+        np.testing.assert_allclose(geom.pos[:2], box.centre, atol=1e-9)
+        np.testing.assert_allclose(geom.size, [box.half_length, box.half_thickness, m.height / 2], atol=1e-9)
+
+
+def test_drone_constants_match_the_quadrotor():
+    p = QuadrotorParams()
+    assert DRONE_HALF_HEIGHT == p.body_size[2]
+    assert DRONE_RADIUS == pytest.approx(math.hypot(p.body_size[0], p.body_size[1]))
+    # the props (arm + disc radius) stay inside the hull's circle
+    assert math.hypot(p.arm, p.arm) + 0.07 < DRONE_RADIUS
 
 
 # ------------------------------------------------------------------ pictures

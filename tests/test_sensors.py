@@ -27,7 +27,7 @@ TINY = {
     "obstacles": [
         {"type": "bar", "s": LOW_BAR_S, "z": 0.75, "thickness": 0.7},  # 0.4 .. 1.1 m, faces x = 9.9, 10.1
         {"type": "bar", "s": HIGH_BAR_S, "z": 1.9, "thickness": 0.8},  # 1.5 .. 2.3 m, faces x = 19.9, 20.1
-        {"type": "pillar", "pos": [36.0, 6.0], "radius": 0.25},  # far corridor side, out of the way
+        {"type": "pillar", "pos": [0.0, 6.0], "radius": 0.25},  # on the last segment, out of the way
     ],
     "starts": [{"s": 3.0, "z": 1.2}],
 }

@@ -3,32 +3,184 @@
 A recipe checkpoint (``runs/<name>/checkpoint.pt``) and its slim export (``checkpoints/*.pt``)
 share one format, ``vertinav-d3qn-1``: a ``torch.save`` dict of plain tensors and strings
 (``format``, ``config`` -- the resolved recipe config as YAML --, ``model``, ``counters``;
-the full checkpoint adds target network, optimizer and RNG states). Files are written
-atomically and read with ``weights_only=True``: loading never runs code from the file.
+the full checkpoint adds target network, optimizer and RNG states) and ``content_sha256``.
+
+- **Atomic**: :func:`save_atomic` writes a temp file in the same folder, fsyncs it and renames
+  it over the target; a kill leaves the old file or the new one, never half of one. Temp files
+  of earlier, killed writes into that folder are removed (:func:`remove_stale_tmp`).
+- **Checked**: :func:`save_atomic` stores ``content_sha256``, a SHA-256 over every key and value
+  (tensors by dtype, shape and bytes; :func:`content_hash`), and :func:`load_checkpoint`
+  recomputes it: a bit-flipped, truncated or edited file is refused with :class:`CheckpointError`,
+  never read with changed values. Network weights (``model``, ``loss``) must be finite, when
+  written and when read.
+- **Safe**: files are read with ``weights_only=True``: loading never runs code from the file.
+
+A file without ``content_sha256`` (written before files carried one) is refused with the
+command that rewrites it: ``python recipes/export_policy.py OLD.pt NEW.pt --rehash``.
 """
 
 from __future__ import annotations
 
+import hashlib
+import math
 import os
+import re
+import struct
 import tempfile
+import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import torch
 
 FORMAT = "vertinav-d3qn-1"
+HASH_KEY = "content_sha256"
+WEIGHT_KEYS = ("model", "loss")  # network weights: finite or refused
+MAX_CONFIG_CHARS = 1 << 20  # the YAML config string inside a policy file
+_TMP_RE = re.compile(r".+\.[a-z0-9_]{8}\.tmp")  # tempfile.mkstemp(prefix=NAME + ".", suffix=".tmp")
 
 
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, corrupt, or does not fit the model."""
+class CheckpointError(ValueError, RuntimeError):
+    """A checkpoint is missing, corrupt, changed since it was written, or does not fit the model.
+
+    A ``ValueError`` (bad input) and, as before, a ``RuntimeError``.
+    """
+
+
+def _short(value) -> str:
+    from vertinav.envs.maps import short
+
+    return short(value)
+
+
+# ------------------------------------------------------------------ content hash
+
+
+def _feed(h, obj, where: str):
+    if isinstance(obj, torch.Tensor):
+        t = obj.detach().cpu()
+        if t.layout != torch.strided:
+            raise CheckpointError(f"{where}: a {t.layout} tensor cannot be hashed; store dense tensors")
+        h.update(b"T" + str(t.dtype).encode() + repr(tuple(t.shape)).encode())
+        h.update(t.contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    elif isinstance(obj, Mapping):
+        h.update(b"D%d:" % len(obj))
+        for key in sorted(obj, key=lambda k: (type(k).__name__, repr(k))):
+            _feed(h, key, where)
+            _feed(h, obj[key], f"{where}.{key}")
+    elif isinstance(obj, (list, tuple)):  # torch.Size is a tuple
+        h.update(b"L%d:" % len(obj))
+        for i, item in enumerate(obj):
+            _feed(h, item, f"{where}[{i}]")
+    elif isinstance(obj, str):
+        data = obj.encode("utf-8", "surrogatepass")
+        h.update(b"S%d:" % len(data) + data)
+    elif isinstance(obj, bytes):
+        h.update(b"B%d:" % len(obj) + obj)
+    elif isinstance(obj, bool):
+        h.update(b"b1" if obj else b"b0")
+    elif isinstance(obj, int):
+        h.update(b"I" + format(obj, "x").encode() + b";")
+    elif isinstance(obj, float):
+        h.update(b"F" + struct.pack("<d", obj))
+    elif isinstance(obj, complex):
+        h.update(b"C" + struct.pack("<dd", obj.real, obj.imag))
+    elif obj is None:
+        h.update(b"N")
+    elif isinstance(obj, (torch.dtype, torch.device, torch.layout, torch.memory_format)):
+        h.update(b"P" + str(obj).encode() + b";")
+    else:
+        raise CheckpointError(f"{where}: a {type(obj).__name__} cannot be stored in a policy file "
+                              "(tensors, numbers, strings, lists and dicts only: what weights_only loading reads)")
+
+
+def content_hash(obj: Mapping) -> str:
+    """SHA-256 (hex) over every key and value of a checkpoint dict except ``content_sha256`` itself.
+
+    Independent of key order and of how tensors share storage: two dicts with equal keys,
+    equal tensors (dtype, shape, bytes) and equal plain values hash alike.
+    """
+    h = hashlib.sha256(FORMAT.encode())
+    _feed(h, {k: v for k, v in obj.items() if k != HASH_KEY}, "checkpoint")
+    return h.hexdigest()
+
+
+def _non_finite(obj, where: str) -> str | None:
+    """The first floating-point tensor holding a NaN or an infinity, by its key path."""
+    if isinstance(obj, torch.Tensor):
+        if (obj.is_floating_point() or obj.is_complex()) and not bool(torch.isfinite(obj).all()):
+            return where
+    elif isinstance(obj, Mapping):
+        for key, value in obj.items():
+            bad = _non_finite(value, f"{where}.{key}")
+            if bad:
+                return bad
+    elif isinstance(obj, (list, tuple)):
+        for i, value in enumerate(obj):
+            bad = _non_finite(value, f"{where}[{i}]")
+            if bad:
+                return bad
+    elif isinstance(obj, float) and not math.isfinite(obj):
+        return where
+    return None
+
+
+def check_finite_weights(ckpt: Mapping, what: str):
+    """``CheckpointError`` naming the first non-finite tensor of the network weights (``model``, ``loss``)."""
+    for key in WEIGHT_KEYS:
+        if key in ckpt:
+            bad = _non_finite(ckpt[key], key)
+            if bad:
+                raise CheckpointError(f"{what}: {bad} holds NaN or infinite values; a policy with non-finite "
+                                      "weights is refused")
+
+
+# ------------------------------------------------------------------ writing
+
+
+def remove_stale_tmp(folder: str | Path, older_than: float | None = None) -> list[Path]:
+    """Remove the temp files ``save_atomic`` leaves when a write is killed (``NAME.XXXXXXXX.tmp``).
+
+    Only files last modified before ``older_than`` (a ``time.time()``; default: now) go, so a
+    write in progress elsewhere is left alone. Returns what was removed.
+    """
+    folder = Path(folder)
+    limit = time.time() if older_than is None else older_than
+    removed = []
+    if not folder.is_dir():
+        return removed
+    for p in folder.iterdir():
+        if not _TMP_RE.fullmatch(p.name):
+            continue
+        try:
+            if p.is_file() and not p.is_symlink() and p.stat().st_mtime < limit:
+                p.unlink()
+                removed.append(p)
+        except OSError:
+            pass  # gone meanwhile, or not ours to remove
+    return removed
+
+
+def seal(obj: Mapping) -> dict:
+    """A copy of a checkpoint dict with its ``content_sha256``; refuses non-finite network weights."""
+    out = {k: v for k, v in obj.items() if k != HASH_KEY}
+    check_finite_weights(out, "refusing to write a checkpoint")
+    out[HASH_KEY] = content_hash(out)
+    return out
 
 
 def save_atomic(obj: dict, path: str | Path):
     """``torch.save`` to a temp file in the same folder, fsync, then ``os.replace``.
 
     A kill at any moment leaves either the old or the new checkpoint, never half of one.
+    A dict gets its ``content_sha256`` (:func:`seal`: finite network weights only), checked
+    by :func:`load_checkpoint`. Temp files of earlier, killed writes into the folder are removed.
     """
     path = Path(path)
+    if isinstance(obj, Mapping):
+        obj = seal(obj)
     path.parent.mkdir(parents=True, exist_ok=True)
+    started = time.time()
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -40,19 +192,79 @@ def save_atomic(obj: dict, path: str | Path):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    try:  # the rename itself survives a power cut once the folder is synced
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError:
+        pass
+    remove_stale_tmp(path.parent, older_than=started)
 
 
-def load_checkpoint(path: str | Path) -> dict:
+# ------------------------------------------------------------------ reading
+
+
+def load_checkpoint(path: str | Path, allow_unhashed: bool = False) -> dict:
+    """Read a policy file or checkpoint (``weights_only``), verify its content hash and finite weights.
+
+    Returns the dict without ``content_sha256``. ``allow_unhashed`` accepts a file written
+    before files carried a hash (for ``recipes/export_policy.py --rehash`` only).
+    """
     path = Path(path)
     if not path.exists():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} is not a file")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated zip, foreign file, pickled code...
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a vertinav checkpoint: {err}") from err
-    if not isinstance(ckpt, dict) or "model" not in ckpt or ckpt.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint {path} is not a vertinav D3QN checkpoint (missing 'format'/'model')")
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a vertinav checkpoint: "
+                              f"{_short(str(err).splitlines()[0] if str(err) else type(err).__name__)[1:-1]}") \
+            from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {path} is not a vertinav D3QN checkpoint (no format {FORMAT!r})")
+    stored = ckpt.pop(HASH_KEY, None)
+    if stored is None:
+        if not allow_unhashed:
+            raise CheckpointError(f"checkpoint {path} carries no content hash (it was written before policy files "
+                                  f"had one) and cannot be checked for damage; if you trust it, rewrite it with "
+                                  f"one: python recipes/export_policy.py {path} NEW.pt --rehash")
+    elif not isinstance(stored, str) or content_hash(ckpt) != stored:
+        raise CheckpointError(f"checkpoint {path} is corrupt: its content does not match the hash stored in it "
+                              "(the file was damaged or changed after it was written)")
+    if "model" not in ckpt:
+        raise CheckpointError(f"checkpoint {path} is not a vertinav D3QN checkpoint (missing 'model')")
+    check_finite_weights(ckpt, f"checkpoint {path}")
     return ckpt
+
+
+def _checkpoint_config(ckpt: dict, path) -> dict:
+    """The recipe config stored in a checkpoint, parsed (no YAML aliases), with its ``env`` and ``network``."""
+    from vertinav.envs.maps import MapLoader
+
+    import yaml
+
+    text = ckpt.get("config")
+    if text is None:
+        raise CheckpointError(f"checkpoint {path} has no 'config' (the recipe config it was trained with); "
+                              "export it from its run's checkpoint.pt with recipes/export_policy.py")
+    if not isinstance(text, str) or len(text) > MAX_CONFIG_CHARS:
+        raise CheckpointError(f"checkpoint {path}: 'config' must be the recipe config as YAML text "
+                              f"(at most {MAX_CONFIG_CHARS} characters)")
+    try:
+        cfg = yaml.load(text, Loader=MapLoader)  # noqa: S506 (a SafeLoader without aliases)
+    except (yaml.YAMLError, RecursionError, ValueError) as err:
+        msg = str(err) if len(str(err)) <= 200 else str(err)[:200] + "..."
+        raise CheckpointError(f"checkpoint {path}: its config is not valid YAML: {msg}") from None
+    if not isinstance(cfg, dict):
+        raise CheckpointError(f"checkpoint {path}: its config is not a mapping")
+    for key in ("env", "network"):
+        if not isinstance(cfg.get(key), dict):
+            raise CheckpointError(f"checkpoint {path}: its config has no '{key}' section (the recipe's {key} "
+                                  "settings are needed to rebuild the policy)")
+    return cfg
 
 
 def load_q_network(path: str | Path):
@@ -64,32 +276,38 @@ def load_q_network(path: str | Path):
     simulated depth camera it was trained with) -- what an evaluation or a
     deployment needs to turn depth frames into the network's input.
     """
-    import yaml
-
-    from vertinav.envs.config import env_config
+    from vertinav.envs.config import ConfigError, env_config
+    from vertinav.envs.factory import DEFAULT_PIPELINE, check_image
     from vertinav.modules import make_q_network
 
     ckpt = load_checkpoint(path)
-    cfg = yaml.safe_load(ckpt["config"])
-    sim = env_config(cfg["env"].get("env", {}))
-    image = cfg["env"].get("image", {}) or {}
-    size = image.get("size") or (sim["camera"]["height"], sim["camera"]["width"])
-    net_cfg = dict(cfg["network"])
-    frames = int(cfg["env"].get("frames", 6))
-    net = make_q_network(net_cfg, num_actions=len(sim["actions"]), frames=frames, height=int(size[0]),
-                         width=int(size[1]))
+    cfg = _checkpoint_config(ckpt, path)
+    try:
+        sim = env_config(cfg["env"].get("env") or {})
+        image = check_image("env.image", {**DEFAULT_PIPELINE["image"], **(cfg["env"].get("image") or {})})
+        frames = cfg["env"].get("frames", 6)
+        if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= 64:
+            raise ConfigError(f"env.frames must be an integer in [1, 64], got {_short(frames)}")
+    except ConfigError as err:
+        raise CheckpointError(f"checkpoint {path}: its config: {err}") from None
+    size = image["size"] or (sim["camera"]["height"], sim["camera"]["width"])
+    try:
+        net = make_q_network(dict(cfg["network"]), num_actions=len(sim["actions"]), frames=frames,
+                             height=int(size[0]), width=int(size[1]))
+    except (ValueError, TypeError, KeyError) as err:
+        raise CheckpointError(f"checkpoint {path}: its network config does not build a network: {err}") from None
     try:
         net.load_state_dict(ckpt["model"])
-    except RuntimeError as err:
-        raise CheckpointError(f"checkpoint {path}: weights do not fit the network its config describes: {err}") from err
+    except (RuntimeError, TypeError, AttributeError) as err:
+        raise CheckpointError(f"checkpoint {path}: weights do not fit the network its config describes: "
+                              f"{_short(str(err))[1:-1]}") from None
     net.eval()
+    counters = ckpt.get("counters", {})
     info = {"config": cfg, "frames": frames, "height": int(size[0]), "width": int(size[1]),
-            "actions": sim["actions"], "image": {"min_depth": image.get("min_depth", 0.1),
-                                                 "max_depth": image.get("max_depth", 6.0),
-                                                 "mode": image.get("mode", "scale"),
-                                                 "size": image.get("size")},
+            "actions": sim["actions"], "image": {"min_depth": image["min_depth"], "max_depth": image["max_depth"],
+                                                 "mode": image["mode"], "size": image["size"]},
             "camera": dict(sim["camera"]),
-            "counters": ckpt.get("counters", {})}
+            "counters": counters if isinstance(counters, dict) else {}}
     return net, info
 
 
@@ -100,9 +318,23 @@ def export_policy(src: str | Path, dst: str | Path, note: str = "") -> Path:
     network, the optimizer and the RNG states -- small enough to commit.
     """
     ckpt = load_checkpoint(src)
-    slim = {"format": ckpt["format"], "config": ckpt["config"], "model": ckpt["model"],
-            "counters": ckpt.get("counters", {}), "note": note}
+    slim = {"format": ckpt["format"], "config": ckpt.get("config"), "model": ckpt["model"],
+            "counters": ckpt.get("counters", {}), "note": str(note)}
+    if slim["config"] is None:
+        raise CheckpointError(f"checkpoint {src} has no 'config'; a policy file needs the recipe config")
     save_atomic(slim, dst)
+    return Path(dst)
+
+
+def rehash_policy(src: str | Path, dst: str | Path) -> Path:
+    """Rewrite a file written before policy files carried a content hash, every key kept, with one.
+
+    Only for files you trust: without a stored hash, damage since it was written cannot be told.
+    The weights must still be finite and the file must still rebuild its network.
+    """
+    ckpt = load_checkpoint(src, allow_unhashed=True)
+    save_atomic(ckpt, dst)
+    load_q_network(dst)  # the rewritten file reads back and builds its network
     return Path(dst)
 
 
@@ -114,7 +346,7 @@ def describe_policy(path: str | Path) -> str:
     cfg, ckpt = info["config"], load_checkpoint(path)
     sim = cfg["env"].get("env", {}) or {}
     params = sum(p.numel() for p in net.parameters())
-    counters = ", ".join(f"{k} {v}" for k, v in sorted(info["counters"].items())) or "none"
+    counters = ", ".join(f"{k} {v}" for k, v in sorted(info["counters"].items(), key=str)) or "none"
     cam = info["camera"]
     lines = [f"{path}: {ckpt['format']}, recipe {cfg.get('name', '?')} (seed {cfg.get('seed', '?')})",
              f"  reward: {sim.get('reward', 'proposed')}, readings: "
@@ -124,7 +356,8 @@ def describe_policy(path: str | Path) -> str:
              f"(camera {cam['height']} x {cam['width']}, {cam['hfov_deg']:g} x {cam['vfov_deg']:g} deg)",
              f"  network: {cfg['network'].get('arch', 'tsm')}, shift {cfg['network'].get('shift', 'forward')}, "
              f"{params} parameters, {len(info['actions'])} actions",
-             f"  counters: {counters}"]
+             f"  counters: {counters}",
+             f"  content hash: sha256 {content_hash(ckpt)[:16]}... (checked)"]
     if ckpt.get("note"):
         lines.append(f"  note: {ckpt['note']}")
     return "\n".join(lines)

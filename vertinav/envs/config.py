@@ -1,8 +1,18 @@
-"""Env configuration: defaults, and a strict merge that names unknown keys."""
+"""Env configuration: defaults, a strict merge that names unknown keys, and typed checks.
+
+``env_config`` merges overrides into ``DEFAULT_ENV_CONFIG`` and checks every value
+(type, range, finiteness) before anything is built; a bad value raises
+:class:`ConfigError` (a ``ValueError``) naming the key and the rule. Maps are checked
+by ``load_map`` (``MapError``), rewards by ``rewards.make_reward``.
+"""
 
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 # Ten single-axis actions derived from the paper's baseline caps (Eq. 10): forward
@@ -45,17 +55,103 @@ DEFAULT_ENV_CONFIG: dict[str, Any] = {
 }
 
 
+# Limits on what a config may ask for (checked before anything is allocated).
+MAX_CAMERA_SIDE = 1024  # pixels, camera height and width (and the image size of the pipeline)
+MAX_PHYSICS_STEPS = 100_000  # physics steps in one control period
+MAX_ACTIONS = 64
+MAX_LIDAR_RAYS_PER_FAN = 64  # entries of an azimuth / elevation list
+MAX_RANGE = 1000.0  # m, any sensor range
+MAX_EPISODE_STEPS = 10**9
+
+
+class ConfigError(ValueError):
+    """A config value is missing, of the wrong type or out of range; the message names the key."""
+
+
+class UnknownKeyError(ConfigError, KeyError):
+    """A config key that does not exist (also a ``KeyError``, as dict lookups raise)."""
+
+    def __str__(self):  # KeyError quotes its message; this one reads as a sentence
+        return str(self.args[0]) if self.args else ""
+
+
+def _short(value) -> str:
+    from vertinav.envs.maps import short
+
+    return short(value)
+
+
+def _bound(x) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
+def check_number(where: str, value, *, low=None, high=None, low_open=False, high_open=False, integer=False,
+                 unit: str = ""):
+    """``value`` as a float (or int), or ``ConfigError``: a finite number (no bool) within the bounds."""
+    kind = "an integer" if integer else "a finite number"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+        if integer and isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ConfigError(f"{where} must be {kind}, got {_short(value)}")
+    try:
+        as_float = float(value)
+    except OverflowError:
+        as_float = math.inf
+    if not math.isfinite(as_float):
+        raise ConfigError(f"{where} must be {kind}, got {_short(value)}")
+    lo_ok = low is None or (as_float > low if low_open else as_float >= low)
+    hi_ok = high is None or (as_float < high if high_open else as_float <= high)
+    if not (lo_ok and hi_ok):
+        lo = "" if low is None else f"{'(' if low_open else '['}{_bound(low)}"
+        hi = "" if high is None else f"{_bound(high)}{')' if high_open else ']'}"
+        rule = f"in {lo or '(-inf'}, {hi or 'inf)'}"
+        raise ConfigError(f"{where} must be {rule}{' ' + unit if unit else ''}, got {_short(value)}")
+    return int(value) if integer else as_float
+
+
+def check_choice(where: str, value, choices):
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f"{where} must be one of {list(choices)}, got {_short(value)}")
+    return value
+
+
+def check_bool(where: str, value):
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where} must be true or false, got {_short(value)}")
+    return value
+
+
+def check_mapping(where: str, value, known=None):
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {_short(value)}")
+    for key in value:
+        if not isinstance(key, str):
+            raise ConfigError(f"{where}: keys are strings, got {_short(key)}")
+        if known is not None and key not in known:
+            raise UnknownKeyError(f"unknown config key '{where}.{_short(key)[1:-1]}'; known keys: {sorted(known)}")
+    return value
+
+
+def is_list(value) -> bool:
+    return isinstance(value, Sequence) and not isinstance(value, (str, bytes))
+
+
 def merge_config(defaults: dict, overrides: dict | None, where: str = "env") -> dict:
     """Deep-merge ``overrides`` into a copy of ``defaults``; unknown keys are errors.
 
     Dict-valued defaults that are empty (``lidar``, ``reward_params``) accept any
-    keys here; their owners validate them.
+    keys here; their owners validate them. An unknown key raises :class:`UnknownKeyError`
+    (a ``ConfigError`` and a ``KeyError``).
     """
     out = copy.deepcopy(defaults)
-    for key, value in (overrides or {}).items():
+    if overrides is None:
+        return out
+    check_mapping(where, overrides)
+    for key, value in overrides.items():
         if key not in defaults:
-            raise KeyError(f"unknown config key '{where}.{key}'; known keys: {sorted(defaults)}")
-        if isinstance(defaults[key], dict) and defaults[key] and isinstance(value, dict):
+            raise UnknownKeyError(f"unknown config key '{where}.{_short(key)[1:-1]}'; known keys: {sorted(defaults)}")
+        if isinstance(defaults[key], dict) and defaults[key] and isinstance(value, Mapping):
             out[key] = merge_config(defaults[key], value, f"{where}.{key}")
         else:
             out[key] = copy.deepcopy(value)
@@ -63,4 +159,134 @@ def merge_config(defaults: dict, overrides: dict | None, where: str = "env") -> 
 
 
 def env_config(overrides: dict | None = None) -> dict:
-    return merge_config(DEFAULT_ENV_CONFIG, overrides)
+    """``DEFAULT_ENV_CONFIG`` with ``overrides`` merged in, every value checked (:func:`validate_env_config`)."""
+    return validate_env_config(merge_config(DEFAULT_ENV_CONFIG, overrides))
+
+
+def _check_map_value(where: str, value):
+    if isinstance(value, (str, Path)) or isinstance(value, Mapping):
+        return
+    if is_list(value):
+        if not value:
+            raise ConfigError(f"{where}: an empty list; give a map name or a list of map names")
+        if len(value) > 1024:
+            raise ConfigError(f"{where}: at most 1024 maps, got {len(value)}")
+        for i, item in enumerate(value):
+            if not isinstance(item, (str, Path, Mapping)):
+                raise ConfigError(f"{where}[{i}] must be a map name, a .yaml path or 'procedural:<seed>', "
+                                  f"got {_short(item)}")
+        return
+    raise ConfigError(f"{where} must be a map name, a .yaml path, 'procedural:<seed>' or a list of them, "
+                      f"got {_short(value)}")
+
+
+def check_actions(where: str, items) -> list[dict]:
+    """The action list: 1..MAX_ACTIONS mappings {name, vx, wz, vz}, finite speeds, one axis each (§IV-C)."""
+    if not is_list(items):
+        raise ConfigError(f"{where} must be a list of actions like [{{name: forward, vx: 0.8}}], got {_short(items)}")
+    if not items:
+        raise ConfigError(f"{where}: at least one action is needed")
+    if len(items) > MAX_ACTIONS:
+        raise ConfigError(f"{where}: at most {MAX_ACTIONS} actions, got {len(items)}")
+    for i, item in enumerate(items):
+        if not isinstance(item, Mapping):
+            raise ConfigError(f"{where}[{i}]: expected a mapping like {{name: forward, vx: 0.8}}, got {_short(item)}")
+        unknown = [k for k in item if k not in ("name", "vx", "wz", "vz")]
+        if unknown:
+            raise ConfigError(f"{where}[{i}]: unknown field(s) {_short(sorted(map(str, unknown)))} "
+                              "(known: name, vx, wz, vz)")
+        if "name" in item and (not isinstance(item["name"], str) or not item["name"] or len(item["name"]) > 64):
+            raise ConfigError(f"{where}[{i}].name must be a non-empty string of at most 64 characters, "
+                              f"got {_short(item['name'])}")
+        speeds = [check_number(f"{where}[{i}].{k}", item[k], low=-10.0, high=10.0, unit="m/s or rad/s")
+                  for k in ("vx", "wz", "vz") if k in item]
+        if sum(v != 0.0 for v in speeds) > 1:
+            raise ConfigError(f"{where}[{i}] ({item.get('name', f'action{i}')}): each action moves along one axis "
+                              "only (§IV-C)")
+    return list(items)
+
+
+def check_lidar(where: str, overrides) -> dict:
+    """Overrides of ``sensors.LidarConfig``: known fields, angle lists and ranges in bounds."""
+    from vertinav.envs.sensors import LidarConfig
+
+    known = [f.name for f in fields(LidarConfig)]
+    check_mapping(where, overrides, known)
+    out = {}
+    for key, value in overrides.items():
+        w = f"{where}.{key}"
+        if key.endswith("_deg") and key != "l45_half_angle_deg":
+            if not is_list(value) or not 1 <= len(value) <= MAX_LIDAR_RAYS_PER_FAN:
+                raise ConfigError(f"{w} must be a list of 1 to {MAX_LIDAR_RAYS_PER_FAN} angles (deg), "
+                                  f"got {_short(value)}")
+            bound = 180.0 if "azimuth" in key else 90.0
+            out[key] = [check_number(f"{w}[{i}]", v, low=-bound, high=bound, unit="deg") for i, v in enumerate(value)]
+        elif key.endswith("_range"):
+            out[key] = check_number(w, value, low=0.0, high=MAX_RANGE, low_open=True, unit="m")
+        elif key == "l45_half_angle_deg":
+            out[key] = check_number(w, value, low=0.0, high=90.0, low_open=True, high_open=True, unit="deg")
+        elif key == "l45_ring":
+            out[key] = check_number(w, value, low=1, high=360, integer=True)
+        else:  # a field added to LidarConfig without a rule here: passed on as given
+            out[key] = value
+    return out
+
+
+def validate_env_config(cfg: dict) -> dict:
+    """Check every simulator key of a merged env config; returns it, or raises ``ConfigError``."""
+    w = "env"
+    _check_map_value(f"{w}.map", cfg["map"])
+    control_hz = check_number(f"{w}.control_hz", cfg["control_hz"], low=0.0, high=1000.0, low_open=True, unit="Hz")
+    dt = check_number(f"{w}.physics_dt", cfg["physics_dt"], low=0.0, high=0.1, low_open=True, unit="s")
+    cfg["controller_decimation"] = decimation = check_number(
+        f"{w}.controller_decimation", cfg["controller_decimation"], low=1, high=1000, integer=True)
+    per_step = max(1, round(1.0 / control_hz / dt))
+    if per_step > MAX_PHYSICS_STEPS:
+        raise ConfigError(f"{w}.control_hz {control_hz:g} with physics_dt {dt:g} s makes {per_step} physics steps "
+                          f"per control period (at most {MAX_PHYSICS_STEPS})")
+    if per_step % decimation:
+        raise ConfigError(f"{w}: physics steps per control period ({per_step} = 1 / control_hz / physics_dt) must "
+                          f"be a multiple of controller_decimation ({decimation})")
+    check_choice(f"{w}.dynamics", cfg["dynamics"], ("quadrotor", "kinematic"))
+    cfg["max_steps"] = check_number(f"{w}.max_steps", cfg["max_steps"], low=1, high=MAX_EPISODE_STEPS, integer=True)
+    check_actions(f"{w}.actions", cfg["actions"])
+    cam = check_mapping(f"{w}.camera", cfg["camera"], DEFAULT_ENV_CONFIG["camera"])
+    for key in ("height", "width"):
+        cam[key] = check_number(f"{w}.camera.{key}", cam[key], low=1, high=MAX_CAMERA_SIDE, integer=True,
+                                unit="pixels")
+    for key in ("hfov_deg", "vfov_deg"):
+        check_number(f"{w}.camera.{key}", cam[key], low=0.0, high=180.0, low_open=True, high_open=True, unit="deg")
+    check_number(f"{w}.camera.max_range", cam["max_range"], low=0.0, high=MAX_RANGE, low_open=True, unit="m")
+    cfg["lidar"] = check_lidar(f"{w}.lidar", cfg["lidar"] if cfg["lidar"] is not None else {})
+    if not isinstance(cfg["reward"], str):
+        raise ConfigError(f"{w}.reward must be a reward name ('proposed' or 'baseline'), got {_short(cfg['reward'])}")
+    if cfg["reward_params"] is None:
+        cfg["reward_params"] = {}
+    check_mapping(f"{w}.reward_params", cfg["reward_params"])
+    readings = cfg["reward_readings"]
+    if readings is not None and not (is_list(readings) or isinstance(readings, Mapping)):
+        raise ConfigError(f"{w}.reward_readings must be null, a list of reading names or a mapping "
+                          f"name -> params, got {_short(readings)}")
+    check_bool(f"{w}.terminate_on_lidar", cfg["terminate_on_lidar"])
+    idx = cfg["start_indices"]
+    if idx is not None:
+        if not is_list(idx) or not idx or len(idx) > 10_000:
+            raise ConfigError(f"{w}.start_indices must be null or a non-empty list of start indices, "
+                              f"got {_short(idx)}")
+        for i, v in enumerate(idx):
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ConfigError(f"{w}.start_indices[{i}] must be an integer, got {_short(v)}")
+    noise = check_mapping(f"{w}.start_noise", cfg["start_noise"], DEFAULT_ENV_CONFIG["start_noise"])
+    check_number(f"{w}.start_noise.xy", noise["xy"], low=0.0, high=10.0, unit="m")
+    check_number(f"{w}.start_noise.z", noise["z"], low=0.0, high=10.0, unit="m")
+    check_number(f"{w}.start_noise.yaw_deg", noise["yaw_deg"], low=0.0, high=180.0, unit="deg")
+    check_choice(f"{w}.velocity_source", cfg["velocity_source"], ("command", "measured"))
+    from vertinav.envs.disturbance import AirDisturbance
+
+    try:
+        AirDisturbance.from_config(cfg["disturbance"])
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    if cfg["disturbance"] is not None and cfg["dynamics"] == "kinematic":
+        raise ConfigError(f"{w}.disturbance needs dynamics 'quadrotor': a kinematic point has no forces to disturb")
+    return cfg

@@ -7,14 +7,16 @@ the Gymnasium ``DroneNavGymEnv``. It works in numpy and plain floats.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from vertinav.envs.config import env_config
+from vertinav.envs.config import ConfigError, check_actions, env_config
 from vertinav.envs.disturbance import AirDisturbance
-from vertinav.envs.maps import load_map
+from vertinav.envs.maps import load_map, short
 from vertinav.envs.quadrotor import QuadrotorParams, VelocityController
 from vertinav.envs.rewards import make_reward
 from vertinav.envs.sensors import DepthCamera, LidarConfig, Lidars
@@ -30,21 +32,9 @@ class Action:
 
 
 def parse_actions(items) -> list[Action]:
-    actions = []
-    for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise ValueError(f"env.actions[{i}]: expected a mapping like {{name: forward, vx: 0.8}}, got {item!r}")
-        unknown = set(item) - {"name", "vx", "wz", "vz"}
-        if unknown:
-            raise ValueError(f"env.actions[{i}]: unknown field(s) {sorted(unknown)} (known: name, vx, wz, vz)")
-        act = Action(str(item.get("name", f"action{i}")), float(item.get("vx", 0.0)),
-                     float(item.get("wz", 0.0)), float(item.get("vz", 0.0)))
-        if sum(v != 0.0 for v in (act.vx, act.wz, act.vz)) > 1:
-            raise ValueError(f"env.actions[{i}] ({act.name}): each action moves along one axis only (§IV-C)")
-        actions.append(act)
-    if not actions:
-        raise ValueError("env.actions: at least one action is needed")
-    return actions
+    """Actions from the config list (checked by ``config.check_actions``: ``ConfigError`` names the entry)."""
+    return [Action(str(item.get("name", f"action{i}")), float(item.get("vx", 0.0)), float(item.get("wz", 0.0)),
+                   float(item.get("vz", 0.0))) for i, item in enumerate(check_actions("env.actions", items))]
 
 
 class NavSimulator:
@@ -52,18 +42,26 @@ class NavSimulator:
 
     def __init__(self, cfg: dict | None = None):
         self.cfg = cfg = env_config(cfg)
-        if isinstance(cfg["map"], (list, tuple)):
-            raise ValueError(f"env.map: one simulator flies one map, got the list {list(cfg['map'])}; "
-                             "a list of maps needs DroneNavEnv(cfg, num_envs=N) (one map per drone)")
+        # every value was checked by env_config (ConfigError); the map by load_map (MapError)
+        if not isinstance(cfg["map"], (str, Path, Mapping)):
+            raise ConfigError(f"env.map: one simulator flies one map, got the list {short(list(cfg['map']))}; "
+                              "a list of maps needs DroneNavEnv(cfg, num_envs=N) (one map per drone)")
+        try:  # the reward's own checks (rewards/), before the world is built
+            self.reward_fn = make_reward(cfg["reward"], cfg["reward_params"], cfg["reward_readings"])
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"env.reward / reward_params / reward_readings: {err}") from None
         self.map = load_map(cfg["map"])
+        starts = self.map.starts
+        idx = cfg["start_indices"]
+        if idx is not None:
+            bad = [i for i in idx if not 0 <= i < len(starts)]
+            if bad:
+                raise ConfigError(f"env.start_indices {short(bad)} out of range: map {self.map.name} has "
+                                  f"{len(starts)} starts")
+            starts = [starts[i] for i in idx]
+        self.starts = starts
         self.drone_params = QuadrotorParams()
-        if cfg["dynamics"] not in ("quadrotor", "kinematic"):
-            raise ValueError(f"env.dynamics must be 'quadrotor' or 'kinematic', got {cfg['dynamics']!r}")
-        if cfg["velocity_source"] not in ("command", "measured"):
-            raise ValueError(f"env.velocity_source must be 'command' or 'measured', got {cfg['velocity_source']!r}")
         self.disturbance = AirDisturbance.from_config(cfg["disturbance"])
-        if self.disturbance is not None and cfg["dynamics"] == "kinematic":
-            raise ValueError("env.disturbance needs dynamics 'quadrotor': a kinematic point has no forces to disturb")
         self.model = build_world(self.map, self.drone_params, timestep=cfg["physics_dt"])
         self.data = mujoco.MjData(self.model)
         self.drone_body = self.model.body("drone").id
@@ -72,23 +70,12 @@ class NavSimulator:
         step_time = 1.0 / cfg["control_hz"]
         self.physics_per_step = max(1, round(step_time / cfg["physics_dt"]))
         self.decimation = int(cfg["controller_decimation"])
-        if self.physics_per_step % self.decimation:
-            raise ValueError("env: physics steps per control period must be a multiple of controller_decimation")
         self.step_time = self.physics_per_step * cfg["physics_dt"]
         cam = cfg["camera"]
         self.camera = DepthCamera(cam["height"], cam["width"], cam["hfov_deg"], cam["vfov_deg"], cam["max_range"])
         self.lidars = Lidars(LidarConfig(**{k: tuple(v) if isinstance(v, list) else v
                                             for k, v in cfg["lidar"].items()}))
-        self.reward_fn = make_reward(cfg["reward"], cfg["reward_params"], cfg["reward_readings"])
         self.camera_offset = 0.12  # m ahead of the body centre
-        starts = self.map.starts
-        idx = cfg["start_indices"]
-        if idx is not None:
-            bad = [i for i in idx if not 0 <= i < len(starts)]
-            if bad:
-                raise ValueError(f"env.start_indices {bad} out of range: map {self.map.name} has {len(starts)} starts")
-            starts = [starts[i] for i in idx]
-        self.starts = starts
         self.rng = np.random.default_rng()
         self._needs_reset = True
 

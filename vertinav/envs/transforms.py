@@ -12,6 +12,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
 
+from vertinav.envs.config import MAX_CAMERA_SIDE, ConfigError, check_number, is_list
+
 
 class DepthToImage(Transform):
     """Metric depth [*, H, W] -> normalised uint8 image [*, 1, h, w].
@@ -26,12 +28,19 @@ class DepthToImage(Transform):
     def __init__(self, in_key="depth", out_key="pixels", min_depth: float = 0.1, max_depth: float = 6.0,
                  mode: str = "scale", size: tuple[int, int] | None = None):
         super().__init__(in_keys=[in_key], out_keys=[out_key])
-        if mode not in ("scale", "invert"):
-            raise ValueError(f"DepthToImage mode must be 'scale' or 'invert', got {mode!r}")
+        if not isinstance(mode, str) or mode not in ("scale", "invert"):
+            raise ConfigError(f"DepthToImage mode must be 'scale' or 'invert', got {mode!r:.60}")
+        min_depth = check_number("DepthToImage min_depth", min_depth, low=0.0, high=1000.0, unit="m")
+        max_depth = check_number("DepthToImage max_depth", max_depth, low=0.0, high=1000.0, unit="m")
         if not 0 <= min_depth < max_depth:
-            raise ValueError(f"DepthToImage needs 0 <= min_depth < max_depth, got {min_depth}, {max_depth}")
+            raise ConfigError(f"DepthToImage needs 0 <= min_depth < max_depth, got {min_depth}, {max_depth}")
+        if size is not None:
+            if not is_list(size) or len(size) != 2:
+                raise ConfigError(f"DepthToImage size must be None or (height, width), got {size!r:.60}")
+            size = tuple(check_number(f"DepthToImage size[{i}]", v, low=1, high=MAX_CAMERA_SIDE, integer=True,
+                                      unit="pixels") for i, v in enumerate(size))
         self.min_depth, self.max_depth, self.mode = float(min_depth), float(max_depth), mode
-        self.size = tuple(size) if size is not None else None
+        self.size = size
 
     def _apply_transform(self, depth: torch.Tensor) -> torch.Tensor:
         x = (depth.clamp(self.min_depth, self.max_depth) - self.min_depth) / (self.max_depth - self.min_depth)
@@ -67,8 +76,16 @@ class DepthNoise(Transform):
     def __init__(self, in_key="depth", scale_error: float = 0.15, edge_blur: int = 5, edge_threshold: float = 0.5,
                  noise_std: float = 0.03, hole_prob: float = 0.01, hole_value: float = 0.0, seed: int | None = None):
         super().__init__(in_keys=[in_key], out_keys=[in_key])
+        scale_error = check_number("DepthNoise scale_error", scale_error, low=0.0, high=0.99)
+        edge_blur = check_number("DepthNoise edge_blur", edge_blur, low=0, high=101, integer=True)
         if edge_blur and edge_blur % 2 == 0:
-            raise ValueError(f"DepthNoise edge_blur must be odd (an OpenCV kernel size), got {edge_blur}")
+            raise ConfigError(f"DepthNoise edge_blur must be odd (an OpenCV kernel size), got {edge_blur}")
+        edge_threshold = check_number("DepthNoise edge_threshold", edge_threshold, low=0.0, high=1000.0)
+        noise_std = check_number("DepthNoise noise_std", noise_std, low=0.0, high=10.0)
+        hole_prob = check_number("DepthNoise hole_prob", hole_prob, low=0.0, high=1.0)
+        hole_value = check_number("DepthNoise hole_value", hole_value, low=0.0, high=1000.0, unit="m")
+        if seed is not None:
+            seed = check_number("DepthNoise seed", seed, low=0, high=2**63 - 1, integer=True)
         self.scale_error, self.edge_blur, self.edge_threshold = scale_error, edge_blur, edge_threshold
         self.noise_std, self.hole_prob, self.hole_value = noise_std, hole_prob, hole_value
         self.rng = np.random.default_rng(seed)

@@ -16,11 +16,10 @@ import math
 import mujoco
 import numpy as np
 
-from vertinav.envs.maps import MapSpec, Obstacle
+from vertinav.envs.maps import WALL_THICKNESS, MapSpec, Obstacle, load_map
 from vertinav.envs.quadrotor import QuadrotorParams, add_quadrotor
 
 GROUP_OBSTACLE, GROUP_DRONE, GROUP_STRUCTURE, GROUP_VISUAL = 0, 1, 2, 3
-WALL_THICKNESS = 0.2
 
 COLORS = {
     "wall": [0.75, 0.75, 0.72, 1], "floor": [0.35, 0.38, 0.40, 1], "ceiling": [0.6, 0.6, 0.6, 1],
@@ -55,29 +54,14 @@ def add_corridor_walls(spec: mujoco.MjSpec, map_spec: MapSpec):
 
     Each box spans its segment exactly; a square post at every vertex, outside
     both adjacent walls, closes the gap at outer corners (at inner corners it
-    lies behind the walls), so no wall end sticks into the corridor.
+    lies behind the walls), so no wall end sticks into the corridor. The boxes are
+    ``Corridor.wall_boxes()``, the ones the map checks test the corridor against.
     """
-    left, right = map_spec.corridor.side_polygons()
-    h, t = map_spec.height, WALL_THICKNESS
-    for side_name, poly, sign in (("left", left, +1.0), ("right", right, -1.0)):
-        n = len(poly)
-        outward = []
-        for i in range(n):
-            a, b = poly[i], poly[(i + 1) % n]
-            seg = b - a
-            length = float(np.linalg.norm(seg))
-            direction = seg / length
-            out = sign * np.array([-direction[1], direction[0]])
-            outward.append(out)
-            centre = (a + b) / 2 + out * t / 2
-            yaw = math.atan2(direction[1], direction[0])
-            _static_geom(spec.worldbody, f"wall_{side_name}_{i}", "wall", mujoco.mjtGeom.mjGEOM_BOX,
-                         [length / 2, t / 2, h / 2], [centre[0], centre[1], h / 2], _yaw_quat(yaw))
-        for i in range(n):
-            post = poly[i] + (outward[i - 1] + outward[i]) * t / 2
-            yaw = math.atan2(outward[i][1], outward[i][0])
-            _static_geom(spec.worldbody, f"wall_{side_name}_post_{i}", "wall", mujoco.mjtGeom.mjGEOM_BOX,
-                         [t / 2, t / 2, h / 2], [post[0], post[1], h / 2], _yaw_quat(yaw))
+    h = map_spec.height
+    for box in map_spec.corridor.wall_boxes(WALL_THICKNESS):
+        _static_geom(spec.worldbody, box.name, "wall", mujoco.mjtGeom.mjGEOM_BOX,
+                     [box.half_length, box.half_thickness, h / 2], [box.centre[0], box.centre[1], h / 2],
+                     _yaw_quat(box.yaw))
 
 
 def add_pillar(spec, name, ob: Obstacle, height):
@@ -134,6 +118,10 @@ BUILDERS = {"pillar": add_pillar, "cylinder": add_cylinder, "column": add_column
 
 
 def build_world_spec(map_spec: MapSpec, drone: QuadrotorParams, timestep: float = 0.005) -> mujoco.MjSpec:
+    """The MuJoCo spec of a map (a ``MapSpec``, or anything ``load_map`` takes: checked first)."""
+    map_spec = load_map(map_spec)
+    if isinstance(timestep, bool) or not isinstance(timestep, (int, float)) or not 0 < timestep <= 0.1:
+        raise ValueError(f"physics timestep must be a number in (0, 0.1] s, got {timestep!r}")
     spec = mujoco.MjSpec()
     spec.modelname = f"vertinav_{map_spec.name}"
     spec.option.timestep = timestep
