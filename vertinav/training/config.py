@@ -426,12 +426,18 @@ def flatten(d: dict, prefix: str = "") -> dict:
 def training_differences(saved: dict, now: dict) -> list[str]:
     """``key: old -> new`` for every key outside :data:`RESUMABLE_KEYS` whose value differs."""
     a, b = flatten(saved), flatten(now)
+    unset = object()
+
+    def show(value):
+        return "<unset>" if value is unset else _short(value)
+
     diffs = []
     for key in sorted(set(a) | set(b)):
         if any(key == p or key.startswith(p + ".") for p in RESUMABLE_KEYS):
             continue
-        if a.get(key, "<unset>") != b.get(key, "<unset>"):
-            diffs.append(f"{key}: {_short(a.get(key, '<unset>'))} -> {_short(b.get(key, '<unset>'))}")
+        old, new = a.get(key, unset), b.get(key, unset)
+        if old is unset or new is unset or old != new:
+            diffs.append(f"{key}: {show(old)} -> {show(new)}")
     return diffs
 
 

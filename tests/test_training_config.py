@@ -1,0 +1,210 @@
+"""The training recipe's settings: the typed schema, range rules, typos, unknown recipes, --help, one-line errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+
+from vertinav.training.config import (ConfigError, OptimConfig, TrainConfig, check_config_name, check_overrides,
+                                      flatten, schema_keys, training_differences, validate)
+
+ROOT = Path(__file__).resolve().parent.parent
+RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
+RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update"]
+
+
+def compose_recipe(name="smoke", overrides=()):
+    with initialize_config_dir(str(RECIPES), version_base="1.3"):
+        return compose(name, overrides=list(overrides))
+
+
+@pytest.mark.parametrize("name", RECIPE_NAMES)
+def test_every_recipe_is_composed_on_the_schema_and_valid(name):
+    cfg = compose_recipe(name)
+    assert OmegaConf.get_type(cfg) is TrainConfig and OmegaConf.get_type(cfg.optim) is OptimConfig
+    keys = flatten(OmegaConf.to_container(cfg))
+    for key in schema_keys():
+        assert any(k == key or k.startswith(key + ".") for k in keys), key
+    validate(cfg)
+
+
+@pytest.mark.parametrize("name", ["combined", "combined_cam64", "baseline_cam64"])
+def test_the_studies_recipes_compose_on_the_schema(name):
+    """--config-dir studies/config: the studies' recipes extend d3qn / baseline and get the same checks."""
+    with initialize_config_dir(str(STUDIES), version_base="1.3"):
+        cfg = compose(name, overrides=[f"hydra.searchpath=[file://{RECIPES}]"])
+    assert OmegaConf.get_type(cfg) is TrainConfig
+    validate(cfg)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("optim.lr=inf", "optim.lr=inf: must be > 0 and finite"),
+    ("optim.lr=nan", "optim.lr=nan: must be > 0 and finite"),
+    ("optim.lr=0", "optim.lr=0.0: must be > 0 and finite"),
+    ("optim.batch_size=0", "optim.batch_size=0: must be >= 1"),
+    ("optim.batch_size=-1", "optim.batch_size=-1: must be >= 1"),
+    ("buffer.size=0", "buffer.size=0: must be >= optim.batch_size"),
+    ("buffer.size=16", "buffer.size=16: must be >= optim.batch_size (32)"),
+    ("env.frames=0", "env.frames=0: must be >= 1"),
+    ("loss.n_steps=0", "loss.n_steps=0: must be >= 1"),
+    ("collector.eps_init=2", "collector.eps_init=2.0: must be in [0, 1]"),
+    ("collector.eps_end=-1", "collector.eps_end=-1.0: must be in [0, 1]"),
+    ("optim.max_grad_norm=-1", "optim.max_grad_norm=-1.0: must be > 0"),
+    ("checkpoint.interval=0", "checkpoint.interval=0: must be >= 1"),
+    ("checkpoint.interval_minutes=0", "checkpoint.interval_minutes=0.0: must be > 0"),
+    ("logger.log_interval=0", "logger.log_interval=0: must be >= 1"),
+    ("network.hidden=0", "network.hidden=0: must be >= 1"),
+    ("network.channels=[8,16]", "network.channels=[8, 16]: must be three integers >= 1"),
+    ("optim.updates_per_batch=-1", "optim.updates_per_batch=-1: must be >= 1"),
+    ("collector.total_frames=0", "collector.total_frames=0: must be >= 1"),
+    ("collector.total_frames=-5", "collector.total_frames=-5: must be >= 1"),
+    ("collector.frames_per_batch=0", "collector.frames_per_batch=0: must be >= 1"),
+    ("collector.frames_per_batch=15", "must be a multiple of the drones flown (env.num_envs x env.num_workers = 2)"),
+    ("loss.tau=0", "loss.tau=0.0: must be in (0, 1]"),
+    ("loss.gamma=1.5", "loss.gamma=1.5: must be in [0, 1]"),
+    ("loss.target_update=sometimes", "loss.target_update='sometimes': must be 'soft' or 'hard'"),
+    ("network.arch=stacked", "network.shift='forward': must be 'none' with network.arch='stacked'"),
+    ("env.image.max_depth=0.05", "env.image.max_depth=0.05: must be > env.image.min_depth (0.1)"),
+    ("seed=-1", "seed=-1: must be in [0, 2^31)"),
+    ("name=../elsewhere", "name='../elsewhere': must be a non-empty name without '..'"),
+    ("buffer.size=100000000000", "does not fit in this machine's"),
+])
+def test_a_value_out_of_range_names_the_key_and_the_rule(override, message):
+    cfg = compose_recipe("smoke", [override])
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert message in str(err.value)
+
+
+def test_every_broken_rule_is_listed_one_per_line():
+    cfg = compose_recipe("smoke", ["optim.lr=inf", "env.frames=0", "loss.n_steps=0"])
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert str(err.value).splitlines() == ["env.frames=0: must be >= 1", "loss.n_steps=0: must be >= 1",
+                                           "optim.lr=inf: must be > 0 and finite"]
+
+
+def test_the_schema_checks_types_when_hydra_composes():
+    with pytest.raises(ConfigCompositionException):
+        compose_recipe("smoke", ["optim.lr=abc"])
+    with pytest.raises(ConfigCompositionException):
+        compose_recipe("smoke", ["optim.batch_size=1.5"])
+
+
+@pytest.mark.parametrize("override, suggestion", [
+    ("optim.lrr=1e-3", "did you mean optim.lr?"),
+    ("+optim.lrr=1e-3", "did you mean optim.lr?"),
+    ("collectr.total_frames=5", "did you mean collector.total_frames?"),
+    ("optim.batchsize=8", "did you mean optim.batch_size?"),
+    ("loss.nsteps=1", "did you mean loss.n_steps?"),
+])
+def test_a_mistyped_key_gets_a_suggestion(override, suggestion):
+    with pytest.raises(ConfigError) as err:
+        check_overrides([override])
+    assert suggestion in str(err.value) and "--help" in str(err.value)
+
+
+def test_a_value_of_the_wrong_type_names_key_and_type():
+    with pytest.raises(ConfigError, match=r"'optim.lr=abc': optim.lr must be a number, > 0 and finite"):
+        check_overrides(["optim.lr=abc"])
+    with pytest.raises(ConfigError, match=r"optim.batch_size must be an integer"):
+        check_overrides(["optim.batch_size=many"])
+
+
+def test_the_simulator_keys_and_hydra_keys_pass_to_their_owners():
+    check_overrides(["+env.env.camera.height=48", "env.env.map=map_a", "hydra.run.dir=x", "optim.lr=1e-4",
+                     "seed=1,2", "name=${seed}", "+env.env.disturbance={force_std: 0.05, time_constant: 1.0}",
+                     "env.depth_noise={scale_error: 0.1}", "checkpoint.init_from=null"])
+
+
+def test_an_unknown_recipe_lists_the_recipes():
+    with pytest.raises(ConfigError) as err:
+        check_config_name("smok")
+    text = str(err.value)
+    assert "did you mean smoke?" in text
+    for name in RECIPE_NAMES:
+        assert f"{name} (" in text
+    assert "evaluate" not in text  # the evaluation recipe's config is not a training recipe
+    check_config_name("smoke")
+    check_config_name("combined", [STUDIES])
+    with pytest.raises(ConfigError, match="not a training recipe"):
+        check_config_name("evaluate")
+
+
+def test_only_resumable_keys_may_change_on_resume():
+    saved = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    allowed = OmegaConf.to_container(compose_recipe("smoke", [
+        "collector.total_frames=999", "logger.log_interval=7", "logger.eval_interval=0", "threads=1",
+        "checkpoint.interval=5", "checkpoint.interval_minutes=1", "checkpoint.save_buffer=true"]), resolve=True)
+    assert training_differences(saved, allowed) == []
+    changed = OmegaConf.to_container(compose_recipe("smoke", ["optim.lr=1e-4", "env.num_envs=4",
+                                                              "+env.env.camera.height=48"]), resolve=True)
+    assert training_differences(saved, changed) == ["env.env.camera.height: <unset> -> 48", "env.num_envs: 2 -> 4",
+                                                    "optim.lr: 0.00025 -> 0.0001"]
+
+
+# --------------------------------------------------------------------------------- the command line
+def _run_all(commands: dict[str, list[str]], env_extra=None) -> dict[str, subprocess.CompletedProcess]:
+    """The recipe's command lines side by side (each pays the imports once)."""
+    env = {**os.environ, **(env_extra or {})}
+    env.pop("HYDRA_FULL_ERROR", None)
+    procs = {}
+    for key, args in commands.items():
+        e = dict(env)
+        if key.endswith("_full"):
+            e["HYDRA_FULL_ERROR"] = "1"
+        procs[key] = subprocess.Popen([sys.executable, str(ROOT / "recipes" / "d3qn.py"), *args], cwd=ROOT, env=e,
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out = {}
+    for key, p in procs.items():
+        stdout, stderr = p.communicate(timeout=240)
+        out[key] = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
+    return out
+
+
+@pytest.fixture(scope="module")
+def cli(tmp_path_factory):
+    run = tmp_path_factory.mktemp("cli")
+    return _run_all({
+        "typo": ["--config-name", "smoke", f"run_dir={run}/a", "optim.lrr=1e-3"],
+        "range": ["--config-name", "smoke", f"run_dir={run}/b", "optim.lr=inf"],
+        "range_full": ["--config-name", "smoke", f"run_dir={run}/c", "optim.lr=inf"],
+        "recipe": ["--config-name", "smok"],
+        "help": ["--help", "--config-dir", "studies/config"],
+    })
+
+
+@pytest.mark.parametrize("case, line", [
+    ("typo", "error: 'optim.lrr=1e-3': optim.lrr is not a setting of this recipe (did you mean optim.lr?)"),
+    ("range", "error: optim.lr=inf: must be > 0 and finite"),
+    ("recipe", "error: --config-name smok: not a training recipe (did you mean smoke?)"),
+])
+def test_bad_input_on_the_command_line_is_one_line_without_traceback(cli, case, line):
+    out = cli[case]
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip().splitlines()[0].startswith(line), out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
+def test_hydra_full_error_shows_the_traceback(cli):
+    out = cli["range_full"]
+    assert out.returncode != 0 and "Traceback" in out.stderr and "ConfigError" in out.stderr
+
+
+def test_help_lists_the_recipes_and_documents_every_key(cli):
+    out = cli["help"]
+    assert out.returncode == 0, out.stderr
+    for name in RECIPE_NAMES:
+        assert f"  {name} " in out.stdout
+    for key, (_, meta) in schema_keys().items():
+        assert f"    {key} " in out.stdout and meta["doc"] in out.stdout, key
+    assert "optim.lr                       Adam learning rate (a number, > 0 and finite)" in out.stdout
+    assert "lr: 0.00025" in out.stdout  # the composed config with its values
+    assert "  combined " in out.stdout  # --config-dir studies/config adds the studies' recipes

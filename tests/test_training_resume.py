@@ -1,0 +1,283 @@
+"""Stopping and resuming a training run: kill -9 and Ctrl-C resume exactly, a changed config is refused,
+an overwrite must be asked for, logs never repeat rows, a replay buffer is never unpickled, NaN stops."""
+
+from __future__ import annotations
+
+import csv
+import os
+import pickle
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from vertinav.policy import CheckpointError, load_checkpoint
+from vertinav.training.checkpoint import TrainingError
+from vertinav.training.config import ConfigError
+from vertinav.training.replay import BufferDumpError
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "recipes" / "d3qn.py"
+# a shortened smoke run: 64 random frames, then 8 batches of learning; a checkpoint every 2 batches
+EXACT = ["collector.total_frames=192", "checkpoint.interval=32", "checkpoint.save_buffer=true",
+         "checkpoint.snapshots=false", "logger.eval_interval=0", "logger.log_interval=32"]
+DETERMINISTIC_LOGS = ("loss", "episode_return", "episode_travel_distance", "eps", "episodes", "updates",
+                      "term_collision")
+
+
+def _recipe():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("d3qn_recipe_resume", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+RECIPE = _recipe()
+
+
+def train(run_dir, *overrides):
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
+        cfg = compose("smoke", overrides=[f"run_dir={run_dir}", *overrides])
+    return RECIPE.main(cfg)
+
+
+def weights(run_dir):
+    return load_checkpoint(Path(run_dir) / "checkpoint.pt")["loss"]
+
+
+def assert_same_weights(a, b):
+    wa, wb = weights(a), weights(b)
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+
+
+def rows(run_dir, name):
+    with (Path(run_dir) / "logs" / "scalars" / f"{name}.csv").open() as f:
+        return [tuple(r) for r in csv.reader(f)]
+
+
+def assert_same_logs(a, b):
+    for name in DETERMINISTIC_LOGS:
+        assert rows(a, name) == rows(b, name), name
+    steps = [int(r[0]) for r in rows(b, "updates_per_s")]  # a wall-clock rate: only its steps are comparable
+    assert steps == sorted(set(steps)) == [int(r[0]) for r in rows(a, "updates_per_s")]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run every resumed one must match."""
+    run_dir = tmp_path_factory.mktemp("reference")
+    assert train(run_dir, *EXACT)["frames"] == 192
+    return run_dir
+
+
+def test_resuming_in_the_same_process_is_exact(reference, tmp_path):
+    assert train(tmp_path, *EXACT[1:], "collector.total_frames=96")["frames"] == 96
+    assert train(tmp_path, *EXACT)["frames"] == 192
+    assert_same_weights(reference, tmp_path)
+    assert_same_logs(reference, tmp_path)
+
+
+def _start(run_dir, **kw):
+    return subprocess.Popen([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run_dir}", *EXACT],
+                            cwd=ROOT, **kw)
+
+
+def _wait_for_checkpoint(run_dir, proc, at_least: int = 1, timeout=240):
+    """Until the run's checkpoint holds ``at_least`` frames."""
+    path = Path(run_dir) / "checkpoint.pt"
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists():
+            try:
+                if load_checkpoint(path)["counters"]["frames"] >= at_least:
+                    return
+            except CheckpointError:
+                pass  # replaced while read
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended (status {proc.returncode}) before its checkpoint held {at_least} frames")
+        time.sleep(0.02)
+    pytest.fail("no checkpoint in time")
+
+
+def test_kill_9_at_random_points_then_resume_is_bit_for_bit(reference, tmp_path):
+    rng = random.Random(20240611)
+    seen = []
+    for at_least in (rng.choice([32, 64]), rng.choice([96, 128])):  # two kills, each at a random moment
+        proc = _start(tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _wait_for_checkpoint(tmp_path, proc, at_least)
+        time.sleep(rng.uniform(0.0, 0.4))  # mid-batch, mid-update or mid-write of the next checkpoint
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        seen.append(load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["frames"])
+    assert all(f < 192 for f in seen) and seen[0] < seen[1], seen  # each kill came before the end
+    assert train(tmp_path, *EXACT)["frames"] == 192
+    assert_same_weights(reference, tmp_path)
+    assert_same_logs(reference, tmp_path)
+    assert not list(tmp_path.glob("*.tmp")) and [p.name for p in tmp_path.glob("buffer-*")] == ["buffer-000000192"]
+
+
+def test_ctrl_c_checkpoints_exits_0_and_resumes_exactly(reference, tmp_path):
+    proc = _start(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_checkpoint(tmp_path, proc, 32)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    stopped = [ln for ln in out.splitlines() if "stopped at" in ln]
+    assert len(stopped) == 1 and "resume with: python recipes/d3qn.py --config-name smoke" in stopped[0], out
+    assert f"run_dir={tmp_path}" in stopped[0] and "checkpoint.save_buffer=true" in stopped[0]
+    frames = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["frames"]
+    assert 32 <= frames < 192
+    assert train(tmp_path, *EXACT)["frames"] == 192
+    assert_same_weights(reference, tmp_path)
+    assert_same_logs(reference, tmp_path)
+
+
+def test_a_second_ctrl_c_quits_at_once_without_a_traceback():
+    code = ("import os, signal, time\n"
+            "from vertinav.training.interrupt import StopRequest\n"
+            "with StopRequest() as stop:\n"
+            "    stop.armed = True\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "    time.sleep(0.2)\n"
+            "    assert stop.requested == 'SIGINT'\n"
+            "    print('first: asked to stop', flush=True)\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "    time.sleep(5)\n"
+            "    print('not reached')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 130
+    assert "first: asked to stop" in out.stdout and "not reached" not in out.stdout
+    assert "SIGINT again: exiting now" in out.stderr and "Traceback" not in out.stderr
+
+
+# ------------------------------------------------------------------------------------ run folders
+TINY = ["collector.total_frames=32", "logger.eval_interval=0", "logger.log_interval=16", "checkpoint.interval=16"]
+
+
+def test_a_changed_training_config_is_refused_and_leaves_the_run_alone(tmp_path):
+    train(tmp_path, *TINY)
+    config = (tmp_path / "hydra" / "config.yaml").read_text()
+    (tmp_path / "hydra" / "overrides.yaml").write_text("- the original start\n")
+    before = (tmp_path / "checkpoint.pt").read_bytes()
+    with pytest.raises(ConfigError) as err:
+        train(tmp_path, *TINY, "optim.lr=1e-4", "env.num_envs=4", "collector.frames_per_batch=32")
+    text = str(err.value)
+    assert "optim.lr: 0.00025 -> 0.0001" in text and "env.num_envs: 2 -> 4" in text
+    assert "name=NEW_NAME" in text and "checkpoint.resume=false" in text
+    assert (tmp_path / "checkpoint.pt").read_bytes() == before
+    assert (tmp_path / "hydra" / "config.yaml").read_text() == config
+    # from the command line: neither a refused resume nor a bad value rewrites the saved overrides
+    procs = [subprocess.Popen([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={tmp_path}", *TINY, bad],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for bad in ("optim.lr=1e-4", "optim.lr=abc")]
+    for proc in procs:
+        _, err = proc.communicate(timeout=240)
+        assert proc.returncode == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert (tmp_path / "hydra" / "overrides.yaml").read_text() == "- the original start\n"
+    assert (tmp_path / "checkpoint.pt").read_bytes() == before
+    # what a resume may change: the run's length, logging, checkpointing, threads
+    assert train(tmp_path, *TINY, "collector.total_frames=48", "logger.log_interval=8", "threads=1")["frames"] == 48
+
+
+def test_starting_over_needs_overwrite_and_then_clears_the_run(tmp_path):
+    train(tmp_path, *TINY, "checkpoint.save_buffer=true")
+    assert (tmp_path / "snapshots").is_dir() and list(tmp_path.glob("buffer-*"))
+    with pytest.raises(ConfigError, match="checkpoint.overwrite=true"):
+        train(tmp_path, *TINY, "checkpoint.resume=false")
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["frames"] == 32
+    (tmp_path / "notes.txt").write_text("mine")
+    counters = train(tmp_path, *TINY, "collector.total_frames=16", "checkpoint.resume=false",
+                     "checkpoint.overwrite=true")
+    assert counters["frames"] == 16
+    assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["frames_0000016.pt"]
+    assert [int(r[0]) for r in rows(tmp_path, "eps")] == [16]  # no row of the old run
+    assert not list(tmp_path.glob("buffer-*")) and (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_temp_files_of_a_killed_write_are_removed_at_start(tmp_path):
+    train(tmp_path, *TINY)
+    (tmp_path / "checkpoint.pt.abcd1234.tmp").write_bytes(b"half")
+    (tmp_path / "buffer-000000016.tmp").mkdir()
+    (tmp_path / "logs" / "scalars" / "eps.csv").write_text("16,1.0\n32,0.9\n48,0.8\n64,0")  # rows past the checkpoint
+    train(tmp_path, *TINY)  # already complete: nothing trained, the folder tidied
+    assert not list(tmp_path.glob("*.tmp"))
+    assert rows(tmp_path, "eps") == [("16", "1.0"), ("32", "0.9")]
+
+
+# ------------------------------------------------------------------------------- never unpickle
+class _Payload:
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):  # unpickling this touches the marker file: code from the file would run
+        return (Path.touch, (Path(self.marker),))
+
+
+def _payload(marker) -> bytes:
+    data = pickle.dumps(_Payload(marker))
+    pickle.loads(data)  # the payload is live: unpickled, it runs
+    assert Path(marker).exists()
+    Path(marker).unlink()
+    return data
+
+
+def test_a_planted_legacy_buffer_is_never_unpickled(tmp_path, capsys):
+    train(tmp_path, *TINY)  # save_buffer=false: the checkpoint names no buffer
+    marker = tmp_path / "pwned"
+    (tmp_path / "buffer").mkdir()
+    for name in ("prefetch.pkl", "sampler_metadata.pkl", "writer_metadata.pkl"):
+        (tmp_path / "buffer" / name).write_bytes(_payload(marker))
+    assert train(tmp_path, *TINY, "collector.total_frames=48")["frames"] == 48
+    assert not marker.exists()
+    assert "a replay buffer this checkpoint does not name; not loaded" in capsys.readouterr().out
+
+
+@pytest.fixture(scope="module")
+def with_buffer(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("with_buffer")
+    train(run_dir, *TINY, "checkpoint.save_buffer=true")
+    return run_dir
+
+
+@pytest.mark.parametrize("tamper", ["plant_pickle", "tear_a_tensor", "edit_the_manifest", "remove_the_dump"])
+def test_a_tampered_buffer_dump_is_refused_and_runs_nothing(with_buffer, tmp_path, tamper):
+    import shutil
+
+    tmp_path = tmp_path / "run"
+    shutil.copytree(with_buffer, tmp_path)
+    dump = tmp_path / "buffer-000000032"
+    marker = tmp_path / "pwned"
+    if tamper == "plant_pickle":
+        (dump / "storage" / "prefetch.pkl").write_bytes(_payload(marker))
+        match = "does not match its manifest"
+    elif tamper == "tear_a_tensor":
+        pixels = dump / "storage" / "pixels.memmap"
+        pixels.write_bytes(pixels.read_bytes()[: pixels.stat().st_size // 2])
+        match = "pixels.memmap changed since it was written"
+    elif tamper == "edit_the_manifest":
+        (dump / "buffer.json").write_text((dump / "buffer.json").read_text() + " ")  # still JSON, not the same
+        match = "not the one this checkpoint wrote"
+    else:
+        shutil.rmtree(dump)
+        match = "names a buffer dump that is not there"
+    with pytest.raises(BufferDumpError, match=match):
+        train(tmp_path, *TINY, "checkpoint.save_buffer=true", "collector.total_frames=48")
+    assert isinstance(BufferDumpError("x"), CheckpointError)  # one line from the command line, as checkpoints
+    assert not marker.exists()
+
+
+def test_a_non_finite_loss_stops_before_anything_is_written(tmp_path):
+    with pytest.raises(TrainingError, match=r"non-finite loss .* lower optim.lr"):
+        train(tmp_path, "collector.total_frames=320", "logger.eval_interval=0", "optim.lr=1e30")
+    assert not (tmp_path / "checkpoint.pt").exists() and not (tmp_path / "snapshots").exists()
