@@ -7,7 +7,7 @@ The settings are ``recipes/config/evaluate.yaml``, composed by Hydra: overrides 
 training recipe's syntax (``out_dir=docs/results``, ``methods.baseline=null``,
 ``+methods.proposed_s1=runs/s1/checkpoint.pt``). ``--trials`` and ``--maps`` are short
 forms (``--trials`` sets the generalisation maps' trials too); ``--quick`` flies 2 trials per
-map and method to a 60 s cap (it prints what it cuts).
+map and method to a 60 s cap and records no video (it prints what it cuts).
 Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
 grows as each job ends. The committed table in ``docs/results/`` is rewritten only by the
 named config that says so: ``python recipes/evaluate.py --config-name table1``.
@@ -51,7 +51,7 @@ PAPER_TABLE1 = {  # TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 CONFIG = CONFIG_DIR / "evaluate.yaml"
-QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0}  # what --quick flies
+QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0, "record.trials": 0}  # what --quick flies
 
 
 def load_config(path, overrides) -> dict:
@@ -117,7 +117,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=None, help="an evaluation config file (default: recipes/config/evaluate.yaml)")
     ap.add_argument("--config-name", default=None, help="an evaluation config in recipes/config, e.g. table1")
-    ap.add_argument("--quick", action="store_true", help="2 trials per map and method, 60 s cap")
+    ap.add_argument("--quick", action="store_true", help="2 trials per map and method, 60 s cap, no recordings")
     ap.add_argument("--trials", type=int, default=None, help="trials per map and method (quick looks)")
     ap.add_argument("--maps", default=None, help="comma-separated maps (default: the config's)")
     ap.add_argument("--no-generalisation", action="store_true")
@@ -278,35 +278,98 @@ def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
     plot_results(out, summary, rows, paths_by_map)
 
 
+METHOD_COLORS = {"random": "0.6", "baseline": "tab:orange", "proposed": "tab:blue"}
+OTHER_COLORS = ["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:red"]
+
+
+def method_colors(methods) -> dict:
+    others = iter(OTHER_COLORS * 4)
+    return {m: METHOD_COLORS.get(m) or next(others) for m in methods}
+
+
+def _arc_length(corridor, xy: np.ndarray, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length along the circuit of every ``every``-th point (and the indices used)."""
+    idx = np.arange(0, len(xy), every)
+    return np.array([corridor.project(xy[i])[0] for i in idx]), idx
+
+
 def plot_results(out, summary, rows, paths_by_map):
+    """Per map: the flown trials from above and from the side (altitude along the circuit, the bars
+    drawn), starts and crashes marked; and the TD distributions as box plots."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
 
     from vertinav.envs.mapviz import plot_map
 
-    colors = {"random": "tab:gray", "baseline": "tab:orange", "proposed": "tab:blue"}
+    ends = {(r["map"], r["method"], r["trial"]): r["end"] for r in rows}
     for m, by_method in paths_by_map.items():
-        fig, ax = plt.subplots(figsize=(10, 6.5))
-        plot_map(m, ax, show_starts=False, title=f"{m}: flown trajectories (every trial, colour = method)")
+        colors = method_colors(by_method)
+        spec = load_map(m)
+        fig, (top, side) = plt.subplots(2, 1, figsize=(10, 9.5), gridspec_kw={"height_ratios": [2.2, 1]})
+        plot_map(spec, top, show_starts=False, title=f"{m}: every trial from above (colour = method)")
         for method, paths in by_method.items():
+            c = colors[method]
             for k, p in enumerate(paths):
-                ax.plot(p[:, 0], p[:, 1], color=colors.get(method, "k"), lw=0.7, alpha=0.5,
-                        label=method if k == 0 else None)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+                top.plot(p[:, 0], p[:, 1], color=c, lw=0.7, alpha=0.55, label=method if k == 0 else None)
+                top.plot(p[0, 0], p[0, 1], "o", ms=3, color=c)
+                if ends.get((m, method, k)) == "collision":
+                    top.plot(p[-1, 0], p[-1, 1], "x", ms=6, mew=1.5, color="red")
+        handles, labels = top.get_legend_handles_labels()
+        handles += [Line2D([], [], ls="", marker="o", color="k", ms=3), Line2D([], [], ls="", marker="x", color="red")]
+        labels += ["start", "collision"]
+        top.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+        # side view: altitude against the arc length along the circuit; bars as the height they block
+        length = spec.corridor.length
+        for ob in spec.obstacles:
+            if ob.kind != "bar":
+                continue
+            s_bar = spec.corridor.project(np.asarray(ob.xy))[0]
+            below, above = spec.bar_gaps(ob)
+            low = ob.params["z"] < spec.height / 2
+            side.add_patch(Rectangle((s_bar - ob.params["depth"], below), 2 * ob.params["depth"],
+                                     spec.height - above - below, color="tab:red" if low else "tab:purple",
+                                     alpha=0.6, lw=0))
+        for method, paths in by_method.items():
+            c = colors[method]
+            for k, p in enumerate(paths):
+                s_arc, idx = _arc_length(spec.corridor, p[:, :2], every=2)
+                z = p[idx, 2].astype(float)
+                wrap = np.flatnonzero(np.abs(np.diff(s_arc)) > length / 2) + 1  # a lap: break the line
+                side.plot(np.insert(s_arc, wrap, np.nan), np.insert(z, wrap, np.nan), color=c, lw=0.8, alpha=0.6)
+                if ends.get((m, method, k)) == "collision":
+                    side.plot(spec.corridor.project(p[-1, :2])[0], p[-1, 2], "x", ms=6, mew=1.5, color="red")
+        side.set_xlim(0, length)
+        side.set_ylim(0, spec.height)
+        side.set_xlabel("arc length along the circuit (m)")
+        side.set_ylabel("altitude z (m)")
+        side.set_title("from the side: altitude along the circuit (red: low bars to climb over, "
+                       "purple: high bars to duck under)", fontsize=9)
+        side.legend([Patch(color=colors[k]) for k in by_method], list(by_method), loc="upper left",
+                    bbox_to_anchor=(1.01, 1.0), fontsize=7)
         fig.tight_layout()
         fig.savefig(out / f"trajectories_{picture_name(m)}.png", dpi=100)
         plt.close(fig)
     maps = list(summary)
-    fig, axes = plt.subplots(1, len(maps), figsize=(3.2 * len(maps), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(maps), figsize=(3.2 * len(maps) + 1.6, 3.8), squeeze=False)
     for ax, m in zip(axes[0], maps):
         methods = [k for k in summary[m] if k != "proposed_vs_baseline"]
         data = [[r["travel_distance"] for r in rows if r["map"] == m and r["method"] == k] for k in methods]
-        ax.boxplot(data, tick_labels=methods, showmeans=True)
+        box = ax.boxplot(data, tick_labels=methods, showmeans=True, patch_artist=True)
+        for patch, k in zip(box["boxes"], methods):
+            patch.set_facecolor(method_colors(methods)[k])
+            patch.set_alpha(0.5)
         ax.set_title(m, fontsize=9)
         ax.set_ylabel("travel distance TD (m)")
         ax.tick_params(axis="x", labelsize=7)
+    axes[0][-1].legend([Line2D([], [], color="tab:orange"), Line2D([], [], ls="", marker="^", color="tab:green"),
+                        Patch(facecolor="0.8", edgecolor="k"), Line2D([], [], color="k"),
+                        Line2D([], [], ls="", marker="o", mfc="none", color="k")],
+                       ["median", "mean", "middle half of the trials", "whiskers: trials within 1.5 box heights", "outlier trial"],
+                       loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "td_distributions.png", dpi=100)
     plt.close(fig)
