@@ -247,14 +247,42 @@ def _rectangle(centre, half_length, half_width, yaw) -> np.ndarray:
     return np.asarray(centre, float) + local @ np.array([[c, s], [-s, c]])
 
 
-def _disc(centre, radius, n: int = 24) -> np.ndarray:
-    """A disc as a regular polygon inscribed in it (overlaps are found within 1 % of the radius)."""
-    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
-    return np.asarray(centre, float) + radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+@dataclass
+class Shape:
+    """A plan-view footprint: a disc (``poly`` None) or a convex polygon, with its bounding box."""
+
+    centre: np.ndarray
+    radius: float = 0.0
+    poly: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.poly is None:
+            self.lo, self.hi = self.centre - self.radius, self.centre + self.radius
+        else:
+            self.lo, self.hi = self.poly.min(0), self.poly.max(0)
 
 
-def overlap_depth(p: np.ndarray, q: np.ndarray) -> float:
-    """How far two convex polygons overlap (m; <= 0: apart), by the separating axis theorem."""
+def _disc(centre, radius) -> Shape:
+    return Shape(np.asarray(centre, float), float(radius))
+
+
+def _polygon(poly) -> Shape:
+    poly = np.asarray(poly, float)
+    return Shape(poly.mean(0), 0.0, poly)
+
+
+def _signed_distance(point: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from a point to a convex polygon's boundary, negative inside."""
+    edges = np.roll(poly, -1, axis=0) - poly
+    rel = point - poly
+    lengths = np.maximum(np.einsum("ij,ij->i", edges, edges), 1e-24)
+    t = np.clip(np.einsum("ij,ij->i", rel, edges) / lengths, 0.0, 1.0)
+    dist = float(np.min(np.linalg.norm(rel - t[:, None] * edges, axis=1)))
+    cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
+    return -dist if (np.all(cross >= 0) or np.all(cross <= 0)) else dist
+
+
+def _sat_depth(p: np.ndarray, q: np.ndarray) -> float:
     best = math.inf
     for poly in (p, q):
         edges = np.roll(poly, -1, axis=0) - poly
@@ -267,11 +295,16 @@ def overlap_depth(p: np.ndarray, q: np.ndarray) -> float:
     return best
 
 
-def _inside_convex(point: np.ndarray, poly: np.ndarray, tol: float = 1e-9) -> bool:
-    edges = np.roll(poly, -1, axis=0) - poly
-    rel = point - poly
-    cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
-    return bool(np.all(cross >= -tol) or np.all(cross <= tol))
+def overlap_depth(a: Shape | np.ndarray, b: Shape | np.ndarray) -> float:
+    """How far two footprints (discs or convex polygons) overlap, in m; <= 0: apart."""
+    a = a if isinstance(a, Shape) else _polygon(a)
+    b = b if isinstance(b, Shape) else _polygon(b)
+    if a.poly is None and b.poly is None:
+        return a.radius + b.radius - float(np.linalg.norm(a.centre - b.centre))
+    if a.poly is None or b.poly is None:
+        disc, poly = (a, b) if a.poly is None else (b, a)
+        return disc.radius - _signed_distance(disc.centre, poly.poly)
+    return _sat_depth(a.poly, b.poly)
 
 
 def _boxes_overlap(lo_a, hi_a, lo_b, hi_b) -> np.ndarray:
@@ -479,7 +512,7 @@ def _check_corridor(source: str, corridor: Corridor):
     for i, j in zip(*np.nonzero(np.triu(touching, 2))):
         if (j - i) % n in (1, n - 1):  # neighbours share a mitre line
             continue
-        if overlap_depth(quads[i], quads[j]) > TOUCH:
+        if _sat_depth(quads[i], quads[j]) > TOUCH:
             _fail(source, "corridor.loop", f"the corridor overlaps itself: the segments from loop[{i}] and from "
                                            f"loop[{j}] cross or run closer than the corridor's width (the loop "
                                            "must be a simple closed circuit)")
@@ -490,7 +523,7 @@ def _check_corridor(source: str, corridor: Corridor):
     for k, j in zip(*np.nonzero(_boxes_overlap(b_lo, b_hi, q_lo, q_hi))):
         if j in seg_of_box[k]:
             continue
-        if overlap_depth(b_poly[k], quads[j]) > TOUCH:
+        if _sat_depth(b_poly[k], quads[j]) > TOUCH:
             _fail(source, "corridor.loop", f"the corridor's parts are too close: the wall {boxes[k].name} reaches "
                                            f"into the corridor along the segment from loop[{j}] (parts of the "
                                            f"corridor must be at least the width plus the {WALL_THICKNESS:g} m "
@@ -505,25 +538,25 @@ def _box_segments(name: str, n: int) -> set[int]:
     return {(i - 1) % n, i, (i + 1) % n}
 
 
-def obstacle_footprint(ob: Obstacle, height: float, corridor_width: float) -> tuple[np.ndarray, float, float]:
-    """Plan-view polygon and (bottom, top) of an obstacle, as the world builder makes it."""
+def obstacle_footprint(ob: Obstacle, height: float, corridor_width: float) -> tuple[Shape, float, float]:
+    """Plan-view footprint and (bottom, top) of an obstacle, as the world builder makes it."""
     p = ob.params
     if ob.kind == "pillar":
         return _disc(ob.xy, p["radius"]), 0.0, height
     if ob.kind == "cylinder":
         return _disc(ob.xy, p["radius"]), 0.0, min(p["height"], height)
     if ob.kind == "column":
-        return _rectangle(ob.xy, p["size"] / 2, p["size"] / 2, ob.heading), 0.0, height
+        return _polygon(_rectangle(ob.xy, p["size"] / 2, p["size"] / 2, ob.heading)), 0.0, height
     if ob.kind == "panel":
         yaw = ob.heading + math.radians(p["yaw"])
-        return _rectangle(ob.xy, p["length"] / 2, p["thickness"] / 2, yaw), 0.0, min(p["height"], height)
+        return _polygon(_rectangle(ob.xy, p["length"] / 2, p["thickness"] / 2, yaw)), 0.0, min(p["height"], height)
     if ob.kind == "human":  # arms reach 0.28 m from the axis of a 1.75 m person; head top at 1.73 m
         k = p["height"] / 1.75
         return _disc(ob.xy, 0.28 * k), 0.0, 1.73 * k
     if ob.kind == "bar":
         half = p["thickness"] / 2
         z = min(max(p["z"], half), height - half)
-        return (_rectangle(ob.xy, p["depth"] / 2, corridor_width / 2 + WALL_THICKNESS, ob.heading),
+        return (_polygon(_rectangle(ob.xy, p["depth"] / 2, corridor_width / 2 + WALL_THICKNESS, ob.heading)),
                 z - half, z + half)
     raise ValueError(f"unknown obstacle kind {ob.kind!r}")
 
@@ -531,18 +564,21 @@ def obstacle_footprint(ob: Obstacle, height: float, corridor_width: float) -> tu
 def check_geometry(spec: MapSpec):
     """Obstacles and starts inside the corridor, clear of the walls and of each other; bars leave a passage."""
     src, cor, height = spec.source, spec.corridor, spec.height
-    quads = cor.quads()
-    boxes = [b.corners() for b in cor.wall_boxes()]
-    box_lo = np.array([b.min(0) for b in boxes])
-    box_hi = np.array([b.max(0) for b in boxes])
+    quads = np.array(cor.quads())  # [n, 4, 2]
+    q_edges = np.roll(quads, -1, axis=1) - quads
+    tol = 1e-9 * max(1.0, cor.width)
+    boxes = [_polygon(b.corners()) for b in cor.wall_boxes()]
+    box_lo = np.array([b.lo for b in boxes])
+    box_hi = np.array([b.hi for b in boxes])
 
     def inside(xy) -> bool:
-        return any(_inside_convex(xy, q, tol=1e-9 * max(1.0, cor.width)) for q in quads)
+        rel = xy - quads
+        cross = q_edges[..., 0] * rel[..., 1] - q_edges[..., 1] * rel[..., 0]
+        return bool(np.any(np.all(cross >= -tol, axis=1) | np.all(cross <= tol, axis=1)))
 
-    def hits_wall(poly) -> bool:
-        lo, hi = poly.min(0), poly.max(0)
-        near = np.nonzero(_boxes_overlap(lo[None], hi[None], box_lo, box_hi)[0])[0]
-        return any(overlap_depth(poly, boxes[k]) > TOUCH for k in near)
+    def hits_wall(shape) -> bool:
+        near = np.nonzero(_boxes_overlap(shape.lo[None], shape.hi[None], box_lo, box_hi)[0])[0]
+        return any(overlap_depth(shape, boxes[k]) > TOUCH for k in near)
 
     shapes = []
     for i, ob in enumerate(spec.obstacles):
@@ -560,8 +596,8 @@ def check_geometry(spec: MapSpec):
             _fail(src, f"{where}.height", f"a {ob.params['height']:g} m person does not fit under the "
                                           f"{height:g} m ceiling")
     if shapes:
-        lo = np.array([s[0].min(0) for s in shapes])
-        hi = np.array([s[0].max(0) for s in shapes])
+        lo = np.array([s[0].lo for s in shapes])
+        hi = np.array([s[0].hi for s in shapes])
         near = np.triu(_boxes_overlap(lo, hi, lo, hi), 1)
         for i, j in zip(*np.nonzero(near)):
             (pi, bi, ti), (pj, bj, tj) = shapes[i], shapes[j]
@@ -578,6 +614,8 @@ def check_geometry(spec: MapSpec):
             _fail(src, where, f"the drone at {np.round(xy, 2).tolist()} touches the corridor's wall (its hull "
                               f"reaches {DRONE_RADIUS:.2f} m from its centre)")
         for j, (poly, bottom, top) in enumerate(shapes):
+            if np.any(drone.hi < poly.lo) or np.any(poly.hi < drone.lo):
+                continue
             if min(top, z + DRONE_HALF_HEIGHT) - max(bottom, z - DRONE_HALF_HEIGHT) > 0 and \
                     overlap_depth(drone, poly) > 0:
                 _fail(src, where, f"the drone at {np.round(xy, 2).tolist()}, z {z:g} m starts inside obstacles[{j}] "
