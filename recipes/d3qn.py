@@ -9,7 +9,6 @@ checkpoint and stops.
 
 from __future__ import annotations
 
-import math
 import random
 import sys
 import time
@@ -207,8 +206,9 @@ def train(cfg: DictConfig, stop: StopRequest):
                         float(np.mean(values))
             for key, value in metrics.items():
                 logger.log_scalar(key, value, step=frames)
-            progress.set(eps=f"{metrics['eps']:.2f}", ret=f"{metrics.get('episode_return', math.nan):.1f}",
-                         td=f"{metrics.get('episode_travel_distance', math.nan):.1f} m")
+            progress.set(eps=f"{metrics['eps']:.2f}")
+            if "episode_return" in metrics:  # episodes ended in this window
+                progress.set(ret=f"{metrics['episode_return']:.1f}", td=f"{metrics['episode_travel_distance']:.1f} m")
             window = {k: [] for k in window}
         if eval_env is not None and crossed(before, frames, int(cfg.logger.eval_interval)):
             trials = fly_greedy(eval_env, actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)

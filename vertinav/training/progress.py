@@ -34,7 +34,7 @@ def quiet_library_logs():
 
 class Progress:
     def __init__(self, total: int, frames: int, updates: int, learn_from: int, window_s: float = 180.0,
-                 file=None, disable: bool | None = None):
+                 file=None, disable: bool = False):
         quiet_library_logs()
         self.total, self.learn_from, self.window_s = int(total), int(learn_from), float(window_s)
         self.samples = collections.deque([(time.monotonic(), int(frames), int(updates))])
