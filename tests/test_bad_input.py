@@ -588,3 +588,96 @@ def test_bad_procedural_arguments(kwargs, match):
 def test_reset_bad_start_index(sim, index):
     with pytest.raises(ValueError, match="start"):
         sim.reset(index)
+
+
+# ------------------------------------------------------------------ command lines
+
+
+def _script(path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(Path(path).stem + "_under_test", ROOT / path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--trials", "0"], "--trials must be >= 1"),
+    (["--trials", "-3"], "--trials must be >= 1"),
+    (["--maps", ""], "--maps: give comma-separated map names"),
+    (["--maps", "map_a,"], "--maps: give comma-separated map names"),
+    (["flight_time_cap=-5"], r"flight_time_cap must be in \(0"),
+    (["flight_time_cap=.nan"], "flight_time_cap must be a finite number"),
+    (["trials=abc"], "trials must be an integer"),
+    (["trials=0"], r"trials must be in \[1"),
+    (["seed=-1"], r"seed must be in \[0, 4294967295\]"),
+    (["jobs=0"], r"jobs must be in \[1"),
+    (["epsilon=2"], r"epsilon must be in \[0, 1\]"),
+    (["generalisation.trials=0"], r"generalisation.trials must be in \[1"),
+    (["maps=[]"], "maps must be a non-empty list"),
+])
+def test_evaluate_arguments_refused_before_flying(argv, match, tmp_path):
+    evaluate = _script("recipes/evaluate.py")
+    with pytest.raises(SystemExit, match=match):
+        evaluate.main([*argv, f"out_dir={tmp_path}"])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--maps", "nowhere"], "evaluate: unknown map 'nowhere'"),
+    (["--maps", "procedural:-5"], "evaluate: procedural map 'procedural:-5': the seed must be"),
+    (["methods.proposed=/nonexistent/x.pt"], "evaluate: checkpoint /nonexistent/x.pt does not exist"),
+    (["flight_time_cap=-5"], "flight_time_cap must be in"),
+])
+def test_evaluate_script_ends_bad_input_with_one_message(argv, match, tmp_path, monkeypatch):
+    """Run as a script, the library's errors become SystemExit(message): Python prints that one line."""
+    import runpy
+    import sys
+
+    monkeypatch.setattr(sys, "argv", ["evaluate.py", *argv, f"out_dir={tmp_path}"])
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    with pytest.raises(SystemExit) as err:
+        runpy.run_path(str(ROOT / "recipes" / "evaluate.py"), run_name="__main__")
+    assert isinstance(err.value.code, str) and "\n" not in err.value.code
+    assert __import__("re").search(match, err.value.code), err.value.code
+
+
+def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--maps", "../../etc/passwd",
+                          f"out_dir={tmp_path}"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 1
+    assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "Traceback" not in out.stderr
+    assert "unknown map '../../etc/passwd'" in out.stderr
+
+
+@pytest.mark.parametrize("path, argv, match", [
+    ("benchmarks/deploy_latency.py", ["--frames", "0"], None),
+    ("benchmarks/deploy_latency.py", ["--threads", "-1"], None),
+    ("benchmarks/deploy_latency.py", ["--checkpoint", "/nonexistent/x.pt"], "does not exist"),
+    ("benchmarks/env_throughput.py", ["--steps", "0"], None),
+    ("benchmarks/env_throughput.py", ["--map", "../x"], None),
+    ("benchmarks/learner_micro.py", ["--batch", "0"], None),
+    ("benchmarks/learner_micro.py", ["--rounds", "-2"], None),
+    ("benchmarks/train_throughput.py", ["--frames", "0"], "--frames"),
+    ("benchmarks/train_throughput.py", ["env.frames=0"], r"frames must be in \[1, 64\]"),
+])
+def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
+    """A bad argument ends in one message and a non-zero exit (argparse's usage error: code 2)."""
+    import sys
+
+    module = _script(path)
+    monkeypatch.setattr(sys, "argv", [path, *argv])
+    with pytest.raises(SystemExit) as err:
+        module.main()
+    code = err.value.code
+    assert code != 0 and code is not None
+    if match is not None:
+        assert __import__("re").search(match, str(code)), code
+    else:
+        assert code == 2 and "error:" in capsys.readouterr().err

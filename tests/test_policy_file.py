@@ -154,19 +154,23 @@ def test_a_file_without_a_hash_is_refused_with_the_way_out(tmp_path):
     assert _equal(load_checkpoint(new), _policy())  # every key kept, weights bit for bit
 
 
-def test_rehash_from_the_command_line(tmp_path):
-    import subprocess
+def _export_policy_script(monkeypatch, *argv):
+    import runpy
     import sys
 
+    monkeypatch.setattr(sys, "argv", ["export_policy.py", *map(str, argv)])
+    runpy.run_path(str(ROOT / "recipes" / "export_policy.py"), run_name="__main__")
+
+
+def test_rehash_from_the_command_line(tmp_path, monkeypatch, capsys):
     old = tmp_path / "old.pt"
     torch.save(_policy(), old)
-    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "export_policy.py"), str(old), str(tmp_path / "n.pt"),
-                          "--rehash"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
+    _export_policy_script(monkeypatch, old, tmp_path / "n.pt", "--rehash")
+    assert "wrote" in capsys.readouterr().out
     assert _equal(load_checkpoint(tmp_path / "n.pt"), _policy())
-    bad = subprocess.run([sys.executable, str(ROOT / "recipes" / "export_policy.py"), str(old), "--describe"],
-                         capture_output=True, text=True, timeout=300)
-    assert bad.returncode != 0 and "--rehash" in bad.stderr and "Traceback" not in bad.stderr
+    with pytest.raises(SystemExit) as err:  # one message (Python prints it), not a traceback
+        _export_policy_script(monkeypatch, old, "--describe")
+    assert isinstance(err.value.code, str) and "--rehash" in err.value.code
 
 
 def test_an_edited_hash_is_refused(tmp_path):
