@@ -150,7 +150,8 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
         frames_per_batch=int(c["frames_per_batch"]), total_frames=total, init_random_frames=init_random,
         device="cpu",
         backend_options={
-            "collector_kwargs": {"auto_register_policy_transforms": False},
+            # a batch leaves its actor as one buffer: pickling 41 tensors one by one costs ten times more
+            "collector_kwargs": {"auto_register_policy_transforms": False, "postproc": _consolidate},
             "remote_configs": remote,
             "ray_init_config": dict(ray_init_config or {}),
             "weight_updater": placeholder,
@@ -167,6 +168,11 @@ def _seeded_env(make_env_fn, torch_seed: int):
     """Runs in the remote collector: seed its torch generator, then build its env."""
     torch.manual_seed(torch_seed)
     return make_env_fn()
+
+
+def _consolidate(td):
+    """Runs in the remote collector: the batch's tensors packed into one storage (``TensorDict.consolidate``)."""
+    return td.consolidate()
 
 
 def _flatten_collectors(td):
