@@ -553,6 +553,11 @@ def test_mcap_round_trip_of_a_simulated_flight(flight):
     assert back["metadata"]["frame_timeout"] == 0.5 and not back["truncated"]
     np.testing.assert_allclose(back["depth_stamps"], 0.2 * np.arange(n), atol=1e-12)
     assert set(back["status"].tolist()) == {"ok:"}
+    # the simulator's channels, in the same format
+    assert data["reward_terms"] and back["reward_terms"].keys() == data["reward_terms"].keys()
+    for k, v in data["reward_terms"].items():
+        np.testing.assert_array_equal(back["reward_terms"][k], v, err_msg=k)
+    assert back["lidar"].shape == (n, 5) and back["metadata"]["zone_names"][0] == "high_speed"
 
 
 def test_recorded_message_types_are_ros_compatible(flight):
@@ -694,6 +699,25 @@ def test_a_recording_with_refused_frames_reads_and_replays(ckpt, workdir, ros1_o
             rec.write_depth(0.2 * k, _depth(seed=k) if k != 2 else np.ones((40, 40), np.float32))
     got = read_flight(mixed)
     assert got["depth"].shape == (4, H, W) and [r.shape for r in got["rejected"]] == [(40, 40)]
+
+
+def test_replay_reads_an_evaluation_trial(ckpt, workdir):
+    """An evaluation trial (the simulator's recording, same format) replays: frames, recorded commands."""
+    from vertinav.envs.simulator import parse_actions
+    from vertinav.eval.trial_recorder import TrialRecorder
+
+    actions = parse_actions(DEFAULT_ACTIONS)
+    steps = [{"time": 0.2 * (k + 1), "depth": _depth(seed=k), "pose": np.array([k * 0.1, 0, 1.2, 0], np.float32),
+              "action": k % 10, "reward": 0.1 * k, "terms": {"high_speed": 0.1 * k}, "zone": 0,
+              "lidar": np.array([1.0, np.inf, 2.0, 1.5, 1.2], np.float32)} for k in range(12)]
+    path = workdir / "trial.mcap"
+    TrialRecorder(workdir / "trial", 1, "map_a", actions, video=False).write(path, steps, 0)
+    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(workdir / "trial_replay"),
+                                 "--no-plot"])
+    frames = [r for r in res["rows"] if r["source"] == "frame"]
+    assert len(frames) == 12 and all(r["status"] == "ok" for r in frames)
+    assert [r["rec_action"] for r in frames] == [k % 10 for k in range(12)]
+    assert [r["rec_vx"] for r in frames] == [actions[k % 10].vx for k in range(12)]  # /vertinav/command
 
 
 # ------------------------------------------------------------- the ROS node's logic

@@ -91,7 +91,7 @@ class Ros:
 
     def _spawn(self, name, cmd) -> subprocess.Popen:
         out = open(self.tmp / f"{name}.log", "w")
-        p = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+        p = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT, process_group=0,
                              cwd=self.tmp)
         self.procs.append((name, p))
         return p
@@ -182,7 +182,7 @@ def ros(tmp_path):
         r.close()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def node_files(tmp_path_factory):
     """A tiny real checkpoint and a tiny ONNX depth model (input [1, 3, 32, 40])."""
     import torch
