@@ -1,6 +1,6 @@
 """Pictures for the README and docs: every map from above, and depth frames.
 
-    python recipes/make_pictures.py [--out docs/images]
+    python recipes/make_pictures.py [--out runs/pictures]   # --out docs/images refreshes the committed ones
 
 Depth frames are taken in the training maze at start poses in front of a low
 bar and a high bar, at the default resolution and at 128x160; with
@@ -60,7 +60,7 @@ def rgb_figure(out: Path):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="docs/images")
+    ap.add_argument("--out", default="runs/pictures", help="folder (docs/images: the committed pictures)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
