@@ -75,3 +75,87 @@ def test_normal_flight_rate_envelope_decisions_sigint_and_recording(ros, node_fi
         depth = next(m for _, m, _ in b.read_messages(topics=["/vertinav/depth"]))
     assert n_depth == len(got["depth"])
     np.testing.assert_array_equal(np.frombuffer(depth.data, "<f4").reshape(36, 48), got["depth"][0])
+
+
+def test_camera_stops_hover_then_land(ros, node_files):
+    ros.launch(checkpoint=node_files["checkpoint"], frames_are_depth="true")
+    f = ros.fly([{"kind": "good", "duration": SETTLE + 2.5}, {"kind": "none", "duration": 4.5}])
+    ctx = f.context()
+    stop = f.phase(1)["start"]
+    assert f.statuses(stop - 1.0, stop).count("ok:") >= 3, ctx  # flying when the camera stops
+    hover = f.first("status", stop, pred=lambda s: s.startswith("hover:stale"))
+    zero = f.first("cmd_vel", stop, pred=_zero)
+    land = f.first("land", stop)
+    assert hover is not None and zero is not None and land is not None, ctx
+    # the last flown frame is up to one control period (0.2 s) older than the stop
+    assert hover - stop <= 0.5 + 0.25 and zero - stop <= 0.5 + 0.25, ctx
+    assert 2.5 - 0.4 <= land - stop <= 2.5 + 0.6, ctx  # 5 periods of 0.5 s without a frame
+    assert not f.times("land", ) or min(f.times("land")) >= stop, ctx
+    print(f"\nmeasured: hover {hover - stop:.3f} s, zero cmd_vel {zero - stop:.3f} s, land {land - stop:.3f} s "
+          f"after the camera stopped")
+
+
+def test_bursts_of_bad_frames_hover_and_only_sustained_ones_land(ros, node_files):
+    ros.launch(checkpoint=node_files["checkpoint"], frames_are_depth="true")
+    f = ros.fly([{"kind": "good", "duration": SETTLE + 2.0},
+                 {"kind": "undecodable", "duration": 0.5}, {"kind": "good", "duration": 2.0},
+                 {"kind": "nan", "duration": 0.5}, {"kind": "good", "duration": 2.0},
+                 {"kind": "undecodable", "duration": 3.0}, {"kind": "none", "duration": 0.5}])
+    ctx = f.context()
+    sustained = f.phase(5)["start"]
+    land = f.first("land", 0.0)
+    assert land is not None and land >= sustained, ctx  # the 0.5 s bursts do not land
+    for i, reason in ((1, "hover:malformed_frame"), (3, "hover:malformed_frame")):
+        ph = f.phase(i)
+        assert reason in f.statuses(ph["start"], ph["end"] + 0.1), (i, ctx)
+        assert any(_zero(d) for _, d in f.data("cmd_vel", ph["start"], ph["end"] + 0.1)), (i, ctx)
+        assert "ok:" in f.statuses(ph["end"] + 0.2, ph["end"] + 1.0), (i, ctx)  # flies on after the burst
+    # sustained: the 5th fault, one per control period: 0.8 s at 5 Hz
+    assert 0.8 - 0.3 <= land - sustained <= 0.8 + 0.6, ctx
+    print(f"\nmeasured: land {land - sustained:.3f} s after bad frames began (0.5 s bursts: no land)")
+
+
+def test_clock_steps_backwards_and_forwards_hover_count_and_fly_on(ros, node_files):
+    ros.launch(checkpoint=node_files["checkpoint"], frames_are_depth="true", use_sim_time="true")
+    f = ros.fly([{"kind": "good", "duration": SETTLE + 2.0}, {"kind": "clock_jump", "jump": -10.0},
+                 {"kind": "good", "duration": 2.5}, {"kind": "clock_jump", "jump": 20.0},
+                 {"kind": "good", "duration": 2.5}], sim_clock=True)
+    ctx = f.context()
+    assert f.first("land", 0.0) is None, ctx
+    for i in (1, 3):
+        tj = f.phase(i)["start"]
+        assert "ok:" in f.statuses(tj - 0.6, tj), (i, ctx)
+        seen = f.first("status", tj, pred=lambda s: s in ("hover:clock_jump", "hover:clock_backwards"))
+        assert seen is not None and seen - tj <= 0.5, (i, ctx)
+        assert f.first("cmd_vel", tj, pred=_zero) - tj <= 0.5, (i, ctx)  # hover, not the last command
+        assert "ok:" in f.statuses(tj + 0.2, tj + 1.5), (i, ctx)  # and the policy flies again
+        print(f"\nmeasured: clock step {f.phase(i)['jump']:+.0f} s seen {seen - tj:.3f} s later")
+
+
+def test_no_frames_after_takeoff_lands_after_the_timeout(ros, node_files):
+    ros.launch(checkpoint=node_files["checkpoint"], frames_are_depth="true")
+    f = ros.fly([{"kind": "none", "duration": SETTLE + 4.5}])
+    ctx = f.context()
+    land = f.first("land", 0.0)
+    assert f.times("takeoff") and land is not None, ctx
+    assert SETTLE + 2.5 - 0.3 <= land <= SETTLE + 2.5 + 0.6, ctx  # the watchdog starts when the settle ends
+    assert all(_zero(d) for _, d in f.data("cmd_vel")), ctx
+    print(f"\nmeasured: land {land:.3f} s after takeoff (settle {SETTLE} s + 2.5 s)")
+
+
+def test_leftover_parameters_are_cleared_and_rgb_frames_fly(ros, node_files):
+    if "depth_model" not in node_files:
+        pytest.skip("onnx is not installed (the deploy extra): no depth model for the RGB path")
+    # a previous run's parameters, still on the roscore
+    ros.set_param("/vertinav_bebop/frames_are_depth", True)
+    ros.set_param("/vertinav_bebop/max_faults", 1)
+    ros.set_param("/vertinav_bebop/envelope/max_vx", 5.0)
+    ros.launch(checkpoint=node_files["checkpoint"], depth_model=node_files["depth_model"],
+               depth_input_size="[32, 40]", depth_scale="1.0")
+    f = ros.fly([{"kind": "good", "duration": SETTLE + 3.0}], encoding="rgb8", size=[120, 160])
+    ctx = f.context()
+    assert ros.get_param("/vertinav_bebop/frames_are_depth") is False, ctx
+    assert ros.get_param("/vertinav_bebop/max_faults") == 5, ctx
+    assert f.first("land", 0.0) is None, ctx
+    assert f.statuses(SETTLE + 0.5, SETTLE + 3.0).count("ok:") >= 6, ctx  # RGB -> depth model -> policy
+    assert all(_inside_envelope(d) for _, d in f.data("cmd_vel")), ctx
