@@ -879,10 +879,17 @@ def test_a_twist_scale_beyond_the_envelope_is_refused(ckpt):
 
 
 def test_ros_node_imports_without_ros_and_decodes_images():
+    import subprocess
+
+    # neither the library nor the node module imports ROS (checked in a fresh interpreter: tests/ros imports it)
+    probe = ("import importlib.util, sys; import vertinav.deploy, vertinav.deploy.controller, vertinav.deploy.recording; "
+             f"spec = importlib.util.spec_from_file_location('n', {str(ROOT / 'ros' / 'vertinav_bebop_node.py')!r}); "
+             "spec.loader.exec_module(importlib.util.module_from_spec(spec)); print('rospy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
     spec = importlib.util.spec_from_file_location("vertinav_bebop_node", ROOT / "ros" / "vertinav_bebop_node.py")
     node = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(node)
-    assert "rospy" not in sys.modules  # neither the library nor the node module imports ROS
     rgb = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3)
 
     def msg(arr, enc):
