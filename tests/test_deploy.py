@@ -287,6 +287,32 @@ def test_alternating_bad_and_good_frames_land(runner):
     assert runner.faults <= 1 and not runner.landed
 
 
+def test_a_reset_during_an_inference_discards_its_result(runner, monkeypatch):
+    """The controller resets the runner at takeoff while a frame may be in inference (another thread)."""
+    import threading
+    import time
+
+    real = runner.net.forward
+    started = threading.Event()
+
+    def slow(x):
+        started.set()
+        time.sleep(0.2)
+        return real(x)
+
+    monkeypatch.setattr(runner.net, "forward", slow)
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(cmd=runner.step(_depth(), 0.0)))
+    worker.start()
+    assert started.wait(5.0)
+    runner.reset(0.1)  # the settle ends: history cleared, watchdog armed
+    worker.join(5.0)
+    assert (result["cmd"].status, result["cmd"].reason) == ("hover", "superseded")
+    assert len(runner.history) == 0
+    monkeypatch.undo()
+    assert runner.step(_depth(), 0.3).status == "ok" and runner._busy_since is None
+
+
 @pytest.mark.parametrize("frame, why", [
     (np.zeros((H, W), np.float32), "0% of the pixels"),
     (np.full((H, W), -1.0, np.float32), "outside the limits"),

@@ -45,12 +45,12 @@ def main(scenario_path, out_path):
         with lock:
             events.append([now_rel(), kind, data])
 
-    rospy.Subscriber("/bebop/cmd_vel", Twist, lambda m: log("cmd_vel", [m.linear.x, m.linear.y, m.linear.z,
-                                                                        m.angular.z]), queue_size=100)
-    rospy.Subscriber("/bebop/takeoff", Empty, lambda m: log("takeoff"), queue_size=10)
-    rospy.Subscriber("/bebop/land", Empty, lambda m: log("land"), queue_size=10)
-    rospy.Subscriber("/vertinav/status", String, lambda m: log("status", m.data), queue_size=100)
-    rospy.Subscriber("/vertinav/action", Int32, lambda m: log("action", m.data), queue_size=100)
+    subs = [rospy.Subscriber("/bebop/cmd_vel", Twist, lambda m: log("cmd_vel", [m.linear.x, m.linear.y, m.linear.z,
+                                                                                m.angular.z]), queue_size=100),
+            rospy.Subscriber("/bebop/takeoff", Empty, lambda m: log("takeoff"), queue_size=10),
+            rospy.Subscriber("/bebop/land", Empty, lambda m: log("land"), queue_size=10),
+            rospy.Subscriber("/vertinav/status", String, lambda m: log("status", m.data), queue_size=100),
+            rospy.Subscriber("/vertinav/action", Int32, lambda m: log("action", m.data), queue_size=100)]
     image_pub = rospy.Publisher("/bebop/image_raw", Image, queue_size=2)
     engage_pub = rospy.Publisher("/vertinav/engage", Empty, queue_size=1, latch=True)
     stop = threading.Event()
@@ -90,9 +90,13 @@ def main(scenario_path, out_path):
         return m
 
     deadline = time.monotonic() + 120.0  # the node imports torch: give it time on a loaded machine
-    while image_pub.get_num_connections() < 1 or engage_pub.get_num_connections() < 1:
+    # the node subscribed to us, and we to each of its publishers (else its one takeoff message is lost)
+    while (image_pub.get_num_connections() < 1 or engage_pub.get_num_connections() < 1
+           or any(sub.get_num_connections() < 1 for sub in subs)):
         if time.monotonic() > deadline:
-            raise SystemExit("fake_bebop: the node never subscribed to /bebop/image_raw and /vertinav/engage")
+            raise SystemExit("fake_bebop: the node and the fake Bebop never connected: "
+                             f"image {image_pub.get_num_connections()}, engage {engage_pub.get_num_connections()}, "
+                             f"subscriptions {[sub.get_num_connections() for sub in subs]}")
         time.sleep(0.05)
     time.sleep(0.5)
     t0[0] = time.monotonic()

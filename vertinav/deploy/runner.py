@@ -78,8 +78,8 @@ class Command:
     ``reason``: why it is not ``ok``: ``waiting`` (no frame yet, watchdog not armed),
     ``no_frame`` (armed, no frame yet), ``stale``, ``malformed_frame``, ``depth_range``,
     ``bad_stamp``, ``out_of_order``, ``clock_backwards``, ``clock_jump``,
-    ``inference_error``, ``inference_timeout``, ``depth_estimation`` (reported by the
-    caller), ``max_faults`` (the fault that latched *land*) or ``latched`` (already
+    ``inference_error``, ``inference_timeout``, ``superseded`` (an inference overtaken
+    by a reset or a clock step), ``depth_estimation`` (reported by the caller), ``max_faults`` (the fault that latched *land*) or ``latched`` (already
     landing); ``detail`` says more. ``action_index`` is -1 for hover and land.
     """
 
@@ -218,6 +218,10 @@ class PolicyRunner:
             control_period = 1.0 / float(env_cfg.get("control_hz", 5.0))
         self.control_period = float(control_period)
         self._lock = threading.Lock()
+        # the frame being processed (rule 6); reset() leaves these alone: a step may be running in another thread
+        self._busy_since: float | None = None  # its monotonic start
+        self._busy_counted = False
+        self._busy_depth = 0
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -243,10 +247,7 @@ class PolicyRunner:
             self.stats = RunnerStats()
             self.last_input: torch.Tensor | None = None  # the [T, H, W] uint8 stack of the last inference
             self.last_command: Command | None = None
-            self._generation = getattr(self, "_generation", 0) + 1
-            self._busy_since: float | None = None  # monotonic start of the frame being processed
-            self._busy_counted = False
-            self._busy_depth = 0
+            self._generation = getattr(self, "_generation", 0) + 1  # an inference in progress is discarded
             if now is not None:
                 now = float(now)
                 if not math.isfinite(now):
@@ -446,7 +447,7 @@ class PolicyRunner:
                 if isinstance(prepared, Command):
                     return prepared
                 x, generation, stamp = prepared
-                started = self._busy_since
+                started = self._busy_since if self._busy_since is not None else time.monotonic()
             try:  # rule 6: outside the lock, so tick() keeps running
                 q, err = self._infer(x), None
             except Exception as e:  # noqa: BLE001 -- rule 3: any failure hovers
@@ -455,9 +456,9 @@ class PolicyRunner:
             with self._lock:
                 if self.landed:
                     return self._land(stamp)
-                if generation != self._generation:  # a clock step or reset happened meanwhile
-                    return self._make(stamp, HOVER, "clock_jump", "result of an inference started before a "
-                                                                  "clock step, discarded")
+                if generation != self._generation:  # a reset or a clock step happened meanwhile
+                    return self._make(stamp, HOVER, "superseded", "the runner was reset or its clock stepped "
+                                                                  "during this inference; result discarded")
                 if err is not None:
                     self.stats.inference_errors += 1
                     return self._fault(stamp, "inference_error", f"{type(err).__name__}: {err}")
