@@ -12,6 +12,7 @@ from __future__ import annotations
 import random
 import sys
 import time
+import warnings
 
 import hydra
 import numpy as np
@@ -97,7 +98,9 @@ def train(cfg: DictConfig, stop: StopRequest):
             load_weights(loss_module, src["loss"], "the loss module", cfg.checkpoint.init_from)
         else:  # a slim policy file: the online network; the target starts as its copy
             load_weights(net, src["model"], "the network", cfg.checkpoint.init_from)
-            target_updater.init_()
+            with warnings.catch_warnings():  # TorchRL warns that the updater was initialised: copy again, on purpose
+                warnings.simplefilter("ignore", UserWarning)
+                target_updater.init_()
         check_finite(loss_module, f"checkpoint {cfg.checkpoint.init_from}")
     if ckpt is not None:
         load_weights(loss_module, ckpt["loss"], "the loss module (online + target network)", run.checkpoint)

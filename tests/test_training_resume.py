@@ -281,3 +281,21 @@ def test_a_non_finite_loss_stops_before_anything_is_written(tmp_path):
     with pytest.raises(TrainingError, match=r"non-finite loss .* lower optim.lr"):
         train(tmp_path, "collector.total_frames=320", "logger.eval_interval=0", "optim.lr=1e30")
     assert not (tmp_path / "checkpoint.pt").exists() and not (tmp_path / "snapshots").exists()
+
+
+def test_fine_tuning_from_a_slim_policy_file(tmp_path):
+    """checkpoint.init_from=checkpoints/d3qn_proposed.pt: the online network and the target start as its weights."""
+    policy_file = ROOT / "checkpoints" / "d3qn_proposed.pt"
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
+        cfg = compose("d3qn", overrides=[f"run_dir={tmp_path}", f"checkpoint.init_from={policy_file}",
+                                         "collector.total_frames=16", "collector.init_random_frames=32",
+                                         "buffer.size=100", "logger.eval_interval=0", "checkpoint.snapshots=false"])
+    RECIPE.main(cfg)  # 16 random frames: no gradient step, the weights stay the file's
+    want = load_checkpoint(policy_file)["model"]
+    ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
+    for k, v in want.items():
+        assert torch.equal(ckpt["model"][k], v), k
+    online = {k: v for k, v in ckpt["loss"].items() if k.startswith("value_network_params.")}
+    target = {k.replace("target_", "", 1): v for k, v in ckpt["loss"].items() if k.startswith("target_value_network_params.")}
+    assert online and online.keys() == target.keys()
+    assert all(torch.equal(online[k], target[k]) for k in online)
