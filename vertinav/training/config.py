@@ -391,13 +391,14 @@ def _memory_errors(plain: dict) -> list[str]:
     """A replay buffer that cannot fit in this machine's memory is refused before it is allocated."""
     import os
 
-    from vertinav.envs.config import DEFAULT_ENV_CONFIG
+    from vertinav.envs import config as sim_config
 
     env = plain["env"]
-    camera = {**DEFAULT_ENV_CONFIG["camera"], **((env.get("env") or {}).get("camera") or {})}
+    camera = {**sim_config.DEFAULT_ENV_CONFIG["camera"], **((env.get("env") or {}).get("camera") or {})}
     h, w = env["image"]["size"] or (camera.get("height"), camera.get("width"))
-    if not (_num(h) and _num(w)):
-        return []  # the simulator names a bad camera
+    side = getattr(sim_config, "MAX_CAMERA_SIDE", math.inf)
+    if not (_num(h) and _num(w)) or max(h, w) > side:
+        return []  # the simulator names a bad or oversized camera
     per_transition = 2 * int(env["frames"]) * int(h) * int(w)  # uint8 observation and next observation
     need = per_transition * int(plain["buffer"]["size"])
     try:
