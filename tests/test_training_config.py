@@ -116,6 +116,9 @@ def test_a_value_of_the_wrong_type_names_key_and_type():
         check_overrides(["optim.lr=abc"])
     with pytest.raises(ConfigError, match=r"optim.batch_size must be an integer"):
         check_overrides(["optim.batch_size=many"])
+    with pytest.raises(ConfigError, match=r"'optim=\{lrr: 1\}': Key 'lrr' not in 'OptimConfig'"):
+        check_overrides(["optim={lrr: 1}"])
+    check_overrides(["optim={lr: 1e-4}"])
 
 
 def test_the_simulator_keys_and_hydra_keys_pass_to_their_owners():

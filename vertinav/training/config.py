@@ -234,11 +234,9 @@ def check_overrides(overrides: list[str]) -> None:
             continue
         if any(key == p or key.startswith(p + ".") for p in free):
             continue
-        if key not in keys:
-            if key in sections and not o.is_add():
-                continue  # a whole section, e.g. 'optim={lr: 1e-3}': OmegaConf checks its keys below
+        if key not in keys and not (key in sections and not o.is_add()):  # 'optim={lr: 1e-3}': checked below
             what = "adds a key nothing reads" if o.is_add() or o.is_force_add() else "is not a setting of this recipe"
-            raise ConfigError(f"'{o.input_line}': {key} {what}{suggest(key)}; "
+            raise ConfigError(f"'{_clip(o.input_line)}': {_clip(key)} {what}{suggest(key)}; "
                               "`python recipes/d3qn.py --help` lists every key")
         if o.is_sweep_override():
             continue
@@ -246,12 +244,16 @@ def check_overrides(overrides: list[str]) -> None:
         if isinstance(value, str) and "${" in value:
             continue
         probe = OmegaConf.structured(TrainConfig)
+        OmegaConf.set_struct(probe, True)
         try:
             OmegaConf.update(probe, key, value, merge=True)
-        except OmegaConfBaseException:
+        except OmegaConfBaseException as err:
+            if key not in keys:  # a whole section: OmegaConf names the key inside it
+                first = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise ConfigError(f"'{_clip(o.input_line)}': {first}") from None
             tp, meta = keys[key]
             rule = f", {meta['rule']}" if meta.get("rule") else ""
-            raise ConfigError(f"'{o.input_line}': {key} must be {_type_name(tp)}{rule}") from None
+            raise ConfigError(f"'{_clip(o.input_line)}': {key} must be {_type_name(tp)}{rule}") from None
 
 
 # ------------------------------------------------------------------------------------ range rules
@@ -316,6 +318,11 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "name": lambda v: bool(v) and ".." not in Path(v).parts and not Path(v).is_absolute(),
     "run_dir": lambda v: bool(v),
 }
+
+
+def _clip(text: str, n: int = 60) -> str:
+    """At most ``n`` characters of what the user typed (a long value is not echoed whole)."""
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def _short(value) -> str:
@@ -483,7 +490,7 @@ def check_config_name(name: str | None, config_dirs=()) -> None:
     listing = ", ".join(f"{n} ({_rel(p.parent)})" for n, p in sorted(recipes.items()))
     close = difflib.get_close_matches(stem, list(recipes), n=1)
     hint = f" (did you mean {close[0]}?)" if close else ""
-    raise ConfigError(f"--config-name {name}: not a training recipe{hint}; the recipes: {listing}")
+    raise ConfigError(f"--config-name {_clip(name)}: not a training recipe{hint}; the recipes: {listing}")
 
 
 def _rel(path: Path) -> str:
