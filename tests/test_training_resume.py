@@ -299,3 +299,20 @@ def test_fine_tuning_from_a_slim_policy_file(tmp_path):
     target = {k.replace("target_", "", 1): v for k, v in ckpt["loss"].items() if k.startswith("target_value_network_params.")}
     assert online and online.keys() == target.keys()
     assert all(torch.equal(online[k], target[k]) for k in online)
+
+
+def test_checkpoints_come_by_wall_time_as_well_as_by_frames(tmp_path, monkeypatch):
+    saved = []
+    real = RECIPE.save_atomic
+
+    def counting(obj, path):
+        saved.append(obj["counters"]["frames"])
+        return real(obj, path)
+
+    monkeypatch.setattr(RECIPE, "save_atomic", counting)
+    few = [*TINY, "collector.total_frames=64", "checkpoint.interval=1000", "checkpoint.snapshots=false"]
+    train(tmp_path / "by_time", *few, "checkpoint.interval_minutes=1e-9")  # due after every batch
+    assert saved == [16, 32, 48, 64]
+    saved.clear()
+    train(tmp_path / "at_end", *few, "checkpoint.interval_minutes=inf")
+    assert saved == [64]
