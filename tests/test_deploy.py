@@ -271,7 +271,7 @@ def test_fault_count_rises_per_fault_and_falls_per_flown_frame(runner):
 
 
 def test_alternating_bad_and_good_frames_land(runner):
-    """4 bad frames, 1 good, repeated: the count climbs by 3 per cycle and lands (it used to fly for ever)."""
+    """4 bad frames, 1 good, repeated: the count climbs by 3 per cycle and lands; 1 bad in 2 flies on."""
     bad = np.full((H, W), np.nan, np.float32)
     statuses = []
     for k in range(25):
@@ -344,8 +344,7 @@ def test_out_of_order_stamp_is_dropped(runner):
 
 
 def test_a_clock_stepping_backwards_hovers_counts_once_and_recovers(runner):
-    """-10 s: one fault, hover, then the frames fly again (it used to freeze: due() refused every frame,
-    tick() returned None and the last command was re-sent for 10 s)."""
+    """-10 s: one fault, hover, then the frames fly again; neither due() nor tick() freezes on the old time."""
     t = 100.0
     for k in range(5):
         assert runner.step(_depth(seed=k), t + 0.2 * k).status == "ok"
@@ -827,7 +826,7 @@ def _fly(ctl, t0=0.0):
 
 
 def test_undecodable_frames_are_thinned_before_they_count(runner):
-    """30 Hz of undecodable frames: one fault per control period; 0.13 s of them used to land the drone."""
+    """30 Hz of undecodable frames: one fault per control period; 5 of them in 0.13 s only hover."""
     drone = _FakeDrone()
     ctl = drone.controller(runner, takeoff_settle=0.0)
     _fly(ctl)
