@@ -159,7 +159,7 @@ def main(argv=None):
     print(f"{args.config_name}: {drones} drones per env, {fpb} frames per batch, {args.frames} frames timed, "
           f"{args.repeats} rounds; {os.cpu_count()} CPUs here, Ray gets {args.cpus or 'all'}", flush=True)
     t0 = time.perf_counter()
-    ray.init(num_cpus=args.cpus, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=args.cpus, include_dashboard=False, log_to_driver=False)
     t_init = time.perf_counter() - t0
     variants = [("local", None, None)] + [(f"ray{k}", k, 1) for k in args.collectors]
     if 1 in args.collectors:

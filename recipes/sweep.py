@@ -21,6 +21,7 @@ evaluated. Exit status 0 when every run got there.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 from pathlib import Path
@@ -133,8 +134,15 @@ def prepare(argv: list[str]):
     ray_init = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
     if s["address"]:
         ray_init["address"] = s["address"]
-    elif s["ray"]["num_cpus"]:
-        ray_init["num_cpus"] = int(s["ray"]["num_cpus"])
+    elif os.environ.get("RAY_ADDRESS"):
+        pass  # ray.init joins the cluster RAY_ADDRESS names
+    else:  # a new Ray on this machine, even where `ray start` left one running
+        ray_init["address"] = "local"
+    if ray_init.get("address") == "local":
+        if s["ray"]["num_cpus"]:
+            ray_init["num_cpus"] = int(s["ray"]["num_cpus"])
+        if s["ray"]["worker_niceness"] is not None:  # read by the raylet that ray.init starts
+            os.environ["RAY_worker_niceness"] = str(int(s["ray"]["worker_niceness"]))
     cmd = [sys.executable, str(RECIPES / "d3qn.py"), *(["--config-dir", config_dir] if config_dir else []),
            "--config-name", name]
     settings = SweepSettings(recipe_cmd=cmd, train_overrides=train_ovr, sweep_dir=str(sweep_dir),
@@ -152,7 +160,10 @@ def main(argv=None) -> int:
     from vertinav.training.sweep import run_sweep
 
     runs, settings = prepare(sys.argv[1:] if argv is None else argv)
-    done, _ = run_sweep(runs, settings)
+    done, table = run_sweep(runs, settings)
+    if table is None:  # stopped by Ctrl-C
+        print(f"seeds_done={done}", flush=True)
+        return 130
     print((Path(settings.sweep_dir) / "sweep.md").read_text())
     print(f"seeds_done={done}", flush=True)
     return 0 if done == len(runs) else 1

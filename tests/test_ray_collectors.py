@@ -76,7 +76,7 @@ ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
 

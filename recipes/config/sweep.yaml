@@ -13,6 +13,7 @@ address: null                # null: a local Ray on this machine (or the cluster
 ray:                         # ray.init of a local Ray
   num_cpus: null             # the CPUs it may use (null: all)
   include_dashboard: false
+  worker_niceness: null      # niceness of its worker processes (null: Ray's 15); 0 on a machine shared with other work
 
 resources:                   # Ray resources of each task
   num_cpus: 1                # per training run

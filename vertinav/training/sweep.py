@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to write its checkpoint
+STOP_FILE = "sweep_stop"  # written into a run folder by a stopped sweep: the run checkpoints and exits
 _SAFE = re.compile(r"[^A-Za-z0-9.+-]+")
 _PLAIN = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
@@ -164,10 +166,15 @@ def checkpoint_frames(run_dir: str | Path) -> int | None:
 
 
 # ------------------------------------------------------------------------------------ Ray tasks
-def _die_with_parent():  # the training process must not outlive the Ray worker that started it
+def _die_with_parent():
+    """The training process gets SIGTERM when the Ray worker that started it dies (Linux: PR_SET_PDEATHSIG).
+
+    The recipe answers SIGTERM by checkpointing after its batch and exiting, so a stopped sweep
+    (Ctrl-C, ``ray stop``) leaves no training behind and loses at most one batch.
+    """
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except OSError:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except (OSError, AttributeError):
         pass
 
 
@@ -180,14 +187,21 @@ def train_task(run: dict, recipe_cmd: list[str], events, poll_s: float = 0.5) ->
     """
     import ray
 
+    def report(event: dict):
+        # fire and forget: a task blocked in ray.get lends its CPUs to the next task, which would start too early
+        events.actor.put_nowait.remote(event)
+
     run_dir = Path(run["run_dir"])
     run_dir.mkdir(parents=True, exist_ok=True)
     log = run_dir / "train.log"
     start_frames = checkpoint_frames(run_dir) or 0
     node = ray.util.get_node_ip_address()
-    events.put({"event": "start", "name": run["name"], "frames": start_frames, "node": node})
+    report({"event": "start", "name": run["name"], "frames": start_frames, "node": node})
     cmd = [*recipe_cmd, *run["overrides"]]
     ckpt = run_dir / "checkpoint.pt"
+    stop_file = run_dir / STOP_FILE
+    stop_file.unlink(missing_ok=True)
+    stopping = False
     seen = ckpt.stat().st_mtime_ns if ckpt.exists() else None
     t0 = time.perf_counter()
     with log.open("a") as f:
@@ -198,19 +212,27 @@ def train_task(run: dict, recipe_cmd: list[str], events, poll_s: float = 0.5) ->
         try:
             while proc.poll() is None:
                 time.sleep(poll_s)
+                if not stopping and stop_file.exists():  # the sweep was stopped: checkpoint and exit
+                    stopping = True
+                    proc.send_signal(signal.SIGTERM)
                 mtime = ckpt.stat().st_mtime_ns if ckpt.exists() else None
                 if mtime is not None and mtime != seen:
                     seen = mtime
                     frames = checkpoint_frames(run_dir)
                     if frames is not None:
-                        events.put({"event": "checkpoint", "name": run["name"], "frames": frames})
+                        report({"event": "checkpoint", "name": run["name"], "frames": frames})
         finally:
-            if proc.poll() is None:  # the task was cancelled
-                proc.kill()
-                proc.wait()
+            if proc.poll() is None:  # the task itself was interrupted: checkpoint, then exit
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=STOP_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+    stop_file.unlink(missing_ok=True)
     frames = checkpoint_frames(run_dir)
     return {"name": run["name"], "rc": proc.returncode, "frames": frames, "start_frames": start_frames,
-            "seconds": time.perf_counter() - t0, "log": str(log)}
+            "seconds": time.perf_counter() - t0, "log": str(log), "stopped": stopping}
 
 
 def evaluate_task(name: str, checkpoint: str, map_name: str, trials: int, eval_cfg: dict) -> dict:
@@ -355,7 +377,10 @@ class SweepSettings:
 
 
 def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict]:
-    """Train, resume or skip every run, evaluate each finished one, write the table; (runs done, table)."""
+    """Train, resume or skip every run, evaluate each finished one, write the table; (runs done, table).
+
+    Ctrl-C stops it: every training run writes a checkpoint and exits; (runs done, None).
+    """
     import ray
     import tqdm
     from ray.util.queue import Empty, Queue
@@ -380,7 +405,13 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
     left_maps: dict[str, set] = {}
     done, failed = 0, []
     bar = tqdm.tqdm(total=len(runs), desc="sweep", unit="run", dynamic_ncols=True)
-    say = bar.write if write is print else write
+
+    def say(line: str):
+        if write is print:
+            bar.write(line)
+            sys.stdout.flush()  # one line per event, also into a pipe or a log file
+        else:
+            write(line)
 
     def start_evaluation(run: Run, frames: int):
         cache = Path(run.run_dir) / f"evaluation_{key}.json"
@@ -414,43 +445,59 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
         c = ray_ctx()
         pending[c["train"].remote(asdict(run), [*s.recipe_cmd, *s.train_overrides], c["events"])] = ("train", run.name)
 
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
-        try:
-            for e in ctx["events"].get_nowait_batch(ctx["events"].qsize()):
-                if e["event"] == "start":
-                    how = f"resumes from {e['frames']} frames" if e["frames"] else "starts"
-                    say(f"[start] {e['name']}: {how} on {e['node']}")
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+            try:
+                for e in ctx["events"].get_nowait_batch(ctx["events"].qsize()):
+                    if e["event"] == "start":
+                        how = f"resumes from {e['frames']} frames" if e["frames"] else "starts"
+                        say(f"[start] {e['name']}: {how} on {e['node']}")
+                    else:
+                        say(f"[checkpoint] {e['name']}: {e['frames']}/{by_name[e['name']].total_frames} frames")
+            except Empty:
+                pass
+            for ref in ready:
+                what = pending.pop(ref)
+                run = by_name[what[1]]
+                try:
+                    out = ray.get(ref)
+                except ray.exceptions.RayError as err:
+                    failed.append(run.name)
+                    say(f"[failed] {run.name}: {what[0]} task: {str(err).splitlines()[0]}")
+                    continue
+                if what[0] == "train":
+                    if out["rc"] != 0 or out["frames"] is None or out["frames"] < run.total_frames:
+                        failed.append(run.name)
+                        say(f"[failed] {run.name}: training exited {out['rc']} at {out['frames']} frames"
+                            f"{_last_error(out['log'])}; see {out['log']}")
+                        continue
+                    say(f"[trained] {run.name}: {out['start_frames']} -> {out['frames']} frames in {out['seconds']:.0f} s")
+                    start_evaluation(run, out["frames"])
                 else:
-                    say(f"[checkpoint] {e['name']}: {e['frames']}/{by_name[e['name']].total_frames} frames")
-        except Empty:
-            pass
+                    trials[(run.name, out["map"])] = out["results"]
+                    say(f"[evaluated] {out['line'].strip()}")
+                    left_maps[run.name].discard(out["map"])
+                    if not left_maps[run.name]:
+                        cache = Path(run.run_dir) / f"evaluation_{key}.json"
+                        cache.write_text(json.dumps({"settings": settings, "checkpoint_frames": checkpoint_frames(
+                            run.run_dir), "trials": {m: trials[(run.name, m)] for m, _ in s.eval_maps}}, default=str))
+                        finish(run, "evaluated")
+    except KeyboardInterrupt:  # Ctrl-C: every training run writes its checkpoint and stops; nothing new starts
+        trains = {ref: by_name[what[1]] for ref, what in pending.items() if what[0] == "train"}
+        say(f"[stop] interrupted: {len(trains)} training runs write their checkpoints and stop (Ctrl-C again: "
+            "stop at once); start the sweep again to resume them")
+        for run in trains.values():
+            (Path(run.run_dir) / STOP_FILE).touch()
+        ready, _ = ray.wait(list(trains), num_returns=len(trains), timeout=STOP_GRACE_S + 10)
         for ref in ready:
-            what = pending.pop(ref)
-            run = by_name[what[1]]
             try:
                 out = ray.get(ref)
-            except ray.exceptions.RayError as err:
-                failed.append(run.name)
-                say(f"[failed] {run.name}: {what[0]} task: {str(err).splitlines()[0]}")
-                continue
-            if what[0] == "train":
-                if out["rc"] != 0 or out["frames"] is None or out["frames"] < run.total_frames:
-                    failed.append(run.name)
-                    say(f"[failed] {run.name}: training exited {out['rc']} at {out['frames']} frames"
-                        f"{_last_error(out['log'])}; see {out['log']}")
-                    continue
-                say(f"[trained] {run.name}: {out['start_frames']} -> {out['frames']} frames in {out['seconds']:.0f} s")
-                start_evaluation(run, out["frames"])
-            else:
-                trials[(run.name, out["map"])] = out["results"]
-                say(f"[evaluated] {out['line'].strip()}")
-                left_maps[run.name].discard(out["map"])
-                if not left_maps[run.name]:
-                    cache = Path(run.run_dir) / f"evaluation_{key}.json"
-                    cache.write_text(json.dumps({"settings": settings, "checkpoint_frames": checkpoint_frames(
-                        run.run_dir), "trials": {m: trials[(run.name, m)] for m, _ in s.eval_maps}}, default=str))
-                    finish(run, "evaluated")
+                say(f"[stopped] {out['name']}: checkpoint at {out['frames']} frames")
+            except ray.exceptions.RayError:
+                pass
+        bar.close()
+        return done, None
     bar.close()
     evaluated = {k: v for k, v in trials.items() if k[0] not in failed}
     table = sweep_table(runs, evaluated, s.metric, s.pair, s.bootstrap_samples, s.bootstrap_seed)
