@@ -4,7 +4,6 @@ an overwrite must be asked for, logs never repeat rows, a replay buffer is never
 from __future__ import annotations
 
 import csv
-import os
 import pickle
 import random
 import signal
@@ -138,6 +137,10 @@ def test_ctrl_c_checkpoints_exits_0_and_resumes_exactly(reference, tmp_path):
     assert f"run_dir={tmp_path}" in stopped[0] and "checkpoint.save_buffer=true" in stopped[0]
     frames = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["frames"]
     assert 32 <= frames < 192
+    # what the command wrote: its overrides and config, no empty d3qn.log, no empty logs/texts, logs/videos
+    assert f"- run_dir={tmp_path}" in (tmp_path / "hydra" / "overrides.yaml").read_text()
+    assert (tmp_path / "hydra" / "config.yaml").exists() and not (tmp_path / "d3qn.log").exists()
+    assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == ["scalars"]
     assert train(tmp_path, *EXACT)["frames"] == 192
     assert_same_weights(reference, tmp_path)
     assert_same_logs(reference, tmp_path)
