@@ -160,8 +160,8 @@ def train(cfg: DictConfig, stop: StopRequest):
     for note in run.notes:
         progress.write(note)
     if ckpt is not None:
-        how = "exactly" if ckpt.get("buffer") and ckpt.get("env") else \
-            f"the replay buffer refills until {learn_from} frames"
+        how = ("exactly" if ckpt.get("env") else "new episodes: the drones of env.num_workers > 1 are not saved") \
+            if ckpt.get("buffer") else f"the replay buffer refills until {learn_from} frames"
         progress.write(f"resumed from {run.checkpoint} at {counters['frames']} frames, "
                        f"{counters['updates']} updates ({how})")
     start = dict(counters)  # rates count this process's work only (a resumed run starts mid-way)
