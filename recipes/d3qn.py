@@ -43,8 +43,10 @@ STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("nex
 def load_weights(module: torch.nn.Module, state: dict, what: str, path):
     try:
         module.load_state_dict(state)
-    except RuntimeError as err:
-        raise CheckpointError(f"checkpoint {path}: {what} does not fit this config: {err}") from err
+    except RuntimeError as err:  # torch lists every mismatch on its own line: the first one, and how many
+        lines = [ln.strip() for ln in str(err).splitlines()[1:] if ln.strip()] or [str(err)]
+        more = f" (and {len(lines) - 1} more)" if len(lines) > 1 else ""
+        raise CheckpointError(f"checkpoint {path}: {what} does not fit this config: {lines[0]}{more}") from err
 
 
 def crossed(before: int, now: int, every: int) -> bool:
