@@ -2,14 +2,17 @@
 
     python recipes/sweep.py [--config-name RECIPE] [--config-dir DIR] [sweep keys] [recipe overrides]
     python recipes/sweep.py --config-name smoke 'seeds=[0,1]' sweep_dir=runs/sweep_smoke
-    python recipes/sweep.py 'seeds=[0,1,2,3]' 'grid={env.env.reward: [proposed, baseline]}' evaluation.trials=12
+    python recipes/sweep.py 'seeds=[0,1,2,3]' 'grid={recipe: [d3qn, baseline]}' evaluation.trials=12
+    python recipes/sweep.py --config-name smoke 'seeds=[0,1]' 'grid={optim.lr: [1e-4, 2.5e-4], loss.n_steps: [1, 3]}'
     python recipes/sweep.py --config-name smoke address=auto ...        # join a running Ray cluster
 
 RECIPE is a config of the training recipe (recipes/config: d3qn, baseline, smoke, ...; with
 ``--config-dir studies/config`` also those). The sweep keys are those of
 recipes/config/sweep.yaml (seeds, grid, sweep_dir, address, ray, resources, evaluation,
 eval_generalisation, compare); every other ``key=value`` is an override of the recipe, given to
-every run. Each (grid point, seed) is one run, ``sweep_dir/<group>_s<seed>``, trained by
+every run. A grid key ``recipe`` picks the training config of its points (``{recipe: [d3qn,
+baseline]}``), every other grid key is a recipe override. Each (grid point, seed) is one run,
+``sweep_dir/<group>_s<seed>``, trained by
 ``recipes/d3qn.py`` in a Ray task (``resources.num_cpus``, ``resources.num_gpus``,
 ``resources.threads`` torch threads); a run with a checkpoint resumes from it, a finished one is
 not trained again. Each finished run then flies ``evaluation.maps`` (``evaluation.trials`` each)
@@ -85,32 +88,51 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
         raise SystemExit(f"config {name}: {err}") from None
 
 
+def check_simulator(run_name: str, run_cfg):
+    """The simulator's settings of a run (``env.env``), as the env would check them when built."""
+    from omegaconf import OmegaConf
+
+    from vertinav.envs.config import ConfigError as EnvConfigError, env_config
+    from vertinav.envs.rewards import make_reward
+
+    try:
+        sim = env_config(OmegaConf.to_container(run_cfg.env.env, resolve=True))
+        make_reward(sim["reward"], sim["reward_params"], sim["reward_readings"])
+    except EnvConfigError as err:
+        raise SystemExit(f"{run_name}: env: {err}") from None
+    except (ValueError, TypeError) as err:
+        raise SystemExit(f"{run_name}: env.env.reward / reward_params / reward_readings: {err}") from None
+
+
 def prepare(argv: list[str]):
     """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
     from omegaconf import OmegaConf
 
     from vertinav.envs.maps import MapError, load_map
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
-    from vertinav.training.sweep import SweepError, SweepSettings, check_resumable, plan_runs
+    from vertinav.training.sweep import RECIPE_KEY, SweepError, SweepSettings, check_resumable, plan_runs
 
     name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
     recipe_dir = config_dir or str(CONFIG_DIR)
     # importing vertinav.training.config registered the recipes' schema: keys and types are checked as d3qn.py does
+    cfg = compose(CONFIG_DIR, "sweep", sweep_ovr)
+    s = OmegaConf.to_container(cfg, resolve=True)
+    recipes = [str(r) for r in (s["grid"] or {}).get(RECIPE_KEY, [name])]
     try:
-        check_config_name(name, [config_dir] if config_dir else [])
+        for recipe in recipes:
+            check_config_name(recipe, [config_dir] if config_dir else [])
         check_overrides(train_ovr)
     except ConfigError as err:
         raise SystemExit(f"training recipe: {err}") from None
-    cfg = compose(CONFIG_DIR, "sweep", sweep_ovr)
-    s = OmegaConf.to_container(cfg, resolve=True)
     base = compose(recipe_dir, name, train_ovr, config_dir)
     sweep_dir = Path(s["sweep_dir"] or f"runs/sweep_{name}").resolve()
     try:
-        runs = plan_runs(s["seeds"], s["grid"], sweep_dir, str(base.name), int(s["resources"]["threads"]))
+        runs = plan_runs(s["seeds"], s["grid"], sweep_dir, str(base.name), int(s["resources"]["threads"]), name)
         for run in runs:  # every run's config composes and validates, before Ray starts
             check_overrides(run.overrides)
-            run_cfg = compose(recipe_dir, name, train_ovr + run.overrides, config_dir)
+            run_cfg = compose(recipe_dir, run.recipe, train_ovr + run.overrides, config_dir)
             validate(run_cfg)
+            check_simulator(run.name, run_cfg)
             run.total_frames = int(run_cfg.collector.total_frames)
             run.frames = check_resumable(run, run_cfg)
     except (SweepError, ConfigError) as err:
@@ -143,8 +165,7 @@ def prepare(argv: list[str]):
             ray_init["num_cpus"] = int(s["ray"]["num_cpus"])
         if s["ray"]["worker_niceness"] is not None:  # read by the raylet that ray.init starts
             os.environ["RAY_worker_niceness"] = str(int(s["ray"]["worker_niceness"]))
-    cmd = [sys.executable, str(RECIPES / "d3qn.py"), *(["--config-dir", config_dir] if config_dir else []),
-           "--config-name", name]
+    cmd = [sys.executable, str(RECIPES / "d3qn.py"), *(["--config-dir", config_dir] if config_dir else [])]
     settings = SweepSettings(recipe_cmd=cmd, train_overrides=train_ovr, sweep_dir=str(sweep_dir),
                              num_cpus=s["resources"]["num_cpus"], num_gpus=s["resources"]["num_gpus"],
                              eval_num_cpus=s["resources"]["eval_num_cpus"], eval_cfg=ev, eval_maps=maps,

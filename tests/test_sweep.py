@@ -35,16 +35,25 @@ def _sweep_module():
 # ------------------------------------------------------------------------ the plan and the table (no Ray)
 def test_a_grid_gives_one_group_per_point_and_one_run_per_seed(tmp_path):
     runs, settings = _sweep_module().prepare(["--config-name", "smoke", "seeds=[0,3]", f"sweep_dir={tmp_path}",
-                                              "grid={env.env.reward: [proposed, baseline]}", "optim.lr=1e-4",
+                                              "grid={optim.lr: [1e-4, 2.5e-4]}", "loss.n_steps=1",
                                               "resources.threads=2"])
-    assert [r.name for r in runs] == ["proposed_s0", "proposed_s3", "baseline_s0", "baseline_s3"]
-    assert runs[2].overrides == ["env.env.reward=baseline", "seed=0", "name=baseline_s0",
-                                 f"run_dir={tmp_path / 'baseline_s0'}", "threads=2"]
-    assert all(r.total_frames == SMOKE_FRAMES and r.frames is None for r in runs)
-    assert settings.train_overrides == ["optim.lr=1e-4"] and settings.pair == ["proposed", "baseline"]
-    assert settings.recipe_cmd[-2:] == ["--config-name", "smoke"]
+    assert [r.name for r in runs] == ["lr-0.0001_s0", "lr-0.0001_s3", "lr-0.00025_s0", "lr-0.00025_s3"]
+    assert runs[2].overrides == ["optim.lr=0.00025", "seed=0", "name=lr-0.00025_s0",
+                                 f"run_dir={tmp_path / 'lr-0.00025_s0'}", "threads=2"]
+    assert all(r.recipe == "smoke" and r.total_frames == SMOKE_FRAMES and r.frames is None for r in runs)
+    assert settings.train_overrides == ["loss.n_steps=1"] and settings.pair == ["lr-0.0001", "lr-0.00025"]
+    assert settings.recipe_cmd[-1].endswith("d3qn.py")
     assert settings.eval_maps == [("map_a", 12), ("map_b", 12), ("map_c", 12)]  # evaluate.yaml's maps, sweep's trials
     assert settings.eval_cfg["record"]["trials"] == 0
+
+
+def test_a_grid_of_recipes_trains_each_config(tmp_path):
+    runs, settings = _sweep_module().prepare(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
+                                              "grid={recipe: [smoke, no_shift]}"])
+    assert [(r.name, r.recipe, r.total_frames) for r in runs] == [("smoke_s0", "smoke", SMOKE_FRAMES),
+                                                                  ("no_shift_s0", "no_shift", 150000)]
+    assert not any(o.startswith("recipe=") for r in runs for o in r.overrides)
+    assert settings.pair == ["smoke", "no_shift"]
 
 
 @pytest.mark.parametrize("args,message", [
@@ -56,6 +65,9 @@ def test_a_grid_gives_one_group_per_point_and_one_run_per_seed(tmp_path):
     (["compare.pair=[a,b]"], r"compare.pair=\['a', 'b'\]: must name two of the groups \['smoke'\]"),
     (["compare.metric=speed"], "compare.metric='speed'"),
     (["evaluation.maps=[map_z]"], "map_z"),
+    (["grid={recipe: [smoke, smokey]}"], "smokey: not a training recipe"),
+    # the simulator's own rules, before Ray: the baseline reward takes none of the proposed reward's readings
+    (["grid={env.env.reward: [proposed, baseline]}"], "baseline_s0: env.env.reward .*takes no readings"),
 ])
 def test_bad_sweep_settings_are_refused_before_anything_runs(tmp_path, args, message):
     argv = ["--config-name", "smoke", f"sweep_dir={tmp_path}", *args]

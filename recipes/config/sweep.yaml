@@ -6,7 +6,8 @@ defaults:
   - _self_
 
 seeds: [0, 1, 2]
-grid: null                   # {override key: [values]}, e.g. {env.env.reward: [proposed, baseline]}: one group per point
+grid: null                   # {key: [values]}: one group per point, e.g. {optim.lr: [1e-4, 2.5e-4]};
+                             # the key recipe picks the training config: {recipe: [d3qn, baseline]}
 sweep_dir: null              # null: runs/sweep_<config name>; each run in sweep_dir/<group>_s<seed>
 
 address: null                # null: a local Ray on this machine (or the cluster of RAY_ADDRESS); auto / HOST:PORT: join it

@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to write its checkpoint
+RECIPE_KEY = "recipe"  # a grid key that picks the training config instead of overriding a key
 STOP_FILE = "sweep_stop"  # written into a run folder by a stopped sweep: the run checkpoints and exits
-_SAFE = re.compile(r"[^A-Za-z0-9.+-]+")
+_SAFE = re.compile(r"[^A-Za-z0-9._+-]+")
 _PLAIN = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
 
@@ -45,6 +46,7 @@ class Run:
     seed: int
     run_dir: str
     overrides: list[str]      # training overrides of this run (the grid point's, then seed, name, run_dir, threads)
+    recipe: str = ""          # the training config (--config-name): the sweep's, or the grid point's ``recipe``
     total_frames: int = 0     # collector.total_frames of the composed config
     frames: int | None = None  # frames of its checkpoint when the sweep starts (None: none)
     grid_point: dict = field(default_factory=dict)
@@ -81,10 +83,10 @@ def grid_points(grid: dict | None) -> list[dict]:
 
 
 def group_label(point: dict, default: str) -> str:
-    """A folder-safe label of a grid point: the value for a one-key grid, ``key-value_...`` for more."""
+    """A folder-safe label of a grid point: the value of a one-key grid of strings, ``key-value_...`` otherwise."""
     if not point:
         label = default
-    elif len(point) == 1:
+    elif len(point) == 1 and isinstance(next(iter(point.values())), str):
         label = _label(next(iter(point.values())))
     else:
         label = "_".join(f"{k.split('.')[-1]}-{_label(v)}" for k, v in point.items())
@@ -100,8 +102,12 @@ def _label(value) -> str:
     return str(value)
 
 
-def plan_runs(seeds, grid, sweep_dir: str | Path, default_group: str, threads: int) -> list[Run]:
-    """One run per (grid point, seed), named ``<group>_s<seed>`` under ``sweep_dir``."""
+def plan_runs(seeds, grid, sweep_dir: str | Path, default_group: str, threads: int, recipe: str = "") -> list[Run]:
+    """One run per (grid point, seed), named ``<group>_s<seed>`` under ``sweep_dir``.
+
+    A grid key ``recipe`` picks the training config of its points (``{recipe: [d3qn, baseline]}``);
+    every other key is an override of the recipe.
+    """
     if not seeds:
         raise SweepError("seeds: give at least one seed, e.g. 'seeds=[0,1]'")
     for s in seeds:
@@ -119,9 +125,10 @@ def plan_runs(seeds, grid, sweep_dir: str | Path, default_group: str, threads: i
         for seed in seeds:
             name = f"{group}_s{seed}"
             run_dir = sweep_dir / name
-            overrides = [f"{k}={override_value(v)}" for k, v in point.items()]
+            overrides = [f"{k}={override_value(v)}" for k, v in point.items() if k != RECIPE_KEY]
             overrides += [f"seed={seed}", f"name={name}", f"run_dir={run_dir}", f"threads={int(threads)}"]
-            runs.append(Run(name, group, int(seed), str(run_dir), overrides, grid_point=dict(point)))
+            runs.append(Run(name, group, int(seed), str(run_dir), overrides, recipe=str(point.get(RECIPE_KEY, recipe)),
+                            grid_point=dict(point)))
     return runs
 
 
@@ -178,11 +185,11 @@ def _die_with_parent():
         pass
 
 
-def train_task(run: dict, recipe_cmd: list[str], events, poll_s: float = 0.5) -> dict:
+def train_task(run: dict, recipe_cmd: list[str], train_overrides: list[str], events, poll_s: float = 0.5) -> dict:
     """Run (or resume) one training run as a subprocess; report start, checkpoints and the end on ``events``.
 
-    ``recipe_cmd``: the training command before the run's own overrides (python, recipe,
-    --config-name ..., the sweep's recipe overrides).
+    ``recipe_cmd``: the training command before the config name (python, recipes/d3qn.py, [--config-dir D]);
+    ``train_overrides``: the sweep's overrides of the recipe, before the run's own.
     Returns ``{"name", "rc", "frames", "seconds", "log"}``.
     """
     import ray
@@ -197,7 +204,7 @@ def train_task(run: dict, recipe_cmd: list[str], events, poll_s: float = 0.5) ->
     start_frames = checkpoint_frames(run_dir) or 0
     node = ray.util.get_node_ip_address()
     report({"event": "start", "name": run["name"], "frames": start_frames, "node": node})
-    cmd = [*recipe_cmd, *run["overrides"]]
+    cmd = [*recipe_cmd, "--config-name", run["recipe"], *train_overrides, *run["overrides"]]
     ckpt = run_dir / "checkpoint.pt"
     stop_file = run_dir / STOP_FILE
     stop_file.unlink(missing_ok=True)
@@ -309,7 +316,8 @@ def sweep_table(runs: list[Run], trials: dict, metric: str, pair: list[str] | No
             v = float(np.mean([t[metric] for t in res]))
             by_group[r.group][r.seed] = v
             per_run.append({"map": m, "run": r.name, "group": r.group, "seed": r.seed, "trials": len(res),
-                            metric: v, "flight_time": float(np.mean([t["flight_time"] for t in res])),
+                            **{k: float(np.mean([t[k] for t in res])) for k in dict.fromkeys(
+                                ["travel_distance", "flight_time", metric])},
                             "collisions": sum(t["end"] == "collision" for t in res)})
         for g in groups:
             v = np.array([by_group[g][s] for s in sorted(by_group[g])])
@@ -331,9 +339,12 @@ def sweep_table(runs: list[Run], trials: dict, metric: str, pair: list[str] | No
 
 def render_table(table: dict) -> str:
     metric = table["metric"]
-    lines = [f"| map | run | seed | trials | {metric} | flight_time | collisions |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['map']} | {r['run']} | {r['seed']} | {r['trials']} | {r[metric]:.2f} | {r['flight_time']:.1f} | "
-              f"{r['collisions']}/{r['trials']} |" for r in table["per_run"]]
+    cols = list(dict.fromkeys(["travel_distance", "flight_time", metric]))
+    lines = [f"| map | run | seed | trials | {' | '.join(cols)} | collisions |", "|---|---|---|---|" + "---|" * len(cols)
+             + "---|"]
+    lines += [f"| {r['map']} | {r['run']} | {r['seed']} | {r['trials']} | "
+              + " | ".join(f"{r[c]:.2f}" for c in cols) + f" | {r['collisions']}/{r['trials']} |"
+              for r in table["per_run"]]
     lines += ["", f"| map | group | seeds | {metric}: mean of seed means | std over seeds |", "|---|---|---|---|---|"]
     lines += [f"| {g['map']} | {g['group']} | {len(g['seeds'])} | {g['mean']:.2f} | {g['std']:.2f} |"
               for g in table["per_group"]]
@@ -361,7 +372,7 @@ def write_outputs(sweep_dir: Path, table: dict, trials: dict, plan: dict):
 # ---------------------------------------------------------------------------------- the driver
 @dataclass
 class SweepSettings:
-    recipe_cmd: list[str]         # python recipes/d3qn.py [--config-dir D] --config-name X
+    recipe_cmd: list[str]         # python recipes/d3qn.py [--config-dir D] (each run adds --config-name)
     train_overrides: list[str]    # the command line's training overrides (before each run's own)
     sweep_dir: str
     num_cpus: float = 1
@@ -443,7 +454,7 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
             start_evaluation(run, frames)
             continue
         c = ray_ctx()
-        pending[c["train"].remote(asdict(run), [*s.recipe_cmd, *s.train_overrides], c["events"])] = ("train", run.name)
+        pending[c["train"].remote(asdict(run), s.recipe_cmd, s.train_overrides, c["events"])] = ("train", run.name)
 
     try:
         while pending:
