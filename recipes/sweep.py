@@ -18,8 +18,9 @@ baseline]}``), every other grid key is a recipe override. Each (grid point, seed
 not trained again. Each finished run then flies ``evaluation.maps`` (``evaluation.trials`` each)
 as one Ray task per map. Writes ``sweep_dir/sweep.md``, ``sweep.json`` (per-run means, seed
 means per group, the ratio of seed means of ``compare.pair`` with a seed-bootstrap 95 %
-interval) and ``trials.csv``. The last line printed is ``seeds_done=N``: runs trained and
-evaluated. Exit status 0 when every run got there.
+interval) and ``trials.csv`` (``table_name`` renames them). The last line printed is
+``seeds_done=N``: runs trained and evaluated. Exit status 0 when every run got there, 130 when
+stopped by Ctrl-C (every training run writes its checkpoint first).
 """
 
 from __future__ import annotations
@@ -141,6 +142,9 @@ def prepare(argv: list[str]):
     pair = s["compare"]["pair"] or (groups[:2] if len(groups) >= 2 else None)
     if pair is not None and (len(pair) != 2 or not set(pair) <= set(groups)):
         raise SystemExit(f"compare.pair={pair}: must name two of the groups {groups}")
+    table_name = str(s["table_name"])
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", table_name):
+        raise SystemExit(f"table_name={table_name!r}: letters, digits, '_', '.' and '-' only (a file name)")
     metrics = ("travel_distance", "flight_time", "net_progress", "bars_crossed")
     if s["compare"]["metric"] not in metrics:
         raise SystemExit(f"compare.metric={s['compare']['metric']!r}: must be one of {', '.join(metrics)}")
@@ -171,7 +175,8 @@ def prepare(argv: list[str]):
                              eval_num_cpus=s["resources"]["eval_num_cpus"], eval_cfg=ev, eval_maps=maps,
                              metric=s["compare"]["metric"], pair=pair,
                              bootstrap_samples=int(s["compare"]["bootstrap_samples"]),
-                             bootstrap_seed=int(s["compare"]["bootstrap_seed"]), ray_init=ray_init)
+                             bootstrap_seed=int(s["compare"]["bootstrap_seed"]), ray_init=ray_init,
+                             table_name=table_name)
     print(f"sweep: {len(runs)} runs of {name} ({len(groups)} groups x {len(s['seeds'])} seeds) in {sweep_dir}; "
           f"{len(maps)} evaluation maps", flush=True)
     return runs, settings
@@ -185,7 +190,7 @@ def main(argv=None) -> int:
     if table is None:  # stopped by Ctrl-C
         print(f"seeds_done={done}", flush=True)
         return 130
-    print((Path(settings.sweep_dir) / "sweep.md").read_text())
+    print((Path(settings.sweep_dir) / f"{settings.table_name}.md").read_text())
     print(f"seeds_done={done}", flush=True)
     return 0 if done == len(runs) else 1
 

@@ -3,6 +3,10 @@
     python studies/seed_study.py combined_cam64 --group cam64 --seeds 0 2 3 --push \\
         --against studies/data/seeds/cam64base_greedy_s0.csv studies/data/seeds/cam64base_greedy_s2.csv ...
 
+New seed studies: ``recipes/sweep.py`` (Ray tasks on this machine or a cluster, the same resume and
+evaluation, a table with the seed-bootstrap interval; docs/scale-out.md) supersedes this pool of
+``--jobs`` subprocesses, which stays for the commands of the kept studies.
+
 RECIPE is a config of studies/config (combined, combined_cam64, baseline_cam64) or of recipes/config
 (d3qn, baseline, smoke, ...); the first is looked up first.
 

@@ -112,7 +112,7 @@ ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
     with open(tmp_path / "killed.log", "w") as log:
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, process_group=0)
         try:
             deadline = time.monotonic() + 300
             while not list(tmp_path.glob("*/checkpoint.pt")):

@@ -9,6 +9,7 @@ seeds: [0, 1, 2]
 grid: null                   # {key: [values]}: one group per point, e.g. {optim.lr: [1e-4, 2.5e-4]};
                              # the key recipe picks the training config: {recipe: [d3qn, baseline]}
 sweep_dir: null              # null: runs/sweep_<config name>; each run in sweep_dir/<group>_s<seed>
+table_name: sweep            # the table's files in sweep_dir: <table_name>.md, .json and trials.csv (<table_name>_trials.csv)
 
 address: null                # null: a local Ray on this machine (or the cluster of RAY_ADDRESS); auto / HOST:PORT: join it
 ray:                         # ray.init of a local Ray

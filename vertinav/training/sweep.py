@@ -358,12 +358,13 @@ def render_table(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_outputs(sweep_dir: Path, table: dict, trials: dict, plan: dict):
-    (sweep_dir / "sweep.json").write_text(json.dumps({**table, "plan": plan}, indent=1, default=str))
-    (sweep_dir / "sweep.md").write_text(render_table(table))
-    rows = [{"map": m, "method": name, "trial": i, **t} for (name, m), res in trials.items() for i, t in enumerate(res)]
+def write_outputs(sweep_dir: Path, table: dict, trials: dict, plan: dict, name: str = "sweep"):
+    """``<name>.md``, ``<name>.json`` and ``<name>_trials.csv`` (``trials.csv`` for the name ``sweep``)."""
+    (sweep_dir / f"{name}.json").write_text(json.dumps({**table, "plan": plan}, indent=1, default=str))
+    (sweep_dir / f"{name}.md").write_text(render_table(table))
+    rows = [{"map": m, "method": run, "trial": i, **t} for (run, m), res in trials.items() for i, t in enumerate(res)]
     if rows:
-        with open(sweep_dir / "trials.csv", "w", newline="") as f:
+        with open(sweep_dir / ("trials.csv" if name == "sweep" else f"{name}_trials.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
@@ -385,6 +386,7 @@ class SweepSettings:
     bootstrap_samples: int = 10000
     bootstrap_seed: int = 0
     ray_init: dict = field(default_factory=dict)
+    table_name: str = "sweep"     # the outputs' file names in sweep_dir
 
 
 def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict]:
@@ -514,5 +516,5 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
     table = sweep_table(runs, evaluated, s.metric, s.pair, s.bootstrap_samples, s.bootstrap_seed)
     plan = {"recipe_cmd": s.recipe_cmd, "train_overrides": s.train_overrides,
             "runs": [asdict(r) for r in runs], "evaluation": settings, "failed": failed}
-    write_outputs(sweep_dir, table, evaluated, plan)
+    write_outputs(sweep_dir, table, evaluated, plan, s.table_name)
     return done, table
