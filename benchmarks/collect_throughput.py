@@ -8,8 +8,9 @@ Every collector runs the recipe's training env and its epsilon-greedy policy thr
 ``--collectors`` remote collectors in sync mode with the weights pushed before every batch, and one
 remote collector with no pushes. Rounds alternate the variants (``--repeats``); medians are printed
 with the min and max, as frames/s and as ratios to the local collector. For one 16-frame batch it
-prints where the Ray collector's extra time goes: the batch's round trip through Ray (a task
-returning a copy of a real batch) and the weight push. Ray starts its worker processes at
+prints where the Ray collector's extra time goes: the same env steps in this process and in a Ray
+worker, the batch's round trip through Ray (a task returning a copy of a real batch, and its
+pickling) and the weight push. Ray starts its worker processes at
 niceness 15 (``RAY_worker_niceness``): on a machine whose CPUs other work also wants, the remote
 collectors get less CPU than this process; ``--worker-niceness 0`` measures without that.
 
@@ -133,6 +134,13 @@ def pickle_seconds(batch, consolidate: bool, reps: int = 20) -> float:
     return (time.perf_counter() - t0) / reps
 
 
+def remote_collect_seconds(name: str, steps: int) -> float:
+    """``collect_seconds`` inside a Ray worker (its niceness, its share of the CPUs)."""
+    import ray
+
+    return ray.get(ray.remote(num_cpus=1)(collect_seconds).remote(name, steps))
+
+
 def worker_niceness() -> int:
     import ray
 
@@ -179,7 +187,8 @@ def main(argv=None):
     for name in runs:
         label = labels.get(name, f"Ray, {name[3:]} collector{'s' if name != 'ray1' else ''}, push every batch")
         print(f"{label:34s}: {med[name]:7.1f} frames/s (min {spread[name][0]:.1f}, max {spread[name][1]:.1f})   "
-              f"ratio {med[name] / med['local']:.2f}   first batch {start[name]:.1f} s after the collector is asked for",
+              f"ratio {med[name] / med['local']:.2f}   first batch {start[name]:.1f} s after the collector is "
+              "asked for",
               flush=True)
     if "ray1_nopush" in med:
         per = {n: fpb / med[n] * 1e3 for n in ("local", "ray1", "ray1_nopush")}
@@ -188,6 +197,11 @@ def main(argv=None):
         pickled = {c: pickle_seconds(batch, c) * 1e3 for c in (True, False)}
         weights = sum(p.numel() * p.element_size() for p in build(cfg)[2].state_dict().values())
         leaves = len(list(batch.keys(True, True)))
+        steps = fpb // drones
+        here = collect_seconds(args.config_name, steps) * 1e3
+        there = remote_collect_seconds(args.config_name, steps) * 1e3
+        print(f"{steps} env steps with the policy ({fpb} frames): {here:.1f} ms in this process, {there:.1f} ms in a "
+              f"Ray worker")
         print(f"one {fpb}-frame batch: local {per['local']:.1f} ms; Ray, 1 collector {per['ray1_nopush']:.1f} ms "
               f"without pushes (+{per['ray1_nopush'] - per['local']:.1f} ms), {per['ray1']:.1f} ms with a push of "
               f"{weights / 1e3:.0f} kB of weights before each (+{per['ray1'] - per['ray1_nopush']:.1f} ms)")

@@ -98,7 +98,7 @@ def test_the_table_has_seed_means_and_a_fixed_seed_bootstrap_interval():
     lo, hi = ratio["ci95"]
     assert lo < 11 / 5 < hi and (lo, hi) == bootstrap_ratio_ci(np.array(td["new"], float), np.array(td["old"], float),
                                                                 2000, 0)
-    paired = np.array(td["new"], float)  # seed pairs are resampled together: a run against itself is 1 in every resample
+    paired = np.array(td["new"], float)  # seed pairs are resampled together: a run against itself is 1 every time
     assert bootstrap_ratio_ci(paired, paired.copy(), 2000, 1) == (1.0, 1.0)
     text = render_table(table)
     assert "new / old: ratio of seed means" in text and "| map_a | 2.20 |" in text

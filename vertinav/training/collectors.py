@@ -98,8 +98,9 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     ``cfg``: the training config (reads ``cfg.collector`` and ``cfg.loss.n_steps``).
     ``make_env_fn``: builds one training env (``train_env_fn(cfg.env)``); the local backend
     calls it only when ``env`` is not given. ``policy``: the exploration policy the learner
-    updates. ``seed``: seeds the collector's envs (remote collectors get consecutive seeds);
-    None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
+    updates. ``seed``: seeds the collector's envs (remote collectors get consecutive seeds) and,
+    for Ray, each remote collector's torch generator (its epsilon-greedy draws) with
+    ``seed + 1000003 * (i + 1)``; None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
     Ray is not running yet (TorchRL starts it then).
     """
     c = collector_settings(cfg.collector)
@@ -143,8 +144,8 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     # a placeholder keeps TorchRL from setting up its gloo scheme; the real updater needs the actors
     placeholder = RayWeightUpdater(policy_weights=TensorDict(), remote_collectors=[])
     k = int(c["num_collectors"])
-    env_fns = [make_env_fn if seed is None else functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1))
-               for i in range(k)]
+    env_fns = [make_env_fn if seed is None else
+               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1)) for i in range(k)]
     collector = Collector(
         env_fns, policy, backend="ray", num_collectors=int(c["num_collectors"]), sync=bool(c["sync"]),
         frames_per_batch=int(c["frames_per_batch"]), total_frames=total, init_random_frames=init_random,
@@ -181,8 +182,3 @@ def _flatten_collectors(td):
         return td.reshape(-1, td.shape[-1])
     return td
 
-
-def policy_weights(policy) -> dict[str, torch.Tensor]:
-    """The policy's parameters and buffers by name (for comparing a local and a remote copy)."""
-    return {k: v.detach().clone() for k, v in {**dict(policy.named_parameters()),
-                                                **dict(policy.named_buffers())}.items()}

@@ -340,8 +340,8 @@ def sweep_table(runs: list[Run], trials: dict, metric: str, pair: list[str] | No
 def render_table(table: dict) -> str:
     metric = table["metric"]
     cols = list(dict.fromkeys(["travel_distance", "flight_time", metric]))
-    lines = [f"| map | run | seed | trials | {' | '.join(cols)} | collisions |", "|---|---|---|---|" + "---|" * len(cols)
-             + "---|"]
+    lines = [f"| map | run | seed | trials | {' | '.join(cols)} | collisions |",
+             "|---|---|---|---|" + "---|" * len(cols) + "---|"]
     lines += [f"| {r['map']} | {r['run']} | {r['seed']} | {r['trials']} | "
               + " | ".join(f"{r[c]:.2f}" for c in cols) + f" | {r['collisions']}/{r['trials']} |"
               for r in table["per_run"]]
@@ -485,7 +485,8 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
                         say(f"[failed] {run.name}: training exited {out['rc']} at {out['frames']} frames"
                             f"{_last_error(out['log'])}; see {out['log']}")
                         continue
-                    say(f"[trained] {run.name}: {out['start_frames']} -> {out['frames']} frames in {out['seconds']:.0f} s")
+                    say(f"[trained] {run.name}: {out['start_frames']} -> {out['frames']} frames "
+                        f"in {out['seconds']:.0f} s")
                     start_evaluation(run, out["frames"])
                 else:
                     trials[(run.name, out["map"])] = out["results"]
