@@ -18,7 +18,6 @@ import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.collectors import Collector
 from torchrl.envs import RewardSum
 
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
@@ -28,6 +27,7 @@ from vertinav.training.checkpoint import (TrainingError, check_finite, collector
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state)
 from vertinav.training.cli import check_command_line, one_line_errors, resume_command
+from vertinav.training.collectors import make_collector, train_env_fn
 from vertinav.training.config import validate
 from vertinav.training.evaluation import fly_greedy
 from vertinav.training.interrupt import StopRequest
@@ -122,11 +122,10 @@ def train(cfg: DictConfig, stop: StopRequest):
     if counters["frames"] >= total:
         print(f"run already complete ({counters['frames']} frames)")
         return counters
-    collector = Collector(env, policy, frames_per_batch=int(cfg.collector.frames_per_batch),
-                          total_frames=total - counters["frames"],
-                          init_random_frames=max(0, int(cfg.collector.init_random_frames) - counters["frames"]),
-                          device="cpu", auto_register_policy_transforms=False)
-    if ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks and n-step window as they were
+    remote = cfg.collector.backend == "ray"  # remote collectors, each with envs of its own (docs/scale-out.md)
+    collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
+                               frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None)
+    if not remote and ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks, n-step window
         load_env_state(env, ckpt["env"])
         load_collector_state(collector, ckpt["collector"])
         load_multistep_state(n_step, ckpt.get("n_step"))
@@ -149,8 +148,8 @@ def train(cfg: DictConfig, stop: StopRequest):
             "target_updater": plain_state(target_updater),
             "counters": dict(counters),
             "rng": rng_state(),
-            "env": env_state(env),  # None for env.num_workers > 1
-            "collector": collector_state(collector),
+            "env": None if remote else env_state(env),  # None for env.num_workers > 1 or remote collectors
+            "collector": None if remote else collector_state(collector),
             "n_step": multistep_state(n_step),
             "window": window,
             "buffer": dump,
@@ -195,6 +194,8 @@ def train(cfg: DictConfig, stop: StopRequest):
                         f"({cfg.optim.lr}) or optim.max_grad_norm ({cfg.optim.max_grad_norm})")
                 window["loss"].append(float(loss))
             policy[-1].step(data.numel())
+            if remote:
+                collector.update_policy_weights_()  # the remote collectors take them at their interval
         t_last = time.perf_counter()
         timers["learn"] += t_last - t0
 

@@ -96,6 +96,18 @@ class CollectorConfig:
     eps_init: float = _key("epsilon at the start of the annealing", "in [0, 1]")
     eps_end: float = _key("epsilon after annealing_frames", "in [0, 1]")
     annealing_frames: int = _key("frames over which epsilon anneals linearly", ">= 1")
+    backend: str = field(default="local", metadata={
+        "doc": "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray (docs/scale-out.md)",
+        "rule": "'local' or 'ray'"})
+    num_collectors: int = field(default=2, metadata={"doc": "remote collectors (backend ray)", "rule": ">= 1"})
+    sync: bool = field(default=True, metadata={
+        "doc": "backend ray: every batch holds an equal share of each collector (needed by n-step returns)"})
+    weight_update_interval: int = field(default=1, metadata={
+        "doc": "backend ray: batches a collector collects with one set of the learner's weights", "rule": ">= 1"})
+    num_cpus: float = field(default=1.0, metadata={"doc": "backend ray: CPUs reserved per collector", "rule": ">= 0"})
+    num_gpus: float = field(default=0.0, metadata={"doc": "backend ray: GPUs reserved per collector", "rule": ">= 0"})
+    memory: Optional[int] = field(default=None, metadata={
+        "doc": "backend ray: bytes reserved per collector; null: no reservation"})
 
 
 @dataclass
@@ -306,6 +318,11 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "collector.eps_init": _unit,
     "collector.eps_end": _unit,
     "collector.annealing_frames": _ge(1),
+    "collector.backend": _one_of("local", "ray"),
+    "collector.num_collectors": _ge(1),
+    "collector.weight_update_interval": _ge(1),
+    "collector.num_cpus": _ge(0),
+    "collector.num_gpus": _ge(0),
     "buffer.size": _ge(1),
     "logger.backend": _one_of("csv", "tensorboard"),
     "logger.log_interval": _ge(1),
