@@ -71,11 +71,16 @@ def test_bad_collector_settings_name_the_key(key, value, rule):
         collector_settings(cfg.collector)
 
 
-ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
+try:
+    import ray
+except ImportError:  # the tests above need no Ray
+    ray = None
 
 
 @pytest.fixture(scope="module")
 def local_ray():
+    if ray is None:
+        pytest.skip("Ray is not installed: pip install -e '.[ray]' (CI installs it)")
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()

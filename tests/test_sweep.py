@@ -106,9 +106,14 @@ def test_the_table_has_seed_means_and_a_fixed_seed_bootstrap_interval():
 
 
 # ------------------------------------------------------------------------------------ a real local Ray
-ray = pytest.importorskip("ray", reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
+try:
+    import ray
+except ImportError:  # the tests above need no Ray
+    ray = None
+needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
 
 
+@needs_ray
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
     with open(tmp_path / "killed.log", "w") as log:
