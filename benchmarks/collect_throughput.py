@@ -5,8 +5,8 @@
 
 Every collector runs the recipe's training env and its epsilon-greedy policy through
 ``make_collector`` and only collects (no learner). One local Ray serves every Ray variant:
-``--collectors`` remote collectors in sync mode with the weights pushed before every batch, and one
-remote collector with no pushes. Rounds alternate the variants (``--repeats``); medians are printed
+``--collectors`` remote collectors in sync mode with ``update_policy_weights_()`` after every batch
+(as the training recipe calls it), and one remote collector with no pushes. Rounds alternate the variants (``--repeats``); medians are printed
 with the min and max, as frames/s and as ratios to the local collector. For one 16-frame batch it
 prints where the Ray collector's extra time goes: the same env steps in this process and in a Ray
 worker, the batch's round trip through Ray (a task returning a copy of a real batch, and its
@@ -52,8 +52,11 @@ def build(cfg):
     return make_env, env, policy
 
 
-def timed(collector, fpb: int) -> tuple[float, float, int, int, object]:
-    """(seconds to the first batch, steady frames/s after it, frames after it, payload bytes of a batch, the batch)."""
+def timed(collector, fpb: int, push: bool = False) -> tuple[float, float, int, int, object]:
+    """(seconds to the first batch, steady frames/s after it, frames after it, payload bytes of a batch, the batch).
+
+    ``push``: ``update_policy_weights_()`` after every batch, as the training recipe calls it.
+    """
     t0 = time.perf_counter()
     it = iter(collector)
     first = next(it)
@@ -62,6 +65,8 @@ def timed(collector, fpb: int) -> tuple[float, float, int, int, object]:
     frames, t1 = 0, time.perf_counter()
     for data in it:
         frames += data.numel()
+        if push:
+            collector.update_policy_weights_()
     dt = time.perf_counter() - t1
     collector.shutdown()
     return t_first, frames / dt, frames, nbytes, first
@@ -91,16 +96,16 @@ def collect_seconds(name: str, steps: int) -> float:
     return (time.perf_counter() - t0) / reps
 
 
-def ray_rate(name: str, frames: int, k: int, interval: int) -> dict:
-    """Ray collector with ``k`` remote collectors, weights pushed every ``interval`` batches (Ray is running)."""
+def ray_rate(name: str, frames: int, k: int, push: bool) -> dict:
+    """Ray collector with ``k`` remote collectors, weights pushed after every batch or never (Ray is running)."""
     fpb = int(recipe_cfg(name).collector.frames_per_batch)
-    cfg = recipe_cfg(name, backend="ray", num_collectors=k, sync=True, weight_update_interval=interval,
+    cfg = recipe_cfg(name, backend="ray", num_collectors=k, sync=True, weight_update_interval=1,
                      total_frames=frames + fpb, init_random_frames=0)
     make_env, _, policy = build(cfg)
     t0 = time.perf_counter()
     collector = make_collector(cfg, make_env, policy, seed=0)
     t_built = time.perf_counter() - t0
-    t_first, fps, n, nbytes, _ = timed(collector, fpb)
+    t_first, fps, n, nbytes, _ = timed(collector, fpb, push)
     return {"start_s": t_built + t_first, "fps": fps, "frames": n, "bytes": nbytes}
 
 
@@ -169,14 +174,14 @@ def main(argv=None):
     t0 = time.perf_counter()
     ray.init(address="local", num_cpus=args.cpus, include_dashboard=False, log_to_driver=False)
     t_init = time.perf_counter() - t0
-    variants = [("local", None, None)] + [(f"ray{k}", k, 1) for k in args.collectors]
+    variants = [("local", None, None)] + [(f"ray{k}", k, True) for k in args.collectors]
     if 1 in args.collectors:
-        variants.append(("ray1_nopush", 1, 10**9))
+        variants.append(("ray1_nopush", 1, False))
     runs = {name: [] for name, _, _ in variants}
     for _ in range(args.repeats):  # rounds alternate the variants, so a busy spell of the machine hits them all
-        for name, k, interval in variants:
+        for name, k, push in variants:
             runs[name].append(local_rate(args.config_name, args.frames) if k is None else
-                              ray_rate(args.config_name, args.frames, k, interval))
+                              ray_rate(args.config_name, args.frames, k, push))
     med = {name: float(np.median([r["fps"] for r in rs])) for name, rs in runs.items()}
     spread = {name: (min(r["fps"] for r in rs), max(r["fps"] for r in rs)) for name, rs in runs.items()}
     start = {name: float(np.median([r["start_s"] for r in rs])) for name, rs in runs.items()}
@@ -204,7 +209,7 @@ def main(argv=None):
               f"Ray worker")
         print(f"one {fpb}-frame batch: local {per['local']:.1f} ms; Ray, 1 collector {per['ray1_nopush']:.1f} ms "
               f"without pushes (+{per['ray1_nopush'] - per['local']:.1f} ms), {per['ray1']:.1f} ms with a push of "
-              f"{weights / 1e3:.0f} kB of weights before each (+{per['ray1'] - per['ray1_nopush']:.1f} ms)")
+              f"{weights / 1e3:.0f} kB of weights after each (+{per['ray1'] - per['ray1_nopush']:.1f} ms)")
         print(f"a Ray task returning a copy of one batch ({nbytes / 1e3:.0f} kB in {leaves} tensors): "
               f"{packed:.1f} ms packed into one storage (as the collectors send it), {loose:.1f} ms as {leaves} "
               f"tensors; pickle + unpickle here: {pickled[True]:.1f} ms packed, {pickled[False]:.1f} ms as tensors")

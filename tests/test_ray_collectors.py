@@ -94,7 +94,7 @@ def test_async_collection_with_n_step_returns_is_refused(local_ray):
 
 
 def test_two_ray_collectors_give_full_batches_and_take_the_pushed_weights(local_ray):
-    """Every batch holds frames_per_batch frames, one drone per row; weights reach the collectors every 2 batches."""
+    """Every batch holds frames_per_batch frames, one drone per row; every 2nd push call reaches the collectors."""
     cfg = smoke_cfg(backend="ray", num_collectors=2, weight_update_interval=2, init_random_frames=0, total_frames=96)
     make_env, env, net, policy = build(cfg)
     local_collector = make_collector(smoke_cfg(total_frames=16, init_random_frames=0), make_env, policy, env=env)
@@ -109,13 +109,14 @@ def test_two_ray_collectors_give_full_batches_and_take_the_pushed_weights(local_
         assert set(data.keys(True, True)) == set(local.keys(True, True))
         assert data["pixels"].shape[-3:] == local["pixels"].shape[-3:] and data["pixels"].dtype == torch.uint8
         seen.append(actions(data))
-        if i == 1:  # the learner changes its weights after batch 1; the next push is before batch 3
+        if i == 2:  # the learner changes its weights after batch 2
             greedy_to(net, policy, GREEDY_ACTION)
+        collector.update_policy_weights_()  # as the recipe, once a batch: calls 2, 4, 6 push (interval 2)
     collector.shutdown()
     assert len(seen) == 6  # 96 frames
-    assert not (seen[2] == GREEDY_ACTION).all(), "batch 2 was collected with weights pushed too early"
-    for batch in seen[3:]:
-        assert (batch == GREEDY_ACTION).all(), "the remote collectors did not take the pushed weights"
+    assert not (seen[3] == GREEDY_ACTION).all(), "call 3 (after batch 2) pushed, though the interval is 2"
+    for batch in seen[4:]:
+        assert (batch == GREEDY_ACTION).all(), "the remote collectors did not take the weights of call 4"
 
 
 def test_ray_collection_is_a_function_of_the_seed(local_ray):

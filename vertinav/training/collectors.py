@@ -3,13 +3,14 @@
 ``make_collector(cfg, make_env_fn, policy, env=env, frames_done=n)`` reads ``cfg.collector``:
 
 - ``backend: local`` (the default): ``torchrl.collectors.Collector`` over ``env`` in this
-  process, exactly as ``recipes/d3qn.py`` builds it.
+  process, the recipe's single-process collector.
 - ``backend: ray``: ``Collector(..., backend="ray")`` (TorchRL's ``RayCollector``) with
   ``num_collectors`` remote collectors; each is a Ray actor that builds its own batched
   ``DroneNavEnv`` with ``make_env_fn`` and acts with a copy of ``policy``. The learner stays
-  in this process. Every ``weight_update_interval`` batches of a collector it gets the
-  learner's current weights (the epsilon of the exploration module is a buffer of the policy,
-  so it travels with them).
+  in this process and calls ``collector.update_policy_weights_()`` after each learning phase,
+  as TorchRL's own training loops do (``recipes/d3qn.py`` too); every
+  ``weight_update_interval``-th call hands each collector the learner's current weights (the
+  epsilon of the exploration module is a buffer of the policy, so it travels with them).
 
 Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
 
@@ -23,7 +24,8 @@ Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
     collecting while the learner learns); batches of different collectors interleave, so
     it is refused with ``loss.n_steps > 1``.
 ``weight_update_interval``
-    batches a collector collects with one set of weights (1: fresh weights before each batch).
+    ``update_policy_weights_()`` calls per push (1: every call pushes; called once a batch, as the
+    recipe does, it is the number of batches a collector collects with one set of weights).
 ``num_cpus``, ``num_gpus``, ``memory``
     Ray resources reserved per remote collector (``memory`` in bytes; null: no reservation).
 
@@ -156,7 +158,7 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
             "remote_configs": remote,
             "ray_init_config": dict(ray_init_config or {}),
             "weight_updater": placeholder,
-            "max_weight_update_interval": int(c["weight_update_interval"]) - 1,
+            "max_weight_update_interval": -1,  # no pushes of its own: the learner's calls push
             "postproc": _flatten_collectors if c["sync"] else None,
         })
     collector.weight_updater = RayWeightUpdater(policy_weights=collector.policy_weights,
