@@ -130,7 +130,7 @@ def train(cfg: DictConfig, stop: StopRequest):
         load_collector_state(collector, ckpt["collector"])
         load_multistep_state(n_step, ckpt.get("n_step"))
     logger = make_logger(cfg.logger, run.path)
-    eval_env = make_eval_env(cfg.env, cfg.logger.eval_map, cfg.logger.eval_max_steps) \
+    eval_env = make_eval_env(cfg.env, cfg.logger.eval_map, cfg.logger.eval_max_steps, int(cfg.logger.eval_episodes)) \
         if cfg.logger.eval_interval else None
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # last: building the collector draws from torch's generator

@@ -278,3 +278,29 @@ def test_malformed_eval_disturbance_is_refused_before_flying(tiny_checkpoint):
 def test_eval_epsilon_out_of_range_is_refused(tiny_checkpoint):
     with pytest.raises(ValueError, match="epsilon"):
         _job(tiny_checkpoint, 1.5)
+
+
+def test_training_time_evaluation_flies_the_protocols_trials(tiny_checkpoint):
+    """The recipe's periodic greedy evaluation is the protocol's flight loop: the same trials
+    (start pose i mod n, the same seed) give the same results as fly_trials directly."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from vertinav.eval.protocol import fly_trials
+    from vertinav.modules import make_qvalue_actor
+    from vertinav.policy import load_q_network
+    from vertinav.training.builders import make_eval_env
+    from vertinav.training.evaluation import fly_greedy
+
+    net, _ = load_q_network(tiny_checkpoint)
+    env_cfg = {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}, "env": {}}
+    env = make_eval_env(env_cfg, "map_a", 15, trials=3)
+    actor = make_qvalue_actor(net, env.action_spec)
+    got = fly_greedy(env, actor, 3, seed=7)
+    starts = env.base_env.sim.map.starts
+    assert len(got) == 3 and all(r["flight_time"] <= 3.0 + 1e-6 for r in got)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        want, paths = fly_trials(make_eval_env(env_cfg, "map_a", 15, trials=3), actor, 3, 7, "direct",
+                                 progress=False)
+    assert got == want
+    for i, p in enumerate(paths):  # trial i from start pose i (perturbed by the env's start noise)
+        assert abs(p[0][0] - starts[i][0]) < 0.5 and abs(p[0][1] - starts[i][1]) < 0.5

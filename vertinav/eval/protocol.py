@@ -14,6 +14,7 @@ import tqdm
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from vertinav.envs import make_env
+from vertinav.envs.config import DEFAULT_ENV_CONFIG
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
@@ -28,16 +29,21 @@ def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noi
     ``camera``: the depth camera the agent was trained with (``load_q_network``'s
     ``info["camera"]``); None keeps the simulator's default.
     """
-    step_time = 0.2
+    step_time = 1.0 / DEFAULT_ENV_CONFIG["control_hz"]
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
            "start_noise": start_noise, "disturbance": disturbance}
     if camera is not None:
         sim["camera"] = dict(camera)
     env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
                     "depth_noise": depth_noise})
-    n_starts = len(load_map(map_name).starts)
-    env.base_env.assign_starts([i % n_starts for i in range(trials)])  # trial i: start pose i mod n
+    assign_trial_starts(env, map_name, trials)
     return env
+
+
+def assign_trial_starts(env, map_name, trials: int):
+    """Trial (drone) i starts from the map's start pose ``i mod n``, as in Table I."""
+    n_starts = len(load_map(map_name).starts)
+    env.base_env.assign_starts([i % n_starts for i in range(trials)])
 
 
 class RandomPolicy:

@@ -38,15 +38,20 @@ def make_train_env(env_cfg) -> torch.nn.Module:
     return _build_env(to_dict(env_cfg), "env")
 
 
-def make_eval_env(env_cfg, map_name: str, max_steps: int):
-    """Greedy-evaluation env: same pipeline, another map, ends on real contact only."""
+def make_eval_env(env_cfg, map_name: str, max_steps: int, trials: int = 1):
+    """Greedy-evaluation env: the training pipeline on another map, one drone per trial, trial i from
+    the map's start pose i mod n (the evaluation protocol's rule); ends on real contact only."""
+    from vertinav.eval.protocol import assign_trial_starts
+
     cfg = to_dict(env_cfg)
     sim = dict(cfg.get("env", {}))
     sim.update(map=map_name, max_steps=int(max_steps), terminate_on_lidar=False, start_indices=None)
     cfg["env"] = sim
-    cfg["num_envs"] = None
+    cfg["num_envs"] = int(trials)
     cfg["num_workers"] = 1
-    return _build_env(cfg, f"logger.eval_map={map_name!r}")
+    env = _build_env(cfg, f"logger.eval_map={map_name!r}")
+    assign_trial_starts(env, map_name, int(trials))
+    return env
 
 
 def make_model(net_cfg, env) -> tuple[torch.nn.Module, torch.nn.Module]:

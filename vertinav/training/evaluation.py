@@ -1,29 +1,18 @@
-"""Greedy flights of a Q policy: travel distance TD and flight time T per trial."""
+"""Greedy flights of a Q policy during training: the evaluation protocol's flight loop."""
 
 from __future__ import annotations
 
-import numpy as np
-import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from vertinav.eval.protocol import fly_trials
 
-@torch.no_grad()
-def fly_greedy(env, policy, episodes: int, seed: int | None = None) -> list[dict]:
-    """Fly ``episodes`` greedy trials; each ends at contact (or Lidar rule) or the step cap."""
-    results = []
-    if seed is not None:
-        env.set_seed(seed)
+
+def fly_greedy(env, policy, trials: int, seed: int) -> list[dict]:
+    """Fly ``trials`` greedy trials side by side in ``env`` (``make_eval_env``: one drone each) through
+    :func:`vertinav.eval.protocol.fly_trials`; each ends at real contact or the step cap.
+
+    Returns one dict per trial: ``travel_distance``, ``flight_time``, ``end`` and action counts.
+    """
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(episodes):
-            roll = env.rollout(max_steps=10**7, policy=policy, break_when_any_done=True, auto_reset=True)
-            last = roll[-1]["next"]
-            actions = roll["action"].float().argmax(-1)
-            results.append({
-                "travel_distance": float(last["travel_distance"]),
-                "flight_time": float(last["flight_time"]),
-                "return": float(roll["next", "reward"].sum()),
-                "collided": bool(last["terminated"]),
-                "steps": int(roll.shape[0]),
-                "action_counts": np.bincount(actions.numpy(), minlength=env.action_spec.space.n).tolist(),
-            })
+        results, _ = fly_trials(env, policy, trials, seed, "greedy evaluation", progress=False)
     return results
