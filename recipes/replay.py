@@ -180,8 +180,10 @@ def main(argv=None) -> dict:
     frame_timeout = args.frame_timeout if args.frame_timeout is not None else float(meta.get("frame_timeout", 0.5))
     scale = {"max_linear": DEFAULT_MAX_LINEAR, "max_angular": DEFAULT_MAX_ANGULAR,
              "max_vertical": DEFAULT_MAX_VERTICAL, **(meta.get("twist_scale") or {})}
+    # offline the processing time is not flight time: a slow (or loaded) machine must not turn a
+    # recorded frame into an inference-timeout hover, so the timeout is a day
     runner = PolicyRunner(args.checkpoint, envelope=meta.get("envelope"), frame_timeout=frame_timeout,
-                          max_faults=args.max_faults, twist_scale=scale)
+                          max_faults=args.max_faults, twist_scale=scale, inference_timeout=86400.0)
     depth, stamps = _depth_frames(flight, args, runner)
     rows = replay(flight, runner, args.watchdog_hz, args.every_frame, depth, stamps, scale)
     out = args.out or args.recording.with_name(args.recording.stem + "_replay")
