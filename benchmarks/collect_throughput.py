@@ -164,6 +164,9 @@ def main(argv=None):
     ap.add_argument("--worker-niceness", type=int, default=None,
                     help="niceness of Ray's worker processes (RAY_worker_niceness; Ray's default: 15)")
     args = ap.parse_args(argv)
+    if args.frames < 1 or args.repeats < 1 or any(k < 1 for k in args.collectors) or \
+            (args.cpus is not None and args.cpus < 1):
+        raise SystemExit("--frames, --repeats, --collectors and --cpus must be >= 1")
     if args.worker_niceness is not None:
         os.environ["RAY_worker_niceness"] = str(args.worker_niceness)
     torch.set_num_threads(1)  # as a remote collector (Ray sets one thread for a 1-CPU actor)
