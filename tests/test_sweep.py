@@ -113,6 +113,24 @@ except ImportError:  # the tests above need no Ray
 needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed: pip install -e '.[ray]' (CI installs it)")
 
 
+def _wait_until_no_process_names(path: Path, timeout: float):
+    """Until no live process has ``path`` on its command line (the training runs of a sweep into it)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        alive = []
+        for proc_dir in Path("/proc").iterdir():
+            try:
+                if proc_dir.name.isdigit() and str(path) in (proc_dir / "cmdline").read_bytes().decode(errors="replace") \
+                        and (proc_dir / "stat").read_text().split(") ")[-1][:1] not in "ZX":
+                    alive.append(proc_dir.name)
+            except OSError:
+                continue
+        if not alive:
+            return
+        assert time.monotonic() < deadline, f"processes {alive} still run in {path} {timeout} s after the kill"
+        time.sleep(0.2)
+
+
 @needs_ray
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
@@ -124,9 +142,11 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
                 assert proc.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
                 assert time.monotonic() < deadline, "no checkpoint after 300 s"
                 time.sleep(0.05)
-        finally:  # the sweep, its Ray and its training processes: all of them, at once
+        finally:  # the sweep and its Ray, at once
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    # a training process outside that group gets SIGTERM as its Ray worker dies: it writes one more checkpoint
+    _wait_until_no_process_names(tmp_path, timeout=120)
     at_kill = {name: checkpoint_frames(tmp_path / name) for name in ("smoke_s0", "smoke_s1")}
     resumed = {name: frames for name, frames in at_kill.items() if frames}
     assert resumed and all(frames < SMOKE_FRAMES for frames in resumed.values()), at_kill

@@ -176,8 +176,8 @@ def checkpoint_frames(run_dir: str | Path) -> int | None:
 def _die_with_parent():
     """The training process gets SIGTERM when the Ray worker that started it dies (Linux: PR_SET_PDEATHSIG).
 
-    The recipe answers SIGTERM by checkpointing after its batch and exiting, so a stopped sweep
-    (Ctrl-C, ``ray stop``) leaves no training behind and loses at most one batch.
+    No training outlives its task, whatever ended the worker; the recipe answers SIGTERM by
+    checkpointing after its batch (unless Ray's own clean-up of the worker's children kills it first).
     """
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
