@@ -25,11 +25,11 @@ import torch
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.eval.protocol import fly_trials, trial_env
+from vertinav.eval.splits import check_validation_maps
 from vertinav.modules import make_qvalue_actor
 from vertinav.policy import CheckpointError, load_q_network
 
-DEFAULT_VALIDATION_MAPS = ("train", "procedural:80001", "procedural:80002")
-TEST_MAPS = {"map_a", "map_b", "map_c", "procedural:90001", "procedural:90002", "procedural:90003"}
+DEFAULT_VALIDATION_MAPS = ("train", "procedural:80001", "procedural:80002")  # the kept selection study's maps
 _SNAPSHOT = re.compile(r"frames_(\d+)\.pt$")
 
 
@@ -46,9 +46,7 @@ def run_snapshots(run_dir: str | Path, min_frames: int = 0) -> list[tuple[int, P
 def validate_policy(path: str | Path, maps=DEFAULT_VALIDATION_MAPS, trials: int = 10, cap_s: float = 200.0,
                     seed: int = 4321, start_noise=None) -> dict:
     """Greedy flights of one checkpoint on each validation map; per-map and overall figures."""
-    leaked = TEST_MAPS.intersection(maps)
-    if leaked:
-        raise ValueError(f"validation maps {sorted(leaked)} are test maps of the Table I protocol")
+    check_validation_maps(maps, allow_training=True)
     net, info = load_q_network(path)
     image = dict(info["image"], size=(info["height"], info["width"]))
     noise = start_noise or {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}

@@ -62,7 +62,7 @@ logger:
   backend: csv             # csv | tensorboard
   log_interval: 2000       # frames
   eval_interval: 20000     # frames; 0 disables the periodic greedy evaluation
-  eval_map: map_a
+  eval_map: procedural:80001   # a validation map (vertinav/eval/splits.py): never a test map
   eval_episodes: 2
   eval_max_steps: 500
 

@@ -120,7 +120,7 @@ class LoggerConfig:
     backend: str = _key("'csv' (run_dir/logs/scalars/*.csv) or 'tensorboard'", "'csv' or 'tensorboard'")
     log_interval: int = _key("frames between logged scalars", ">= 1")
     eval_interval: int = _key("frames between greedy evaluations; 0: none", ">= 0")
-    eval_map: str = _key("map of the greedy evaluation (a test map, never the training maze)", "a map name or path")
+    eval_map: str = _key("map of the greedy evaluation (a validation map: neither the training maze nor a test map)", "a map name or path")
     eval_episodes: int = _key("greedy trials per evaluation", ">= 1")
     eval_max_steps: int = _key("step cap of an evaluation trial", ">= 1")
 

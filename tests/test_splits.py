@@ -1,0 +1,34 @@
+"""Map roles (vertinav/eval/splits.py): validation maps are neither training nor test maps."""
+
+import pytest
+from omegaconf import OmegaConf
+
+from vertinav.envs.maps import load_map
+from vertinav.eval.splits import (GENERALISATION_MAPS, TEST_MAPS, TRAINING_MAPS, VALIDATION_MAPS,
+                                  check_validation_maps)
+
+
+def test_the_roles_are_disjoint_and_every_map_loads():
+    roles = [set(TRAINING_MAPS), set(VALIDATION_MAPS), set(TEST_MAPS), set(GENERALISATION_MAPS)]
+    assert sum(len(r) for r in roles) == len(set().union(*roles))
+    layouts = {name: load_map(name) for name in VALIDATION_MAPS}
+    assert len({repr((m.corridor, m.obstacles)) for m in layouts.values()}) == len(VALIDATION_MAPS)  # three worlds
+
+
+@pytest.mark.parametrize("bad", ["map_b", "procedural:90002"])
+def test_a_test_map_is_refused_as_validation(bad):
+    with pytest.raises(ValueError, match="test maps of the Table I protocol"):
+        check_validation_maps([VALIDATION_MAPS[0], bad])
+
+
+def test_the_training_maze_is_refused_unless_allowed():
+    with pytest.raises(ValueError, match="training maze"):
+        check_validation_maps(["train", *VALIDATION_MAPS])
+    assert check_validation_maps(["train"], allow_training=True) == ("train",)
+    with pytest.raises(ValueError, match="no validation maps"):
+        check_validation_maps([])
+
+
+def test_the_training_recipe_evaluates_on_a_validation_map():
+    cfg = OmegaConf.load("recipes/config/d3qn.yaml")
+    assert cfg.logger.eval_map == VALIDATION_MAPS[0]
