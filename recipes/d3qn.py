@@ -34,6 +34,7 @@ from vertinav.training.interrupt import StopRequest
 from vertinav.training.learner import gradient_step
 from vertinav.training.progress import Progress, quiet_library_logs
 from vertinav.training.replay import dump_buffer, load_buffer, prune_dumps
+from vertinav.training.resets import shrink_and_perturb
 from vertinav.training.rundir import RunDir
 
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
@@ -88,10 +89,11 @@ def train(cfg: DictConfig, stop: StopRequest):
     policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
     loss_module, target_updater = make_loss(actor, cfg.loss)
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss)
+    buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss, cfg.augment)
 
     counters = {"frames": 0, "updates": 0, "episodes": 0}
     learn_from = int(cfg.collector.init_random_frames)  # frames collected before the first gradient step
+    reset_every = int(cfg.optim.reset_interval)
     term_keys = list(env.observation_spec["reward_terms"].keys())
     window = {k: [] for k in ["return", "td", "loss", *(f"term_{k}" for k in term_keys)]}
     if ckpt is None and cfg.checkpoint.init_from:  # fine-tuning: another run's weights, a fresh run otherwise
@@ -187,6 +189,8 @@ def train(cfg: DictConfig, stop: StopRequest):
                 loss = gradient_step(loss_module, optimizer, target_updater, buffer.sample(),
                                      cfg.optim.max_grad_norm)
                 counters["updates"] += 1
+                if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
+                    shrink_and_perturb(net, float(cfg.optim.reset_shrink))
                 if not torch.isfinite(loss):
                     raise TrainingError(
                         f"non-finite loss ({float(loss)}) at update {counters['updates']}, {counters['frames']} "

@@ -32,6 +32,7 @@ network:
   shift: forward           # forward (paper, s = 5) | bidirectional (TSM) | none (ablation)
   channels: [8, 16, 16]     # sized for CPU training (benchmarks/learner_micro.py)
   hidden: 128
+  norm: none               # none (paper) | layer: LayerNorm before every ReLU (PQN)
 
 loss:
   gamma: 0.99              # lineage
@@ -46,6 +47,11 @@ optim:
   max_grad_norm: 10.0
   batch_size: 32           # lineage: 16-32
   updates_per_batch: 8     # gradient steps per 16-frame batch: update-to-data ratio 0.5
+  reset_interval: 0        # gradient steps between shrink-and-perturb resets (BBF); 0: none
+  reset_shrink: 0.5        # theta <- 0.5 theta + 0.5 fresh init at each reset
+
+augment:
+  random_shift: 0          # DrQ: shift each sampled depth stack by up to N pixels; 0: none
 
 collector:
   total_frames: 150000

@@ -38,10 +38,12 @@ __all__ = [
     "make_egreedy",
     "ARCHS",
     "SHIFTS",
+    "NORMS",
 ]
 
 ARCHS = ("tsm", "stacked")
 SHIFTS = ("forward", "bidirectional", "none")
+NORMS = ("none", "layer")
 
 # (kernel, stride, padding) of conv1..conv3.
 _CONV_GEOMETRY = ((5, 2, 2), (3, 2, 1), (3, 2, 1))
@@ -51,6 +53,36 @@ def _conv_out(size: int) -> int:
     for k, s, p in _CONV_GEOMETRY:
         size = (size + 2 * p - k) // s + 1
     return size
+
+
+class ChannelLayerNorm(nn.Module):
+    """LayerNorm over the channels of each pixel of a ``[N, C, H, W]`` map (PQN's conv LayerNorm).
+
+    Normalises every pixel's ``C`` features to zero mean and unit variance, then applies a
+    learned per-channel gain and bias; the layout (channels-last or not) is kept.
+    """
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(int(channels))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(x.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
+
+
+def _conv_norms(module: nn.Module, norm: str, channels: Sequence[int]) -> None:
+    if norm not in NORMS:
+        raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+    # without norms (None) the module tree, and so a checkpoint's keys, is the paper network's
+    norms = [ChannelLayerNorm(c) if norm == "layer" else None for c in channels]
+    module.norm1, module.norm2, module.norm3 = norms
+
+
+def _conv_block(module: nn.Module, i: int, y: torch.Tensor) -> torch.Tensor:
+    """``relu(norm_i(conv_i(y)))``; ``norm_i`` only where the network has norms."""
+    y = getattr(module, f"conv{i}")(y)
+    norm = getattr(module, f"norm{i}")
+    return F.relu(y if norm is None else norm(y))
 
 
 def _check_channels(channels: Sequence[int]) -> tuple[int, int, int]:
@@ -70,15 +102,20 @@ class DuelingHead(nn.Module):
     read ``V`` and ``A`` directly.
     """
 
-    def __init__(self, in_features: int, hidden: int, num_actions: int) -> None:
+    def __init__(self, in_features: int, hidden: int, num_actions: int, norm: str = "none") -> None:
         super().__init__()
         self.num_actions = int(num_actions)
         self.fc = nn.Linear(in_features, hidden)
+        # PQN (Gallici et al. 2024): LayerNorm before the non-linearity; None keeps the paper's module tree
+        self.fc_norm = nn.LayerNorm(hidden) if norm == "layer" else None
         self.value = nn.Linear(hidden, 1)
         self.advantage = nn.Linear(hidden, self.num_actions)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        h = F.relu(self.fc(features))
+        h = self.fc(features)
+        if self.fc_norm is not None:
+            h = self.fc_norm(h)
+        h = F.relu(h)
         v = self.value(h)
         a = self.advantage(h)
         return v + a - a.mean(-1, keepdim=True)
@@ -160,6 +197,7 @@ class TSMQNetwork(_FramesQNetworkBase):
         fold_div: ``s``, a ``1/s`` fraction of channels is shifted each way;
             ``None``: 5 for ``"forward"``, 8 for ``"bidirectional"``.
         input_scale: factor applied after float conversion.
+        norm: ``"none"`` (paper) or ``"layer"`` (LayerNorm before each ReLU, PQN).
 
     Returns (``forward``): action values of shape ``[*batch, num_actions]``.
     """
@@ -175,6 +213,7 @@ class TSMQNetwork(_FramesQNetworkBase):
         shift: str = "forward",
         fold_div: int | None = None,
         input_scale: float = 1.0 / 255.0,
+        norm: str = "none",
     ) -> None:
         super().__init__()
         self._init_common(num_actions, frames, height, width, input_scale)
@@ -193,8 +232,10 @@ class TSMQNetwork(_FramesQNetworkBase):
         else:
             self.shift1 = TemporalShift(shift, fold_div)
             self.shift2 = TemporalShift(shift, fold_div)
+        _conv_norms(self, norm, self.channels)
+        self.norm = norm
         in_features = self.frames * c3 * self.feat_h * self.feat_w
-        self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+        self.head = DuelingHead(in_features, int(hidden), self.num_actions, norm)
         self.to(memory_format=torch.channels_last)  # conv weights in the activations' layout
 
     def _shift(self, shift: nn.Module, y: torch.Tensor, b: int) -> torch.Tensor:
@@ -208,11 +249,11 @@ class TSMQNetwork(_FramesQNetworkBase):
         # channels-last activations: oneDNN's fastest layout for these small convolutions on CPU
         # (benchmarks/learner_micro.py); the values are those of the default layout.
         y = x.reshape(b * self.frames, 1, self.height, self.width).contiguous(memory_format=torch.channels_last)
-        y = F.relu(self.conv1(y))
+        y = _conv_block(self, 1, y)
         y = self._shift(self.shift1, y, b)
-        y = F.relu(self.conv2(y))
+        y = _conv_block(self, 2, y)
         y = self._shift(self.shift2, y, b)
-        y = F.relu(self.conv3(y))
+        y = _conv_block(self, 3, y)
         q = self.head(y.reshape(b, -1))
         return q.reshape(*batch_shape, self.num_actions)
 
@@ -236,6 +277,7 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         channels: Sequence[int] = (16, 32, 32),
         hidden: int = 256,
         input_scale: float = 1.0 / 255.0,
+        norm: str = "none",
     ) -> None:
         super().__init__()
         self._init_common(num_actions, frames, height, width, input_scale)
@@ -245,20 +287,22 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         self.conv1 = nn.Conv2d(self.frames, c1, k1, stride=s1, padding=p1)
         self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
+        _conv_norms(self, norm, self.channels)
+        self.norm = norm
         in_features = c3 * self.feat_h * self.feat_w
-        self.head = DuelingHead(in_features, int(hidden), self.num_actions)
+        self.head = DuelingHead(in_features, int(hidden), self.num_actions, norm)
         self.to(memory_format=torch.channels_last)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         x, batch_shape = self._prepare(pixels)
-        y = F.relu(self.conv1(x.contiguous(memory_format=torch.channels_last)))
-        y = F.relu(self.conv2(y))
-        y = F.relu(self.conv3(y))
+        y = _conv_block(self, 1, x.contiguous(memory_format=torch.channels_last))
+        y = _conv_block(self, 2, y)
+        y = _conv_block(self, 3, y)
         q = self.head(y.reshape(x.shape[0], -1))
         return q.reshape(*batch_shape, self.num_actions)
 
 
-_CFG_KEYS = ("arch", "shift", "channels", "hidden", "fold_div", "input_scale")
+_CFG_KEYS = ("arch", "shift", "channels", "hidden", "fold_div", "input_scale", "norm")
 
 
 def make_q_network(
@@ -279,7 +323,10 @@ def make_q_network(
     * ``channels``: three conv widths, default ``(16, 32, 32)``;
     * ``hidden``: head hidden width, default 256;
     * ``fold_div``: the shift divisor ``s`` (``arch="tsm"`` only);
-    * ``input_scale``: default ``1/255``.
+    * ``input_scale``: default ``1/255``;
+    * ``norm``: ``"none"`` (default, the paper's network) or ``"layer"``: LayerNorm before every
+      ReLU, over the channels of each pixel after a convolution and over the head's hidden layer
+      (PQN, Gallici et al. 2024).
 
     Unknown keys raise :class:`ValueError` naming the key.
     """
@@ -299,6 +346,8 @@ def make_q_network(
         kwargs["hidden"] = int(cfg["hidden"])
     if cfg.get("input_scale") is not None:
         kwargs["input_scale"] = float(cfg["input_scale"])
+    if cfg.get("norm") is not None:
+        kwargs["norm"] = str(cfg["norm"])
     if arch == "tsm":
         if cfg.get("shift") is not None:
             kwargs["shift"] = cfg["shift"]

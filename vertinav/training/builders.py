@@ -17,6 +17,7 @@ from torchrl.record.loggers import get_logger
 from vertinav.envs import make_env
 from vertinav.modules import make_egreedy, make_q_network, make_qvalue_actor
 from vertinav.objectives import make_d3qn_loss
+from vertinav.training.augment import RandomShift
 from vertinav.training.config import ConfigError
 
 
@@ -85,13 +86,16 @@ def make_loss(actor, loss_cfg):
                           hard_update_period=c["hard_update_period"], loss_function=c["loss_function"])
 
 
-def make_replay(buffer_cfg, batch_size: int, loss_cfg):
+def make_replay(buffer_cfg, batch_size: int, loss_cfg, augment_cfg=None):
     """Uniform replay (``LazyTensorStorage``) and, for ``loss.n_steps > 1``, TorchRL's ``MultiStepTransform``.
 
     The n-step transform keeps the last n steps of every drone across collector batches; DQNLoss
-    then discounts by ``gamma ** steps_to_next_obs``.
+    then discounts by ``gamma ** steps_to_next_obs``. With ``augment.random_shift > 0`` every
+    sampled batch goes through DrQ's :class:`~vertinav.training.augment.RandomShift`.
     """
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(buffer_cfg.size)), batch_size=int(batch_size))
+    pad = int(augment_cfg.random_shift) if augment_cfg is not None else 0
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(buffer_cfg.size)), batch_size=int(batch_size),
+                                    transform=RandomShift(pad) if pad else None)
     n_steps = int(loss_cfg.n_steps)
     n_step = MultiStepTransform(n_steps, float(loss_cfg.gamma)) if n_steps > 1 else None
     return buffer, n_step

@@ -67,6 +67,9 @@ class NetworkConfig:
                       "'forward', 'bidirectional' or 'none' ('none' with arch=stacked)")
     channels: List[int] = _key("widths of the three conv layers", "three integers >= 1")
     hidden: int = _key("width of the dueling head's hidden layer", ">= 1")
+    norm: str = field(default="none", metadata={
+        "doc": "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
+        "rule": "'none' or 'layer'"})
 
 
 @dataclass
@@ -85,6 +88,19 @@ class OptimConfig:
     max_grad_norm: float = _key("gradient norm clip", "> 0")
     batch_size: int = _key("transitions per gradient step", ">= 1")
     updates_per_batch: int = _key("gradient steps per collected batch", ">= 1")
+    reset_interval: int = field(default=0, metadata={
+        "doc": "gradient steps between shrink-and-perturb resets of the online network (BBF); 0: none",
+        "rule": ">= 0"})
+    reset_shrink: float = field(default=0.5, metadata={
+        "doc": "the resets' shrink factor: theta <- a * theta + (1 - a) * fresh init (0: full reset)",
+        "rule": "in [0, 1]"})
+
+
+@dataclass
+class AugmentConfig:
+    random_shift: int = field(default=0, metadata={
+        "doc": "DrQ random shift of each sampled depth stack, up to this many pixels each way; 0: none",
+        "rule": ">= 0"})
 
 
 @dataclass
@@ -146,6 +162,7 @@ class TrainConfig:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -302,6 +319,7 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "network.shift": _one_of("forward", "bidirectional", "none"),
     "network.channels": lambda v: len(v) == 3 and all(_num(x) and x >= 1 for x in v),
     "network.hidden": _ge(1),
+    "network.norm": _one_of("none", "layer"),
     "loss.gamma": _unit,
     "loss.tau": lambda v: _num(v) and 0.0 < v <= 1.0,
     "loss.target_update": _one_of("soft", "hard"),
@@ -312,6 +330,9 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "optim.max_grad_norm": _gt(0),
     "optim.batch_size": _ge(1),
     "optim.updates_per_batch": _ge(1),
+    "optim.reset_interval": _ge(0),
+    "optim.reset_shrink": _unit,
+    "augment.random_shift": _ge(0),
     "collector.total_frames": _ge(1),
     "collector.frames_per_batch": _ge(1),
     "collector.init_random_frames": _ge(0),
