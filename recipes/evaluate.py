@@ -41,6 +41,7 @@ from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
+from vertinav.eval.splits import check_validation_maps
 from vertinav.policy import CheckpointError, load_q_network
 
 PAPER_TABLE1 = {  # TD (m), T (s)
@@ -96,6 +97,17 @@ def check_config(cfg: dict):
         raise SystemExit(f"evaluation config: maps must be a non-empty list of map names, got {cfg['maps']!r:.80}")
     if not isinstance(cfg["methods"], dict) or not cfg["methods"]:
         raise SystemExit("evaluation config: methods must name at least one method (name: checkpoint or null)")
+    role = cfg.get("role", "test")
+    if role not in ("test", "validation"):
+        raise SystemExit(f"evaluation config: role must be 'test' or 'validation', got {role!r:.40}")
+    if role == "validation":  # choices are made here: no test map, no training maze, no generalisation map
+        try:
+            check_validation_maps(cfg["maps"])
+        except ValueError as err:
+            raise SystemExit(f"evaluation config (role: validation): {err}") from None
+        if cfg.get("generalisation"):
+            raise SystemExit("evaluation config (role: validation): generalisation maps are test maps; "
+                             "set generalisation: null")
 
 
 def picture_name(map_name: str) -> str:
@@ -129,16 +141,18 @@ def main(argv=None):
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
                        "- evaluate\n" in p.read_text())
         raise SystemExit(f"no evaluation config {args.config_name!r} in {CONFIG_DIR}; known: {known}")
+    short = {}  # the short forms go first: an explicit override (generalisation.trials=2) still wins
     if args.quick:
-        overrides = [f"{k}={v}" for k, v in QUICK.items()] + overrides
+        short.update(QUICK)
         print("quick look: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()) + " (the protocol: 35 trials, "
               "1000 s)", flush=True)
     if args.trials is not None:
         if args.trials < 1:
             raise SystemExit(f"--trials must be >= 1, got {args.trials}")
-        # the short form goes first: an explicit override (generalisation.trials=2) still wins
-        overrides = [f"trials={args.trials}", f"generalisation.trials={args.trials}"] + overrides
-    cfg = load_config(config, overrides)
+        short.update({"trials": args.trials, "generalisation.trials": args.trials})
+    if short and not load_config(config, overrides).get("generalisation"):  # e.g. the validation protocol
+        short = {k: v for k, v in short.items() if not k.startswith("generalisation.")}
+    cfg = load_config(config, [f"{k}={v}" for k, v in short.items()] + overrides)
     if args.maps is not None:
         cfg["maps"] = [m.strip() for m in args.maps.split(",")]
         if not all(cfg["maps"]):

@@ -304,3 +304,17 @@ def test_training_time_evaluation_flies_the_protocols_trials(tiny_checkpoint):
     assert got == want
     for i, p in enumerate(paths):  # trial i from start pose i (perturbed by the env's start noise)
         assert abs(p[0][0] - starts[i][0]) < 0.5 and abs(p[0][1] - starts[i][1]) < 0.5
+
+
+def test_the_validation_protocol_flies_only_validation_maps(tmp_path):
+    """--config-name validation: procedural maps 80001-80003, no generalisation maps; a test map is refused."""
+    from vertinav.eval.splits import VALIDATION_MAPS
+
+    for bad, why in (("maps=[map_a]", "test maps"), ("maps=[train]", "training maze"),
+                     ("generalisation={seeds: [90001], trials: 1}", "generalisation")):
+        with pytest.raises(SystemExit, match=why):
+            EVALUATE.main(["--config-name", "validation", bad])
+    summary = EVALUATE.main(["--config-name", "validation", "--trials", "1", "flight_time_cap=1.0",
+                             "methods.baseline=null", "methods.proposed=null", f"out_dir={tmp_path}", "jobs=1"])
+    assert list(summary) == list(VALIDATION_MAPS)
+    assert all(summary[m]["random"]["trials"] == 1 for m in VALIDATION_MAPS)

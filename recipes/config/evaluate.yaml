@@ -1,5 +1,6 @@
 # Table I protocol (paper §V-B): random, baseline-trained and proposed-trained agents
 # on test maps A, B, C; 35 trials each; same actions, speeds and collision rule for all.
+role: test                      # test: Table I's maps; validation: refuses any test map (recipes/config/validation.yaml)
 seed: 1234                      # start poses and perturbations: the same trials for every method
 trials: 35
 maps: [map_a, map_b, map_c]
