@@ -114,21 +114,39 @@ class DroneNavEnv(EnvBase):
         n = self.sim.num_actions
         if action.shape != (n,):
             raise ValueError(f"invalid action: expected a one-hot tensor of shape ({n},), got shape {tuple(action.shape)}")
-        a = action.detach().to("cpu")
+        return self.action_indices(action.unsqueeze(0))[0]
+
+    def action_indices(self, actions: torch.Tensor) -> list[int]:
+        """Indices of a ``[drones, num_actions]`` batch of one-hot actions, checked in one pass.
+
+        A row that is not one-hot is a ValueError naming the first such row's values.
+        """
+        n = self.sim.num_actions
+        a = actions.detach().to("cpu")
         ones = a != 0
-        if int(ones.sum()) != 1 or (a[ones] != 1).any():
-            raise ValueError(f"invalid action {a.tolist()}: expected exactly one entry equal to 1 (one-hot over {n} actions)")
-        return int(ones.nonzero()[0, 0])
+        bad = (ones.sum(-1) != 1) | (ones & (a != 1)).any(-1)
+        if bool(bad.any()):
+            row = a[int(bad.nonzero()[0, 0])]
+            raise ValueError(f"invalid action {row.tolist()}: expected exactly one entry equal to 1 "
+                             f"(one-hot over {n} actions)")
+        return ones.to(torch.uint8).argmax(-1).tolist()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = tensordict["action"]
+        n = self.sim.num_actions
+        if actions.dim() == 0 or actions.shape[-1] != n:
+            raise ValueError(f"invalid action: expected a one-hot tensor of shape ({n},) per drone, "
+                             f"got shape {tuple(actions.shape)}")
         if not self.batch_size:
+            if actions.shape != (n,):
+                raise ValueError(f"invalid action: expected a one-hot tensor of shape ({n},), "
+                                 f"got shape {tuple(actions.shape)}")
             actions = actions.unsqueeze(0)
         elif actions.shape[:-1] != self.batch_size:
             raise ValueError(f"invalid action batch: expected shape {(*self.batch_size, self.sim.num_actions)}, "
                              f"got {tuple(actions.shape)}")
-        for i, sim in enumerate(self.sims):
-            self._last[i] = sim.step(self.action_index(actions[i]))
+        for i, (sim, index) in enumerate(zip(self.sims, self.action_indices(actions))):
+            self._last[i] = sim.step(index)
         return self._to_tensordict(self._last)
 
     def assign_starts(self, start_indices: list[int]):
