@@ -37,6 +37,11 @@ def _key(doc: str, rule: str = "") -> Any:
     return field(default="???", metadata={"doc": doc, "rule": rule})
 
 
+def _opt(default: Any, doc: str, rule: str = "") -> Any:
+    """A schema field with a default of its own: a key that configs from before it existed may lack."""
+    return field(default=default, metadata={"doc": doc, "rule": rule})
+
+
 # ----------------------------------------------------------------------------------------- schema
 @dataclass
 class ImageConfig:
@@ -67,16 +72,16 @@ class NetworkConfig:
                       "'forward', 'bidirectional' or 'none' ('none' with arch=stacked)")
     channels: List[int] = _key("widths of the three conv layers", "three integers >= 1")
     hidden: int = _key("width of the dueling head's hidden layer", ">= 1")
-    norm: str = field(default="none", metadata={
-        "doc": "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
-        "rule": "'none' or 'layer'"})
+    norm: str = _opt("none", "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
+                     "'none' or 'layer'")
 
 
 @dataclass
 class LossConfig:
     gamma: float = _key("discount factor", "in [0, 1]")
     tau: float = _key("soft target update factor (Eq. 6)", "in (0, 1]")
-    target_update: str = _key("'soft' (Eq. 6, every step) or 'hard' (copy every hard_update_period)", "'soft' or 'hard'")
+    target_update: str = _key("'soft' (Eq. 6, every step) or 'hard' (copy every hard_update_period)",
+                              "'soft' or 'hard'")
     hard_update_period: int = _key("gradient steps between hard target copies", ">= 1")
     loss_function: str = _key("TD loss: 'smooth_l1' (Huber), 'l2' or 'l1'", "'smooth_l1', 'l2' or 'l1'")
     n_steps: int = _key("n-step returns (1: the paper's one-step target, Eq. 5)", ">= 1")
@@ -88,19 +93,16 @@ class OptimConfig:
     max_grad_norm: float = _key("gradient norm clip", "> 0")
     batch_size: int = _key("transitions per gradient step", ">= 1")
     updates_per_batch: int = _key("gradient steps per collected batch", ">= 1")
-    reset_interval: int = field(default=0, metadata={
-        "doc": "gradient steps between shrink-and-perturb resets of the online network (BBF); 0: none",
-        "rule": ">= 0"})
-    reset_shrink: float = field(default=0.5, metadata={
-        "doc": "the resets' shrink factor: theta <- a * theta + (1 - a) * fresh init (0: full reset)",
-        "rule": "in [0, 1]"})
+    reset_interval: int = _opt(0, "gradient steps between shrink-and-perturb resets of the online network (BBF); "
+                                  "0: none", ">= 0")
+    reset_shrink: float = _opt(0.5, "the resets' shrink factor a: theta <- a theta + (1 - a) fresh init (0: full reset)",
+                               "in [0, 1]")
 
 
 @dataclass
 class AugmentConfig:
-    random_shift: int = field(default=0, metadata={
-        "doc": "DrQ random shift of each sampled depth stack, up to this many pixels each way; 0: none",
-        "rule": ">= 0"})
+    random_shift: int = _opt(0, "DrQ random shift of each sampled depth stack, up to this many pixels each way; "
+                                "0: none", ">= 0")
 
 
 @dataclass
@@ -112,18 +114,15 @@ class CollectorConfig:
     eps_init: float = _key("epsilon at the start of the annealing", "in [0, 1]")
     eps_end: float = _key("epsilon after annealing_frames", "in [0, 1]")
     annealing_frames: int = _key("frames over which epsilon anneals linearly", ">= 1")
-    backend: str = field(default="local", metadata={
-        "doc": "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray (docs/scale-out.md)",
-        "rule": "'local' or 'ray'"})
-    num_collectors: int = field(default=2, metadata={"doc": "remote collectors (backend ray)", "rule": ">= 1"})
-    sync: bool = field(default=True, metadata={
-        "doc": "backend ray: every batch holds an equal share of each collector (needed by n-step returns)"})
-    weight_update_interval: int = field(default=1, metadata={
-        "doc": "backend ray: batches a collector collects with one set of the learner's weights", "rule": ">= 1"})
-    num_cpus: float = field(default=1.0, metadata={"doc": "backend ray: CPUs reserved per collector", "rule": ">= 0"})
-    num_gpus: float = field(default=0.0, metadata={"doc": "backend ray: GPUs reserved per collector", "rule": ">= 0"})
-    memory: Optional[int] = field(default=None, metadata={
-        "doc": "backend ray: bytes reserved per collector; null: no reservation"})
+    backend: str = _opt("local", "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray "
+                                 "(docs/scale-out.md)", "'local' or 'ray'")
+    num_collectors: int = _opt(2, "remote collectors (backend ray)", ">= 1")
+    sync: bool = _opt(True, "backend ray: every batch holds an equal share of each collector (needed by n-step returns)")
+    weight_update_interval: int = _opt(1, "backend ray: batches a collector collects with one set of the learner's "
+                                          "weights", ">= 1")
+    num_cpus: float = _opt(1.0, "backend ray: CPUs reserved per collector", ">= 0")
+    num_gpus: float = _opt(0.0, "backend ray: GPUs reserved per collector", ">= 0")
+    memory: Optional[int] = _opt(None, "backend ray: bytes reserved per collector; null: no reservation")
 
 
 @dataclass
@@ -136,7 +135,8 @@ class LoggerConfig:
     backend: str = _key("'csv' (run_dir/logs/scalars/*.csv) or 'tensorboard'", "'csv' or 'tensorboard'")
     log_interval: int = _key("frames between logged scalars", ">= 1")
     eval_interval: int = _key("frames between greedy evaluations; 0: none", ">= 0")
-    eval_map: str = _key("map of the greedy evaluation (a validation map: neither the training maze nor a test map)", "a map name or path")
+    eval_map: str = _key("map of the greedy evaluation (a validation map: neither the training maze nor a test map)",
+                         "a map name or path")
     eval_episodes: int = _key("greedy trials per evaluation", ">= 1")
     eval_max_steps: int = _key("step cap of an evaluation trial", ">= 1")
 
