@@ -30,7 +30,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from vertinav.training.builders import make_exploration, make_model
+from vertinav.training.builders import make_policy
 from vertinav.training.collectors import make_collector, train_env_fn
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
@@ -47,9 +47,7 @@ def recipe_cfg(name: str, **collector):
 def build(cfg):
     make_env = train_env_fn(cfg.env)
     env = make_env()
-    _, actor = make_model(cfg.network, env)
-    policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
-    return make_env, env, policy
+    return (make_env, env, make_policy(cfg, env)[2])
 
 
 def timed(collector, fpb: int, push: bool = False) -> tuple[float, float, int, int, object]:

@@ -11,7 +11,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from vertinav.training.builders import make_exploration, make_model
+from vertinav.training.builders import make_policy
 from vertinav.training.collectors import collector_settings, make_collector, train_env_fn
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +30,7 @@ def smoke_cfg(**collector):
 def build(cfg):
     make_env = train_env_fn(cfg.env)
     env = make_env()
-    net, actor = make_model(cfg.network, env)
-    policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
+    net, _, policy = make_policy(cfg, env)
     return make_env, env, net, policy
 
 

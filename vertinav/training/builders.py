@@ -80,6 +80,14 @@ def make_exploration(actor, env, eps_init, eps_end, annealing_frames):
     return make_egreedy(actor, env.action_spec, eps_init, eps_end, annealing_frames)
 
 
+def make_policy(cfg, env):
+    """``(net, actor, exploration policy)`` of a recipe config for ``env``: the network and the
+    epsilon-greedy policy the recipe collects with."""
+    net, actor = make_model(cfg.network, env)
+    c = cfg.collector
+    return net, actor, make_exploration(actor, env, c.eps_init, c.eps_end, c.annealing_frames)
+
+
 def make_loss(actor, loss_cfg):
     c = to_dict(loss_cfg)
     return make_d3qn_loss(actor, gamma=c["gamma"], tau=c["tau"], target_update=c["target_update"],
