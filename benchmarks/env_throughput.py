@@ -1,6 +1,7 @@
 """Env throughput: steps/s of physics + depth + Lidars, and the ray/physics floor.
 
     python benchmarks/env_throughput.py [--steps 2000]
+    python benchmarks/env_throughput.py --profile [--steps 1200]   # where 8 batched drones' steps go (cProfile)
 
 Prints, for the default camera resolution and for 128x160: the simulator core
 (`NavSimulator.step`), the TorchRL env (`DroneNavEnv.step`), and 2 workers
@@ -92,10 +93,33 @@ def floor_rate(sim: NavSimulator, steps):
     return steps / (time.perf_counter() - t0)
 
 
+def profile(cfg, steps, num_envs=8, rows=12):
+    """cProfile of ``steps`` drone-steps of one DroneNavEnv with ``num_envs`` batched drones: the
+    functions with the most time of their own, as shares of the whole."""
+    import cProfile
+    import pstats
+
+    env = DroneNavEnv(cfg, num_envs=num_envs)
+    env.set_seed(0)
+    torch.manual_seed(0)
+    env.rollout(5, break_when_any_done=False)
+    prof = cProfile.Profile()
+    prof.enable()
+    env.rollout(max(1, steps // num_envs), break_when_any_done=False)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    total = sum(v[2] for v in stats.values())
+    print(f"{num_envs} batched drones, {max(1, steps // num_envs)} steps: {total:.2f} s of own time")
+    for (path, line, name), (_, calls, own, cum, _) in sorted(stats.items(), key=lambda kv: -kv[1][2])[:rows]:
+        where = name if path == "~" else f"{path.split('site-packages/')[-1].split('vertinav/')[-1]}:{line} {name}"
+        print(f"  {100 * own / total:5.1f} %  {calls:7d} calls  {where}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--map", default="train")
+    ap.add_argument("--profile", action="store_true", help="where the batched env's time goes, then exit")
     args = ap.parse_args()
     if args.steps < 1:
         ap.error(f"--steps must be >= 1, got {args.steps}")
@@ -104,6 +128,8 @@ def main():
     except MapError as err:
         ap.error(f"--map: {err}")
     torch.set_num_threads(1)
+    if args.profile:
+        return profile({"map": args.map}, args.steps)
     results = {}
     for label, cam in (("default", {}), ("128x160", {"height": 128, "width": 160})):
         cfg = {"map": args.map, "camera": cam}
