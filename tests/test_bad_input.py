@@ -21,6 +21,7 @@ from vertinav.envs.factory import make_transforms
 from vertinav.envs.maps import MAX_FILE_BYTES, MIN_PASSAGE, parse_map
 from vertinav.envs.procedural import generate_map
 from vertinav.envs.transforms import DepthNoise, DepthToImage
+from script_loader import load_script
 
 torch.set_num_threads(1)
 
@@ -594,12 +595,7 @@ def test_reset_bad_start_index(sim, index):
 
 
 def _script(path):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(Path(path).stem + "_under_test", ROOT / path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(path)
 
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -30,6 +30,7 @@ from vertinav.deploy.recording import FlightRecorder, read_flight, record_sim_fl
 from vertinav.envs import DEFAULT_ACTIONS
 from vertinav.modules import make_q_network
 from vertinav.policy import CheckpointError, save_atomic
+from script_loader import load_script
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
@@ -655,10 +656,7 @@ def test_truncated_recording_recovers_complete_chunks(workdir, ros1_ok):
 
 # ---------------------------------------------------------------------- replay
 def _replay_module():
-    spec = importlib.util.spec_from_file_location("vertinav_replay_recipe", ROOT / "recipes" / "replay.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("recipes/replay.py")
 
 
 def test_replay_writes_csv_and_plot_and_reproduces_the_flight(flight, ckpt, workdir, capsys):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -20,11 +19,10 @@ from vertinav.eval.trial_recorder import TrialRecorder
 from vertinav.eval.video import write_trial_video
 from vertinav.modules import make_q_network
 from vertinav.policy import save_atomic
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("evaluate_recipe", ROOT / "recipes" / "evaluate.py")
-EVALUATE = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(EVALUATE)
+EVALUATE = load_script("recipes/evaluate.py")
 
 
 ACTIONS = parse_actions(DEFAULT_ACTIONS)

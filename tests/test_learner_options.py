@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from vertinav.modules.q_network import ChannelLayerNorm
 from vertinav.policy import load_checkpoint, load_q_network
 from vertinav.training.augment import RandomShift, random_shift
 from vertinav.training.resets import shrink_and_perturb
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = {"channels": [4, 8, 8], "hidden": 16}
@@ -152,10 +152,7 @@ def test_shrink_and_perturb_is_the_mix_of_the_weights_and_a_fresh_init():
 
 # --------------------------------------------------------------------------------------- in the recipe
 def _recipe():
-    spec = importlib.util.spec_from_file_location("d3qn_recipe_opts", ROOT / "recipes" / "d3qn.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("recipes/d3qn.py")
 
 
 def test_the_recipe_trains_with_every_option_and_resets_on_schedule(tmp_path, monkeypatch):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -13,6 +12,7 @@ from omegaconf import OmegaConf
 
 from vertinav.training.builders import make_policy
 from vertinav.training.collectors import collector_settings, make_collector, train_env_fn
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 GREEDY_ACTION = 3
@@ -131,10 +131,7 @@ def test_ray_collection_is_a_function_of_the_seed(local_ray):
 
 
 def _evaluate_module():
-    spec = importlib.util.spec_from_file_location("evaluate_recipe_ray", ROOT / "recipes" / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("recipes/evaluate.py")
 
 
 def test_a_ray_evaluated_job_equals_the_local_one_trial_for_trial(local_ray, tmp_path):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -12,19 +11,13 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from vertinav.policy import CheckpointError, load_checkpoint, load_q_network
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = str(ROOT / "recipes" / "config")
 
 
-def _recipe():
-    spec = importlib.util.spec_from_file_location("d3qn_recipe", ROOT / "recipes" / "d3qn.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-RECIPE = _recipe()
+RECIPE = load_script("recipes/d3qn.py")
 
 
 def run_smoke(run_dir, *overrides):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -14,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from script_loader import load_script
 from vertinav.training.sweep import (Run, SweepError, bootstrap_ratio_ci, checkpoint_frames, override_value,
                                      plan_runs, render_table, sweep_table)
 
@@ -26,10 +26,7 @@ SWEEP = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--config-name", "s
 
 
 def _sweep_module():
-    spec = importlib.util.spec_from_file_location("sweep_recipe", ROOT / "recipes" / "sweep.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("recipes/sweep.py")
 
 
 # ------------------------------------------------------------------------ the plan and the table (no Ray)

@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("plot_training", ROOT / "recipes" / "plot_training.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("recipes/plot_training.py")
 
 
 PLOT = _script()
@@ -47,7 +44,7 @@ def test_two_rewards_get_two_return_axes_and_readable_labels(tmp_path):
     assert titles[0] == "training return, proposed reward (Eqs. 7-9)"
     assert titles[1] == "training return, baseline reward (Eq. 10)"
     assert "map train" in titles[2]
-    assert titles[3].startswith("greedy travel distance on map_a") and "2 trials of up to 500 steps" in titles[3]
+    assert titles[3].startswith("greedy travel distance on procedural:80001") and "2 trials of up to 500 steps" in titles[3]
     ret_proposed, ret_baseline = fig.axes[0].get_lines(), fig.axes[1].get_lines()
     assert [ln.get_label() for ln in ret_proposed] == ["proposed reward, seed 0"]
     assert [ln.get_label() for ln in ret_baseline] == ["baseline reward, seed 3"]

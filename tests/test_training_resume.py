@@ -20,6 +20,7 @@ from vertinav.policy import CheckpointError, load_checkpoint
 from vertinav.training.checkpoint import TrainingError
 from vertinav.training.config import ConfigError
 from vertinav.training.replay import BufferDumpError
+from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "recipes" / "d3qn.py"
@@ -31,12 +32,7 @@ DETERMINISTIC_LOGS = ("loss", "episode_return", "episode_travel_distance", "eps"
 
 
 def _recipe():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("d3qn_recipe_resume", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("recipes/d3qn.py")
 
 
 RECIPE = _recipe()
