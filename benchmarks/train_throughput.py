@@ -25,10 +25,10 @@ from pathlib import Path
 
 import torch
 from hydra import compose, initialize_config_dir
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from omegaconf import OmegaConf
 from torchrl.envs import RewardSum
 
-from vertinav.training.builders import make_exploration, make_loss, make_model, make_train_env
+from vertinav.training.builders import make_exploration, make_loss, make_model, make_replay, make_train_env
 from vertinav.training.learner import gradient_step
 
 STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
@@ -95,7 +95,8 @@ def main():
     policy = make_exploration(actor, env, 0.3, 0.3, 1)
     loss_module, updater = make_loss(actor, cfg.loss)
     opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(20000), batch_size=int(cfg.optim.batch_size))
+    # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
+    rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
     fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
     n_env = max(1, int(cfg.env.num_envs or 1)) * max(1, int(cfg.env.num_workers))
     t = {"env": 0.0, "policy": 0.0, "sample": 0.0, "learn": 0.0}

@@ -32,13 +32,12 @@ def random_shift(pixels: torch.Tensor, pad: int, generator: torch.Generator | No
         return pixels
     if pixels.dim() != 4:
         raise ValueError(f"random_shift expects [batch, frames, H, W], got shape {tuple(pixels.shape)}")
-    b, _, h, w = pixels.shape
+    b, t, h, w = pixels.shape
     dy, dx = torch.randint(-pad, pad + 1, (2, b, 1), generator=generator, device=pixels.device)
     rows = (torch.arange(h, device=pixels.device) + dy).clamp_(0, h - 1)  # [B, H]
     cols = (torch.arange(w, device=pixels.device) + dx).clamp_(0, w - 1)  # [B, W]
-    batch = torch.arange(b, device=pixels.device)[:, None, None]
-    shifted = pixels.permute(0, 2, 3, 1)[batch, rows[:, :, None], cols[:, None, :]]  # [B, H, W, T]
-    return shifted.permute(0, 3, 1, 2).contiguous()
+    shifted = torch.gather(pixels, 2, rows[:, None, :, None].expand(b, t, h, w))
+    return torch.gather(shifted, 3, cols[:, None, None, :].expand(b, t, h, w))
 
 
 class RandomShift(Transform):
