@@ -153,6 +153,21 @@ def test_only_resumable_keys_may_change_on_resume():
                                                     "optim.lr: 0.00025 -> 0.0001"]
 
 
+def test_a_run_from_before_a_key_existed_resumes_at_its_default():
+    """A saved config without keys the schema added later (with defaults of their own) still resumes,
+    unless the new config sets one of them to something else."""
+    now = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    old = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    del old["augment"], old["network"]["norm"], old["optim"]["reset_interval"], old["optim"]["reset_shrink"]
+    for key in ("backend", "num_collectors", "sync"):
+        del old["collector"][key]
+    assert training_differences(old, now) == []
+    normed = OmegaConf.to_container(compose_recipe("smoke", ["network.norm=layer"]), resolve=True)
+    assert training_differences(old, normed) == ["network.norm: 'none' -> 'layer'"]
+    del old["optim"]["lr"]  # a key with no default of its own stays a difference
+    assert training_differences(old, now) == ["optim.lr: <unset> -> 0.00025"]
+
+
 # --------------------------------------------------------------------------------- the command line
 def _run_all(commands: dict[str, list[str]], env_extra=None) -> dict[str, subprocess.CompletedProcess]:
     """The recipe's command lines side by side (each pays the imports once)."""

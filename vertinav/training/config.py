@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, get_args, get_origin, get_type_hints
 
@@ -469,9 +469,27 @@ def flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def schema_defaults(cls=TrainConfig, prefix: str = "") -> dict[str, Any]:
+    """The keys whose schema field has a default of its own (``_opt``), dotted, with that default."""
+    out = {}
+    for name, (tp, f) in _fields(cls).items():
+        if is_dataclass(tp):
+            out.update(schema_defaults(tp, prefix + name + "."))
+        elif f.default is not MISSING and f.default != "???":
+            out[prefix + name] = f.default
+    return out
+
+
 def training_differences(saved: dict, now: dict) -> list[str]:
-    """``key: old -> new`` for every key outside :data:`RESUMABLE_KEYS` whose value differs."""
+    """``key: old -> new`` for every key outside :data:`RESUMABLE_KEYS` whose value differs.
+
+    A key that a run's saved config lacks but whose schema field has a default of its own (a key
+    added after the run started, e.g. ``network.norm``) counts as that default: the run resumes
+    unless the new config sets it to something else.
+    """
     a, b = flatten(saved), flatten(now)
+    for key, default in schema_defaults().items():
+        a.setdefault(key, default)
     unset = object()
 
     def show(value):
