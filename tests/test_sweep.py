@@ -149,8 +149,9 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     # a training process outside that group gets SIGTERM as its Ray worker dies: it writes one more checkpoint
     _wait_until_no_process_names(tmp_path, timeout=120)
     at_kill = {name: checkpoint_frames(tmp_path / name) for name in ("smoke_s0", "smoke_s1")}
-    resumed = {name: frames for name, frames in at_kill.items() if frames}
-    assert resumed and all(frames < SMOKE_FRAMES for frames in resumed.values()), at_kill
+    # at least one run was stopped mid-way; on an idle machine the other may have finished before the kill
+    resumed = {name: frames for name, frames in at_kill.items() if frames and frames < SMOKE_FRAMES}
+    assert resumed, at_kill
 
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
@@ -158,7 +159,9 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     for name, frames in at_kill.items():
         assert checkpoint_frames(tmp_path / name) == SMOKE_FRAMES
         log = (tmp_path / name / "train.log").read_text()
-        if frames:  # continued from the checkpoint, not trained from 0 again
+        if frames == SMOKE_FRAMES:  # finished before the kill: evaluated, not trained again
+            assert f"[trained] {name}: complete at {SMOKE_FRAMES} frames (not trained again)" in out.stdout
+        elif frames:  # continued from the checkpoint, not trained from 0 again
             assert f"[start] {name}: resumes from {frames} frames" in out.stdout
             assert f"[trained] {name}: {frames} -> {SMOKE_FRAMES} frames" in out.stdout
             assert f"resumed from {tmp_path / name / 'checkpoint.pt'} at {frames} frames" in log
