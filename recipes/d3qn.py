@@ -21,8 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import RewardSum
 
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
-from vertinav.training.builders import (make_eval_env, make_exploration, make_logger, make_loss, make_model,
-                                        make_replay, make_train_env)
+from vertinav.training.builders import (make_eval_env, make_logger, make_loss, make_policy, make_replay,
+                                        make_train_env)
 from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state)
@@ -85,8 +85,7 @@ def train(cfg: DictConfig, stop: StopRequest):
 
     env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
-    net, actor = make_model(cfg.network, env)
-    policy = make_exploration(actor, env, cfg.collector.eps_init, cfg.collector.eps_end, cfg.collector.annealing_frames)
+    net, actor, policy = make_policy(cfg, env)  # the Q network, its greedy actor, epsilon-greedy exploration
     loss_module, target_updater = make_loss(actor, cfg.loss)
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss, cfg.augment)
