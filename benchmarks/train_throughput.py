@@ -28,7 +28,8 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torchrl.envs import RewardSum
 
-from vertinav.training.builders import make_exploration, make_loss, make_model, make_replay, make_train_env
+from vertinav.training.builders import make_loss, make_policy, make_replay, make_train_env
+from vertinav.training.config import validate
 from vertinav.training.learner import gradient_step
 
 STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
@@ -84,6 +85,7 @@ def main():
     try:  # a bad config name, override or env value: one line, no traceback
         with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
             cfg = compose(args.config_name, overrides=overrides)
+        validate(cfg)
         torch.set_num_threads(int(cfg.threads))
         env = make_train_env(cfg.env)
     except (HydraException, OmegaConfBaseException, ConfigError, MapError) as err:
@@ -91,9 +93,12 @@ def main():
     torch.manual_seed(0)
     env.append_transform(RewardSum())
     env.set_seed(0)
-    net, actor = make_model(cfg.network, env)
-    policy = make_exploration(actor, env, 0.3, 0.3, 1)
+    net, actor, policy = make_policy(cfg, env)  # the recipe's network and exploration policy
+    policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
+    device = torch.device(cfg.device)  # device=cuda: learner and inference on the GPU, env on the CPU (as the recipe)
+    policy.to(device)
     loss_module, updater = make_loss(actor, cfg.loss)
+    loss_module.to(device)
     opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
     rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
@@ -110,7 +115,7 @@ def main():
         for _ in range(steps_per_batch):
             a = time.perf_counter()
             with torch.no_grad():
-                td = policy(td)
+                td = policy(td.to(device)).to("cpu")
             b = time.perf_counter()
             td_out, td = env.step_and_maybe_reset(td)
             c = time.perf_counter()
@@ -121,13 +126,15 @@ def main():
         rb.extend(torch.stack(batch).reshape(-1))
         for _ in range(upb):
             a = time.perf_counter()
-            sample = rb.sample()
+            sample = rb.sample().to(device)
             b = time.perf_counter()
             gradient_step(loss_module, opt, updater, sample, cfg.optim.max_grad_norm)
             c = time.perf_counter()
             t["sample"] += b - a
             t["learn"] += c - b
             updates += 1
+    if device.type == "cuda":
+        torch.cuda.synchronize()
     wall = time.perf_counter() - t_start
     params = sum(p.numel() for p in net.parameters())
     print(f"config={args.config_name} overrides={overrides} envs={n_env} frames={frames} updates={updates} "

@@ -21,11 +21,11 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import RewardSum
 
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
-from vertinav.training.builders import (make_eval_env, make_logger, make_loss, make_policy, make_replay,
-                                        make_train_env)
+from vertinav.training.builders import (make_eval_env, make_logger, make_loss, make_model, make_policy,
+                                        make_replay, make_train_env)
 from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
-                                          plain_state, rng_state, set_rng_state)
+                                          plain_state, rng_state, set_rng_state, to_cpu)
 from vertinav.training.cli import check_command_line, one_line_errors, resume_command
 from vertinav.training.collectors import make_collector, train_env_fn
 from vertinav.training.config import validate
@@ -86,7 +86,10 @@ def train(cfg: DictConfig, stop: StopRequest):
     env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
     net, actor, policy = make_policy(cfg, env)  # the Q network, its greedy actor, epsilon-greedy exploration
+    device = torch.device(cfg.device)  # the learner and inference; env, replay buffer and checkpoints stay on the CPU
+    policy.to(device)  # before the loss copies the target network from it
     loss_module, target_updater = make_loss(actor, cfg.loss)
+    loss_module.to(device)  # its own buffers too; the shared online parameters keep their identity
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss, cfg.augment)
 
@@ -125,7 +128,8 @@ def train(cfg: DictConfig, stop: StopRequest):
         return counters
     remote = cfg.collector.backend == "ray"  # remote collectors, each with envs of its own (docs/scale-out.md)
     collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
-                               frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None)
+                               frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
+                               policy_device=device)
     if not remote and ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks, n-step window
         load_env_state(env, ckpt["env"])
         load_collector_state(collector, ckpt["collector"])
@@ -133,6 +137,8 @@ def train(cfg: DictConfig, stop: StopRequest):
     logger = make_logger(cfg.logger, run.path)
     eval_env = make_eval_env(cfg.env, cfg.logger.eval_map, cfg.logger.eval_max_steps, int(cfg.logger.eval_episodes)) \
         if cfg.logger.eval_interval else None
+    # greedy evaluations fly on the CPU: off the CPU, a CPU copy of the network takes the weights before each one
+    eval_net, eval_actor = (net, actor) if device.type == "cpu" or eval_env is None else make_model(cfg.network, env)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # last: building the collector draws from torch's generator
 
@@ -142,10 +148,10 @@ def train(cfg: DictConfig, stop: StopRequest):
         save_atomic({
             "format": FORMAT,
             "config": OmegaConf.to_yaml(cfg, resolve=True),
-            "model": net.state_dict(),
-            "loss": loss_module.state_dict(),
-            "exploration": policy[-1].state_dict(),
-            "optimizer": optimizer.state_dict(),
+            "model": to_cpu(net.state_dict()),  # learner state on the CPU, whatever device trained it
+            "loss": to_cpu(loss_module.state_dict()),
+            "exploration": to_cpu(policy[-1].state_dict()),
+            "optimizer": to_cpu(optimizer.state_dict()),
             "target_updater": plain_state(target_updater),
             "counters": dict(counters),
             "rng": rng_state(),
@@ -185,8 +191,9 @@ def train(cfg: DictConfig, stop: StopRequest):
 
         if counters["frames"] >= learn_from and len(buffer):
             for _ in range(int(cfg.optim.updates_per_batch)):
-                loss = gradient_step(loss_module, optimizer, target_updater, buffer.sample(),
-                                     cfg.optim.max_grad_norm)
+                batch = buffer.sample()
+                batch = batch if device.type == "cpu" else batch.to(device, non_blocking=True)
+                loss = gradient_step(loss_module, optimizer, target_updater, batch, cfg.optim.max_grad_norm)
                 counters["updates"] += 1
                 if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
                     shrink_and_perturb(net, float(cfg.optim.reset_shrink))
@@ -220,7 +227,9 @@ def train(cfg: DictConfig, stop: StopRequest):
                 progress.set(ret=f"{metrics['episode_return']:.1f}", td=f"{metrics['episode_travel_distance']:.1f} m")
             window = {k: [] for k in window}
         if eval_env is not None and crossed(before, frames, int(cfg.logger.eval_interval)):
-            trials = fly_greedy(eval_env, actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
+            if eval_net is not net:
+                eval_net.load_state_dict(net.state_dict())
+            trials = fly_greedy(eval_env, eval_actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
             eval_td = float(np.mean([t["travel_distance"] for t in trials]))
             logger.log_scalar("eval_travel_distance", eval_td, step=frames)
             logger.log_scalar("eval_flight_time", float(np.mean([t["flight_time"] for t in trials])), step=frames)

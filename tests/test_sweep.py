@@ -180,3 +180,32 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
         assert f"[done] {name}: evaluation reused" in again.stdout
     assert "Started a local Ray" not in again.stdout + again.stderr  # nothing to run: Ray is not started
     assert json.loads((tmp_path / "sweep.json").read_text())["per_run"] == table["per_run"]
+
+
+def test_ctrl_c_stops_the_running_runs_and_cancels_the_queued_ones(tmp_path):
+    """Three runs on two CPUs: the third is queued when Ctrl-C comes; the two running ones checkpoint and
+    stop, the queued one never starts (no folder), and the sweep exits 130 without a traceback."""
+    cmd = [*SWEEP[:SWEEP.index("seeds=[0,1]")], "seeds=[0,1,2]", *SWEEP[SWEEP.index("seeds=[0,1]") + 1:],
+           f"sweep_dir={tmp_path}"]
+    with open(tmp_path / "sweep.log", "w") as log:
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 600
+            while not list(tmp_path.glob("smoke_s*/checkpoint.pt")):
+                assert proc.poll() is None, (tmp_path / "sweep.log").read_text()[-3000:]
+                assert time.monotonic() < deadline, "no checkpoint after 600 s"
+                time.sleep(0.05)
+            proc.send_signal(signal.SIGINT)
+            rc = proc.wait(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=60)
+    text = (tmp_path / "sweep.log").read_text()
+    assert rc == 130, text[-3000:]
+    assert "Traceback" not in text, text[-3000:]
+    assert "training runs write their checkpoints and stop, 1 queued ones do not start" in text, text[-3000:]
+    assert not (tmp_path / "smoke_s2").exists()
+    _wait_until_no_process_names(tmp_path, timeout=120)
+    assert any(checkpoint_frames(tmp_path / name) for name in ("smoke_s0", "smoke_s1"))
+    assert "[stopped] smoke_s" in text

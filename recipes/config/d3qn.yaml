@@ -10,6 +10,7 @@ defaults:
 name: d3qn_proposed
 seed: 0
 threads: 2                 # torch intra-op threads for the learner
+device: cpu                # cpu | cuda | cuda:N: the learner and the policy's inference; the env stays on the CPU
 
 env:                       # vertinav.envs.make_env pipeline
   frames: 6                # §IV-A: six depth frames

@@ -174,6 +174,21 @@ def load_multistep_state(n_step, state: dict | None):
         n_step._buffer = _td_from_state(state)
 
 
+def to_cpu(obj):
+    """``obj`` with every tensor in it (nested dicts, lists, tuples) on the CPU: a checkpoint written by a
+    CUDA learner reads, hashes and resumes the same on any machine (CPU tensors are returned as they are)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.cpu()
+    if isinstance(obj, dict):
+        out = type(obj)((k, to_cpu(v)) for k, v in obj.items())
+        if hasattr(obj, "_metadata"):  # a module state_dict's version records
+            out._metadata = obj._metadata
+        return out
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(to_cpu(v) for v in obj)
+    return obj
+
+
 # ----------------------------------------------------------------------------------- finiteness
 def check_finite(module: torch.nn.Module, what: str):
     """A :class:`TrainingError` naming the first parameter or buffer that holds NaN or inf."""

@@ -94,7 +94,7 @@ def train_env_fn(env_cfg) -> Callable:
 
 
 def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done: int = 0, seed: int | None = None,
-                   ray_init_config: dict | None = None):
+                   ray_init_config: dict | None = None, policy_device: str | torch.device = "cpu"):
     """The collector of a training run that has ``frames_done`` frames behind it.
 
     ``cfg``: the training config (reads ``cfg.collector`` and ``cfg.loss.n_steps``).
@@ -103,7 +103,9 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     updates. ``seed``: seeds the collector's envs (remote collectors get consecutive seeds) and,
     for Ray, each remote collector's torch generator (its epsilon-greedy draws) with
     ``seed + 1000003 * (i + 1)``; None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
-    Ray is not running yet (TorchRL starts it then).
+    Ray is not running yet (TorchRL starts it then). ``policy_device``: where ``policy`` lives (the recipe's
+    ``device``); the local collector steps the env on the CPU, moves each observation there for the policy
+    and stores the batch on the CPU. The Ray collectors act on CPU policies only.
     """
     c = collector_settings(cfg.collector)
     total = int(c["total_frames"]) - int(frames_done)
@@ -111,9 +113,13 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     if c["backend"] == "local":
         from torchrl.collectors import Collector
 
+        policy_device = torch.device(policy_device)
+        # on the CPU one device for all; with a CUDA policy: env and batches on the CPU, inference on the GPU
+        where = {"device": "cpu"} if policy_device.type == "cpu" else \
+            {"policy_device": policy_device, "env_device": "cpu", "storing_device": "cpu"}
         collector = Collector(env if env is not None else make_env_fn(), policy,
                               frames_per_batch=int(c["frames_per_batch"]), total_frames=total,
-                              init_random_frames=init_random, device="cpu", auto_register_policy_transforms=False)
+                              init_random_frames=init_random, auto_register_policy_transforms=False, **where)
     else:
         collector = _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed)
     if seed is not None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, get_args, get_origin, get_type_hints
@@ -158,6 +159,8 @@ class TrainConfig:
     name: str = _key("the run's name: run_dir is runs/<name>", "a non-empty name without '..'")
     seed: int = _key("seed of weights, exploration, replay sampling and the env", "in [0, 2^31)")
     threads: int = _key("torch threads of the learner", ">= 1")
+    device: str = _opt("cpu", "where the learner and the policy's inference run; env stepping stays on the CPU "
+                       "cores (docs/training.md, 'On a GPU')", "'cpu', 'cuda' or 'cuda:N', a device this machine has")
     env: EnvConfig = field(default_factory=EnvConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -182,7 +185,7 @@ def register() -> None:
 
 # Keys a resumed run may change: they steer logging, the run's length, checkpointing and the CPU
 # threads, not what is learned from a given frame. A resume that changes any other key is refused.
-RESUMABLE_KEYS = ("name", "run_dir", "threads", "logger", "collector.total_frames", "checkpoint")
+RESUMABLE_KEYS = ("name", "run_dir", "threads", "device", "logger", "collector.total_frames", "checkpoint")
 
 
 # ------------------------------------------------------------------------------------- the schema's keys
@@ -309,6 +312,7 @@ def _one_of(*choices) -> Callable:
 RULES: dict[str, Callable[[Any], bool]] = {
     "seed": lambda v: _num(v) and 0 <= v < 2**31,
     "threads": _ge(1),
+    "device": lambda v: isinstance(v, str) and re.fullmatch(r"cpu|cuda(:[0-9]+)?", v) is not None,
     "env.frames": _ge(1),
     "env.image.mode": _one_of("scale", "invert"),
     "env.image.min_depth": lambda v: _num(v) and math.isfinite(v) and v >= 0,
@@ -421,6 +425,7 @@ def validate(cfg) -> None:
     if drones and _ge(1)(fpb):
         check(fpb % drones == 0, f"collector.frames_per_batch={fpb}: must be a multiple of the drones flown "
                                  f"(env.num_envs x env.num_workers = {drones})")
+    errors += _device_errors(plain)
     if plain["logger"]["backend"] == "tensorboard":
         import importlib.util
 
@@ -430,6 +435,26 @@ def validate(cfg) -> None:
         errors += _memory_errors(plain)
     if errors:
         raise ConfigError("\n".join(errors))
+
+
+def _device_errors(plain: dict) -> list[str]:
+    """A CUDA device this machine lacks, or one the chosen collectors cannot act on, is refused up front."""
+    device = plain.get("device", "cpu")
+    if not isinstance(device, str) or not device.startswith("cuda") or not RULES["device"](device):
+        return []
+    import torch
+
+    if not torch.cuda.is_available():
+        return [f"device={device!r}: this machine has no CUDA device (torch.cuda.is_available() is False); "
+                "use device=cpu"]
+    index = int(device.partition(":")[2] or 0)
+    if index >= torch.cuda.device_count():
+        return [f"device={device!r}: this machine has {torch.cuda.device_count()} CUDA device(s), "
+                f"cuda:0 to cuda:{torch.cuda.device_count() - 1}"]
+    if plain["collector"].get("backend") == "ray":
+        return [f"device={device!r} with collector.backend='ray': the remote collectors act on CPU copies of the "
+                "policy, and a CUDA learner's weights are not pushed to them; use collector.backend=local"]
+    return []
 
 
 def _memory_errors(plain: dict) -> list[str]:

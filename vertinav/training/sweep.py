@@ -499,15 +499,20 @@ def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict
                         finish(run, "evaluated")
     except KeyboardInterrupt:  # Ctrl-C: every training run writes its checkpoint and stops; nothing new starts
         trains = {ref: by_name[what[1]] for ref, what in pending.items() if what[0] == "train"}
-        say(f"[stop] interrupted: {len(trains)} training runs write their checkpoints and stop (Ctrl-C again: "
-            "stop at once); start the sweep again to resume them")
+        queued = [ref for ref, run in trains.items() if not Path(run.run_dir).is_dir()]  # a task makes it first
+        for ref in queued:  # never starts
+            ray.cancel(ref)
+            del trains[ref]
+        say(f"[stop] interrupted: {len(trains)} training runs write their checkpoints and stop, {len(queued)} queued "
+            "ones do not start (Ctrl-C again: stop at once); start the sweep again to resume them")
         for run in trains.values():
             (Path(run.run_dir) / STOP_FILE).touch()
-        ready, _ = ray.wait(list(trains), num_returns=len(trains), timeout=STOP_GRACE_S + 10)
+        ready, _ = ray.wait(list(trains), num_returns=len(trains), timeout=STOP_GRACE_S + 10) if trains else ([], [])
         for ref in ready:
             try:
                 out = ray.get(ref)
-                say(f"[stopped] {out['name']}: checkpoint at {out['frames']} frames")
+                say(f"[stopped] {out['name']}: " + (f"checkpoint at {out['frames']} frames" if out["frames"]
+                                                     else "no checkpoint yet"))
             except ray.exceptions.RayError:
                 pass
         bar.close()
