@@ -41,15 +41,10 @@ from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
+from vertinav.eval.seed_table import MAP_KEYS, PAPER_TABLE1, plot_seed_spread, render_seed_table, seed_table
 from vertinav.eval.splits import check_validation_maps
 from vertinav.policy import CheckpointError, load_q_network
 
-PAPER_TABLE1 = {  # TD (m), T (s)
-    "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
-    "map_b": {"random": (10.87, 136.6), "baseline": (139.87, 670.91), "proposed": (383.38, 992.19)},
-    "map_c": {"random": (6.45, 88.19), "baseline": (105.72, 450.46), "proposed": (183.34, 576.33)},
-}
-MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 CONFIG = CONFIG_DIR / "evaluate.yaml"
 QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0, "record.trials": 0}  # what --quick flies
@@ -97,6 +92,13 @@ def check_config(cfg: dict):
         raise SystemExit(f"evaluation config: maps must be a non-empty list of map names, got {cfg['maps']!r:.80}")
     if not isinstance(cfg["methods"], dict) or not cfg["methods"]:
         raise SystemExit("evaluation config: methods must name at least one method (name: checkpoint or null)")
+    st = cfg.get("seed_table")
+    if st is not None:
+        groups = st.get("groups") if isinstance(st, dict) else None
+        if not isinstance(st, dict) or set(st) - {"name", "groups"} or \
+                (groups is not None and (not isinstance(groups, dict) or set(groups) != {"baseline", "proposed"})):
+            raise SystemExit("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, "
+                             f"proposed: GROUP}}, got {st!r:.80}")
     role = cfg.get("role", "test")
     if role not in ("test", "validation"):
         raise SystemExit(f"evaluation config: role must be 'test' or 'validation', got {role!r:.40}")
@@ -242,8 +244,29 @@ def main(argv=None):
             }
     elapsed = time.perf_counter() - t_start
     write_outputs(out, cfg, summary, all_rows, paths_by_map, elapsed)
+    write_seed_tables(out, cfg, all_rows)
     print(f"evaluation took {elapsed:.0f} s; results in {out}/")
     return summary
+
+
+def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
+    """With ``seed_table`` set: Table I over seeds (vertinav/eval/seed_table.py) from the methods named
+    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``; the generalisation maps as ``<name>_generalisation``."""
+    st = cfg.get("seed_table")
+    if not st:
+        return
+    name = st.get("name") or "table1_seeds"
+    groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
+    protocol = {k: cfg.get(k) for k in ("maps", "trials", "flight_time_cap", "seed", "start_noise", "epsilon")}
+    for suffix, part in (("", [r for r in rows if r["map"] in cfg["maps"]]),
+                         ("_generalisation", [r for r in rows if r["map"] not in cfg["maps"]])):
+        if not part:
+            continue
+        table = seed_table(part, groups, protocol={**protocol, **({"maps": sorted({r["map"] for r in part})}
+                                                                  if suffix else {})})
+        (out / f"{name}{suffix}.json").write_text(json.dumps(table, indent=1))
+        (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
+        plot_seed_spread(table, out / f"{name}{suffix}.png")
 
 
 def append_rows(path: Path, rows: list[dict], first: bool):

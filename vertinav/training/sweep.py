@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vertinav.eval.seed_table import bootstrap_ratio_ci  # noqa: F401  (the sweep's table uses it)
+
 STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to write its checkpoint
 RECIPE_KEY = "recipe"  # a grid key that picks the training config instead of overriding a key
 STOP_FILE = "sweep_stop"  # written into a run folder by a stopped sweep: the run checkpoints and exits
@@ -287,15 +289,6 @@ def eval_settings(eval_cfg: dict, maps: list[tuple[str, int]]) -> dict:
 
 def settings_key(settings: dict) -> str:
     return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
-    idx = np.random.default_rng(seed).integers(0, len(a), size=(int(samples), len(a)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = a[idx].mean(1) / b[idx].mean(1)
-    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
-    return float(lo), float(hi)
 
 
 def sweep_table(runs: list[Run], trials: dict, metric: str, pair: list[str] | None, samples: int,

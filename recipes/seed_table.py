@@ -1,0 +1,71 @@
+"""Table I over seeds from flown trials: ``python recipes/seed_table.py TRIALS.csv [...] --out DIR``.
+
+    python recipes/seed_table.py runs/table1_seeds/trials.csv runs/eval/<random>/trials.csv \\
+        --proposed d3qn --baseline baseline --out docs/results --name table1_seeds
+
+Reads the ``trials.csv`` of a sweep or of ``recipes/evaluate.py`` (several files are joined), takes
+the methods named ``<group>_s<seed>`` of the two groups and the ``random`` method, and writes
+``NAME.json`` (per map: every seed mean of TD, T and net progress, their means, the proposed /
+baseline ratios with seed-bootstrap intervals, the paper's figures), ``NAME.md`` and ``NAME.png``
+(TD per seed). Maps other than A, B, C keep their names (``--maps`` picks some).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+from vertinav.eval.seed_table import plot_seed_spread, render_seed_table, seed_table
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("trials", nargs="+", help="trials.csv files (a sweep's or recipes/evaluate.py's)")
+    ap.add_argument("--proposed", default="proposed", help="the group of the proposed reward's runs (<group>_s<seed>)")
+    ap.add_argument("--baseline", default="baseline", help="the group of the baseline reward's runs")
+    ap.add_argument("--maps", default=None, help="comma-separated maps to keep (default: every map in the files)")
+    ap.add_argument("--out", required=True, help="the folder to write NAME.json, NAME.md and NAME.png into")
+    ap.add_argument("--name", default="table1_seeds")
+    ap.add_argument("--bootstrap-samples", type=int, default=10000)
+    ap.add_argument("--bootstrap-seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    if args.bootstrap_samples < 1:
+        raise SystemExit("--bootstrap-samples must be >= 1")
+    rows = []
+    for path in args.trials:
+        try:
+            with open(path, newline="") as f:
+                part = list(csv.DictReader(f))
+        except OSError as err:
+            raise SystemExit(f"seed_table: cannot read {path}: {err.strerror}") from None
+        missing = {"map", "method", "trial", "travel_distance", "flight_time", "net_progress"} - set(part[0] if part
+                                                                                                      else {})
+        if missing:
+            raise SystemExit(f"seed_table: {path} is not a trials table (no column {sorted(missing)[0]!r})")
+        rows += part
+    if args.maps:
+        keep = {m.strip() for m in args.maps.split(",")}
+        rows = [r for r in rows if r["map"] in keep]
+    try:
+        table = seed_table(rows, {"baseline": args.baseline, "proposed": args.proposed},
+                           samples=args.bootstrap_samples, boot_seed=args.bootstrap_seed,
+                           protocol={"trials_files": [str(p) for p in args.trials]})
+    except ValueError as err:
+        raise SystemExit(f"seed_table: {err}") from None
+    if len(table) == 1:
+        raise SystemExit("seed_table: no trials of the named groups or of the random policy in the files")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{args.name}.json").write_text(json.dumps(table, indent=1))
+    (out / f"{args.name}.md").write_text(render_seed_table(table))
+    plot_seed_spread(table, out / f"{args.name}.png")
+    print(render_seed_table(table))
+    print(f"written: {out / args.name}.json, .md, .png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""Table I over seeds (vertinav/eval/seed_table.py, recipes/seed_table.py, evaluate.py's seed_table)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vertinav.eval.seed_table import bootstrap_ratio_ci, render_seed_table, seed_table, split_method
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def rows_of(values: dict) -> list[dict]:
+    """{(map, method): [(td, t, net progress), ...]} -> trial rows as a trials.csv holds them (strings)."""
+    return [{"map": m, "method": method, "trial": str(i), "travel_distance": str(td), "flight_time": str(t),
+             "net_progress": str(n), "end": "collision"}
+            for (m, method), trials in values.items() for i, (td, t, n) in enumerate(trials)]
+
+
+VALUES = {
+    ("map_a", "random"): [(5.0, 60.0, 1.0), (7.0, 80.0, -3.0)],
+    ("map_a", "base_s0"): [(10.0, 100.0, 5.0), (30.0, 300.0, 15.0)],     # seed mean 20
+    ("map_a", "base_s1"): [(40.0, 400.0, -20.0), (40.0, 400.0, 20.0)],   # 40
+    ("map_a", "prop_s0"): [(50.0, 500.0, 25.0), (70.0, 700.0, 35.0)],    # 60
+    ("map_a", "prop_s1"): [(100.0, 900.0, 50.0), (80.0, 800.0, 40.0)],   # 90
+    ("map_a", "other_s0"): [(999.0, 1.0, 1.0)],                          # a group the table does not name
+}
+
+
+def test_the_table_has_the_paper_layout_seed_means_and_the_ratio_of_means():
+    t = seed_table(rows_of(VALUES), {"baseline": "base", "proposed": "prop"}, samples=2000, boot_seed=3)
+    a = t["A"]
+    assert set(a) == {"random", "baseline", "proposed", "td_ratio", "t_ratio", "np_ratio", "paper"}
+    assert a["random"]["td_mean"] == 6.0 and a["random"]["np_mean"] == 2.0  # net progress: either direction
+    assert a["baseline"]["seeds"] == [0, 1] and a["baseline"]["seed_td_means"] == [20.0, 40.0]
+    assert a["proposed"]["seed_td_means"] == [60.0, 90.0] and a["proposed"]["td_mean"] == 75.0
+    assert a["baseline"]["seed_np_means"] == [10.0, 20.0]
+    assert a["td_ratio"]["value"] == pytest.approx(75.0 / 30.0)
+    assert a["t_ratio"]["value"] == pytest.approx(np.mean([600, 850]) / np.mean([200, 400]))
+    lo, hi = a["td_ratio"]["ci95"]
+    assert (lo, hi) == bootstrap_ratio_ci(np.array([60.0, 90.0]), np.array([20.0, 40.0]), 2000, 3)
+    # two seeds: the resamples are (s0,s0), (s1,s1) and the mixes, so the interval spans 90/40 .. 60/20
+    assert lo == pytest.approx(90 / 40) and hi == pytest.approx(60 / 20)
+    assert a["td_ratio"]["proposed_higher"] == 2
+    assert a["paper"]["td_ratio"] == pytest.approx(178.21 / 102.02)
+    assert t["protocol"]["bootstrap"] == {"samples": 2000, "seed": 3, "resampled": "seeds, with replacement"}
+    md = render_seed_table(t)
+    assert "| A | proposed | 2 | 75.0 | 60.0-90.0 |" in md and "| A | 2.50 [2.25, 3.00] | 1.75 |" in md
+
+
+def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():
+    same = {("map_b", "baseline_s0"): [(10.0, 1.0, 1.0)], ("map_b", "baseline_s1"): [(30.0, 1.0, 1.0)],
+            ("map_b", "proposed_s0"): [(10.0, 1.0, 1.0)], ("map_b", "proposed_s1"): [(30.0, 1.0, 1.0)]}
+    r = seed_table(rows_of(same), samples=500)["B"]["td_ratio"]
+    assert r["value"] == 1.0 and r["ci95"] == [1.0, 1.0] and r["proposed_higher"] == 0
+
+
+def test_bad_trials_are_refused_naming_what():
+    rows = rows_of(VALUES)
+    with pytest.raises(ValueError, match="map_a: prop_s1 has trial 0 twice"):
+        seed_table(rows + [dict(rows[-3])], {"baseline": "base", "proposed": "prop"})
+    with pytest.raises(ValueError, match=r"map_a: no seeds of 'baseline' \(methods named baseline_s<seed>\)"):
+        seed_table(rows)
+
+
+@pytest.mark.parametrize("name, parts", [("baseline_s3", ("baseline", 3)), ("d3qn_s10", ("d3qn", 10)),
+                                         ("random", ("random", None)), ("norm-layer_s0", ("norm-layer", 0)),
+                                         ("proposed", ("proposed", None))])
+def test_method_names_carry_the_group_and_seed(name, parts):
+    assert split_method(name) == parts
+
+
+def test_the_command_writes_json_markdown_and_picture(tmp_path):
+    path = tmp_path / "trials.csv"
+    rows = rows_of(VALUES)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
+                          "--baseline", "base", "--out", str(tmp_path / "out"), "--bootstrap-samples", "2000",
+                          "--bootstrap-seed", "3"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    table = json.loads((tmp_path / "out" / "table1_seeds.json").read_text())
+    assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(90 / 40), pytest.approx(60 / 20)]
+    assert (tmp_path / "out" / "table1_seeds.md").read_text() in out.stdout
+    assert (tmp_path / "out" / "table1_seeds.png").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(tmp_path / "none.csv"),
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [
+        f"seed_table: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
+
+
+def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path):
+    """Two seeds per reward (committed agents standing in for seeds), the random policy, one map, short trials."""
+    cmd = [sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--maps", "map_a", "--no-generalisation",
+           "trials=2", "flight_time_cap=5.0", "record.trials=0", "jobs=1", "threads=1", f"out_dir={tmp_path}",
+           "~methods", "+methods={random: null, baseline_s0: checkpoints/d3qn_baseline.pt, "
+           "baseline_s1: checkpoints/d3qn_baseline.pt, proposed_s0: checkpoints/d3qn_proposed.pt, "
+           "proposed_s1: checkpoints/d3qn_proposed.pt}", "+seed_table={name: seeds}"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    table = json.loads((tmp_path / "seeds.json").read_text())
+    with open(tmp_path / "trials.csv", newline="") as f:
+        trials = list(csv.DictReader(f))
+    td = {m: np.mean([float(r["travel_distance"]) for r in trials if r["method"] == m])
+          for m in ("random", "baseline_s0", "proposed_s1")}
+    assert table["A"]["random"]["td_mean"] == pytest.approx(td["random"])
+    assert table["A"]["baseline"]["seed_td_means"][0] == pytest.approx(td["baseline_s0"])
+    assert table["A"]["proposed"]["seed_td_means"][1] == pytest.approx(td["proposed_s1"])
+    assert table["A"]["proposed"]["seeds"] == [0, 1] and table["protocol"]["trials"] == 2
+    assert (tmp_path / "seeds.md").exists() and (tmp_path / "seeds.png").exists()

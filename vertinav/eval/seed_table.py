@@ -1,0 +1,201 @@
+"""Table I over seeds (paper §V-B, Table I): each trained seed is one sample, not each trial.
+
+A run's agent flies ``n`` trials per map; its *seed mean* is the mean of those trials. Per map and
+reward the table gives every seed mean of TD and T, their mean, and the proposed/baseline ratio of
+the means of seed means, with a 95 % percentile interval from resampling seeds with replacement
+(the two rewards' seed lists resampled together, index by index, as
+:func:`vertinav.training.sweep.bootstrap_ratio_ci` does). A ratio whose interval holds 1 is not a
+difference. Beside TD it reports the net progress along the circuit, since TD also counts a drone
+that shuttles between two bars.
+
+Input: trial rows with ``map``, ``method``, ``travel_distance``, ``flight_time`` and ``net_progress``
+-- the ``trials.csv`` of ``recipes/evaluate.py`` or of a sweep -- where a trained agent's method is
+``<group>_s<seed>`` (the sweep's run names) and the random policy's is ``random``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+__all__ = ["bootstrap_ratio_ci", "PAPER_TABLE1", "MAP_KEYS", "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
+
+PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
+    "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
+    "map_b": {"random": (10.87, 136.6), "baseline": (139.87, 670.91), "proposed": (383.38, 992.19)},
+    "map_c": {"random": (6.45, 88.19), "baseline": (105.72, 450.46), "proposed": (183.34, 576.33)},
+}
+MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
+METRICS = {"td": "travel_distance", "t": "flight_time", "np": "net_progress"}
+_SEEDED = re.compile(r"^(?P<group>.+)_s(?P<seed>[0-9]+)$")
+
+
+def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
+    idx = np.random.default_rng(seed).integers(0, len(a), size=(int(samples), len(a)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = a[idx].mean(1) / b[idx].mean(1)
+    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
+    return float(lo), float(hi)
+
+
+def split_method(method: str) -> tuple[str, int | None]:
+    """``"baseline_s3"`` -> ``("baseline", 3)``; a name without ``_s<seed>`` -> ``(name, None)``."""
+    m = _SEEDED.match(method)
+    return (m["group"], int(m["seed"])) if m else (method, None)
+
+
+def _value(row: Mapping, key: str) -> float:
+    v = float(row[key])
+    return abs(v) if key == "net_progress" else v  # net progress counts either direction of the circuit
+
+
+def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None, random: str = "random",
+               samples: int = 10000, boot_seed: int = 0, protocol: Mapping | None = None) -> dict:
+    """The seed-level Table I as a dict: ``{map key: {"random": .., "baseline": .., "proposed": ..,
+    "td_ratio": .., "t_ratio": .., "np_ratio": ..}, ..., "protocol": {..}}``.
+
+    ``groups``: table row -> the group of the method names, default ``{"baseline": "baseline",
+    "proposed": "proposed"}`` (a sweep over ``{recipe: [d3qn, baseline]}`` names them ``d3qn`` and
+    ``baseline``: pass ``{"baseline": "baseline", "proposed": "d3qn"}``). Each trained row holds
+    ``seeds``, ``trials`` (per seed), ``seed_td_means``, ``seed_t_means``, ``seed_np_means`` and their
+    means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
+    mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval.
+    A map is keyed ``A``/``B``/``C`` for the test maps, by its name otherwise. A ValueError names a
+    group with no seeds, or two rows for one trial.
+    """
+    groups = dict(groups or {"baseline": "baseline", "proposed": "proposed"})
+    by_name = {g: row for row, g in groups.items()}
+    trials: dict = {}  # (map, row, seed or None) -> {trial: row}
+    for r in rows:
+        group, seed = split_method(str(r["method"]))
+        if str(r["method"]) == random:
+            key = (r["map"], "random", None)
+        elif seed is not None and group in by_name:
+            key = (r["map"], by_name[group], seed)
+        else:
+            continue
+        per = trials.setdefault(key, {})
+        t = int(r["trial"])
+        if t in per:
+            raise ValueError(f"{r['map']}: {r['method']} has trial {t} twice")
+        per[t] = r
+    maps = list(dict.fromkeys(k[0] for k in trials))
+    out: dict = {}
+    for m in maps:
+        entry: dict = {}
+        if (m, "random", None) in trials:
+            res = list(trials[(m, "random", None)].values())
+            entry["random"] = {"trials": len(res), **{f"{k}_mean": float(np.mean([_value(t, c) for t in res]))
+                                                      for k, c in METRICS.items()}}
+        for row in groups:
+            seeds = sorted(s for (mm, rr, s) in trials if mm == m and rr == row)
+            if not seeds:
+                raise ValueError(f"{m}: no seeds of {row!r} (methods named {groups[row]}_s<seed>)")
+            res = [list(trials[(m, row, s)].values()) for s in seeds]
+            e = {"seeds": seeds, "trials": [len(x) for x in res]}
+            for k, c in METRICS.items():
+                e[f"seed_{k}_means"] = [float(np.mean([_value(t, c) for t in x])) for x in res]
+                e[f"{k}_mean"] = float(np.mean(e[f"seed_{k}_means"]))
+            entry[row] = e
+        if "baseline" in entry and "proposed" in entry:
+            common = sorted(set(entry["baseline"]["seeds"]) & set(entry["proposed"]["seeds"]))
+            for k in METRICS:
+                a = np.array([entry["proposed"][f"seed_{k}_means"][entry["proposed"]["seeds"].index(s)]
+                              for s in common])
+                b = np.array([entry["baseline"][f"seed_{k}_means"][entry["baseline"]["seeds"].index(s)]
+                              for s in common])
+                value = float(a.mean() / b.mean()) if len(common) and b.mean() > 0 else math.inf
+                lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
+                entry[f"{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
+                                       "proposed_higher": int((a > b).sum())}
+            paper = PAPER_TABLE1.get(m)
+            if paper:
+                entry["paper"] = {row: {"td": v[0], "t": v[1]} for row, v in paper.items()}
+                entry["paper"]["td_ratio"] = paper["proposed"][0] / paper["baseline"][0]
+                entry["paper"]["t_ratio"] = paper["proposed"][1] / paper["baseline"][1]
+        out[MAP_KEYS.get(m, m)] = entry
+    out["protocol"] = {"bootstrap": {"samples": int(samples), "seed": int(boot_seed),
+                                     "resampled": "seeds, with replacement"}, "groups": groups,
+                       **dict(protocol or {})}
+    return out
+
+
+def _ci(r: Mapping) -> str:
+    lo, hi = r["ci95"]
+    return f"{r['value']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def render_seed_table(table: Mapping) -> str:
+    """Markdown laid out like the paper's Table I: per map, TD and T of each row (ours: the mean of seed
+    means, the number of seeds and the spread of seed means), the paper's beside, then the ratios."""
+    lines = ["| Map | Method | seeds | TD (m): mean of seed means | seed means min-max | T (s) | net progress (m) "
+             "| TD (m) paper | T (s) paper |", "|---|---|---|---|---|---|---|---|---|"]
+    maps = [k for k in table if k != "protocol"]
+    for m in maps:
+        e = table[m]
+        paper = e.get("paper", {})
+        for row in ("random", "baseline", "proposed"):
+            if row not in e:
+                continue
+            r = e[row]
+            p = paper.get(row)
+            spread = (f"{min(r['seed_td_means']):.1f}-{max(r['seed_td_means']):.1f}" if "seeds" in r else "-")
+            lines.append(f"| {m} | {row} | {len(r['seeds']) if 'seeds' in r else '-'} | {r['td_mean']:.1f} | {spread} "
+                         f"| {r['t_mean']:.1f} | {r['np_mean']:.1f} | {p['td'] if p else '-'} | {p['t'] if p else '-'} |")
+    lines += ["", "| Map | proposed / baseline TD [95 % seed-bootstrap] | paper | T ratio [95 %] | paper "
+              "| net-progress ratio [95 %] | seeds where proposed flies farther |", "|---|---|---|---|---|---|---|"]
+    for m in maps:
+        e = table[m]
+        if "td_ratio" not in e:
+            continue
+        paper = e.get("paper", {})
+        lines.append(f"| {m} | {_ci(e['td_ratio'])} | {paper.get('td_ratio', math.nan):.2f} | {_ci(e['t_ratio'])} "
+                     f"| {paper.get('t_ratio', math.nan):.2f} | {_ci(e['np_ratio'])} "
+                     f"| {e['td_ratio']['proposed_higher']}/{len(e['td_ratio']['seeds'])} |")
+    b = table["protocol"]["bootstrap"]
+    lines += ["", f"Ratios: mean of the proposed seed means over mean of the baseline seed means; interval: "
+              f"{b['samples']} resamples of the seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
+    return "\n".join(lines) + "\n"
+
+
+def plot_seed_spread(table: Mapping, path) -> None:
+    """TD per seed, both rewards, each map: one dot per seed, a bar at the mean of seed means, the random
+    policy's mean dashed and the paper's figures as crosses."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    maps = [k for k in table if k != "protocol"]
+    fig, axes = plt.subplots(1, len(maps), figsize=(3.0 * len(maps) + 1.2, 3.6), squeeze=False)
+    colors = {"baseline": "tab:orange", "proposed": "tab:blue"}
+    for ax, m in zip(axes[0], maps):
+        e = table[m]
+        for i, row in enumerate(("baseline", "proposed")):
+            if row not in e:
+                continue
+            v = np.asarray(e[row]["seed_td_means"])
+            x = i + np.linspace(-0.15, 0.15, len(v)) if len(v) > 1 else np.full(1, float(i))
+            ax.plot(x, v, "o", color=colors[row], alpha=0.8, ms=5, label=f"{row}: one seed" if m == maps[0] else None)
+            ax.hlines(v.mean(), i - 0.3, i + 0.3, color=colors[row], lw=2.5)
+            p = e.get("paper", {}).get(row)
+            if p:
+                ax.plot(i + 0.38, p["td"], "x", color="k", ms=7, mew=1.5, label="paper" if m == maps[0] and i == 0 else None)
+        if "random" in e:
+            ax.axhline(e["random"]["td_mean"], color="0.5", ls="--", lw=1, label="random policy" if m == maps[0] else None)
+        ax.set_xticks([0, 1], ["baseline", "proposed"])
+        ax.set_xlim(-0.6, 1.6)
+        ax.set_ylim(bottom=0)
+        title = f"map {m}" if len(m) == 1 else m
+        if "td_ratio" in e:
+            title += f"\nproposed / baseline TD {_ci(e['td_ratio'])}"
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("TD per seed: mean over trials (m)")
+    fig.legend(loc="center right", fontsize=7)
+    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
