@@ -42,7 +42,7 @@ from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.eval.seed_table import MAP_KEYS, PAPER_TABLE1, plot_seed_spread, render_seed_table, seed_table
-from vertinav.eval.splits import check_validation_maps
+from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
@@ -99,17 +99,12 @@ def check_config(cfg: dict):
                 (groups is not None and (not isinstance(groups, dict) or set(groups) != {"baseline", "proposed"})):
             raise SystemExit("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, "
                              f"proposed: GROUP}}, got {st!r:.80}")
-    role = cfg.get("role", "test")
-    if role not in ("test", "validation"):
-        raise SystemExit(f"evaluation config: role must be 'test' or 'validation', got {role!r:.40}")
-    if role == "validation":  # choices are made here: no test map, no training maze, no generalisation map
-        try:
-            check_validation_maps(cfg["maps"])
-        except ValueError as err:
-            raise SystemExit(f"evaluation config (role: validation): {err}") from None
-        if cfg.get("generalisation"):
-            raise SystemExit("evaluation config (role: validation): generalisation maps are test maps; "
-                             "set generalisation: null")
+    gen = cfg.get("generalisation") or {}
+    flown = [*cfg["maps"], *(f"procedural:{g}" for g in gen.get("seeds", []))]
+    try:  # choices are made on validation maps: no test map, no training maze, no generalisation map
+        check_role(cfg.get("role", "test"), flown)
+    except ValueError as err:
+        raise SystemExit(f"evaluation config (role: {cfg.get('role', 'test')!s:.20}): {err}") from None
 
 
 def picture_name(map_name: str) -> str:

@@ -110,7 +110,7 @@ def prepare(argv: list[str]):
     from omegaconf import OmegaConf
 
     from vertinav.envs.maps import MapError, load_map
-    from vertinav.eval.splits import check_validation_maps
+    from vertinav.eval.splits import check_role
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
     from vertinav.training.sweep import RECIPE_KEY, SweepError, SweepSettings, check_resumable, plan_runs
 
@@ -158,11 +158,10 @@ def prepare(argv: list[str]):
             load_map(m)
         except MapError as err:
             raise SystemExit(f"evaluation.maps: {err}") from None
-    if ev.get("role", "test") == "validation":  # an ablation: choices are made here, never on a test map
-        try:
-            check_validation_maps(m for m, _ in maps)
-        except ValueError as err:
-            raise SystemExit(f"evaluation.role=validation: {err}") from None
+    try:  # an ablation (role validation): choices are made here, never on a test map
+        check_role(ev.get("role", "test"), (m for m, _ in maps))
+    except ValueError as err:
+        raise SystemExit(f"evaluation.role={ev.get('role', 'test')!s:.20}: {err}") from None
     ray_init = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
     if s["address"]:
         ray_init["address"] = s["address"]

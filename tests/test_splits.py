@@ -32,3 +32,24 @@ def test_the_training_maze_is_refused_unless_allowed():
 def test_the_training_recipe_evaluates_on_a_validation_map():
     cfg = OmegaConf.load("recipes/config/d3qn.yaml")
     assert cfg.logger.eval_map == VALIDATION_MAPS[0]
+
+
+def test_an_evaluation_role_checks_every_map_it_flies():
+    from vertinav.eval.splits import check_role
+
+    assert check_role("test", ["map_a", "procedural:90001"]) == ("map_a", "procedural:90001")
+    assert check_role("validation", VALIDATION_MAPS) == VALIDATION_MAPS
+    with pytest.raises(ValueError, match=r"\['procedural:95001'\] are generalisation maps, test maps of the Table I"):
+        check_role("validation", [*VALIDATION_MAPS, "procedural:95001"])
+    with pytest.raises(ValueError, match=r"role must be one of test, validation, got 'valdiation'"):
+        check_role("valdiation", VALIDATION_MAPS)
+
+
+def test_a_sweep_with_a_misspelt_role_is_refused_before_anything_trains():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "recipes/sweep.py", "--config-name", "smoke", "evaluation.role=valdiation"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0
+    assert "evaluation.role=valdiation: role must be one of test, validation" in out.stderr

@@ -8,22 +8,26 @@ A choice -- a reward reading, a hyper-parameter, a snapshot of a run -- is made 
   that appear neither in training nor in the Table I protocol. The training recipe's periodic
   greedy evaluation (``logger.eval_map``) flies the first of them;
 * ``TEST_MAPS``: maps A, B, C of Table I (§V-B), for the final table only;
-* ``GENERALISATION_MAPS``: the procedural maps of the generalisation table (seeds 90001-90003),
-  also test data.
+* ``GENERALISATION_MAPS``: the procedural maps of the generalisation tables (seeds 90001-90003 of the
+  committed pair's table, 95001-95003 of the seed-level Table I, docs/table1_protocol.md), also test data.
 
-:func:`check_validation_maps` refuses a "validation" list that holds a test or training map.
+:func:`check_validation_maps` refuses a "validation" list that holds a test or training map;
+:func:`check_role` applies it to an evaluation whose role is ``validation``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["TRAINING_MAPS", "VALIDATION_MAPS", "TEST_MAPS", "GENERALISATION_MAPS", "check_validation_maps"]
+__all__ = ["TRAINING_MAPS", "VALIDATION_MAPS", "TEST_MAPS", "GENERALISATION_MAPS", "ROLES", "check_validation_maps",
+           "check_role"]
 
 TRAINING_MAPS = ("train",)
 VALIDATION_MAPS = ("procedural:80001", "procedural:80002", "procedural:80003")
 TEST_MAPS = ("map_a", "map_b", "map_c")
-GENERALISATION_MAPS = ("procedural:90001", "procedural:90002", "procedural:90003")
+GENERALISATION_MAPS = ("procedural:90001", "procedural:90002", "procedural:90003",
+                       "procedural:95001", "procedural:95002", "procedural:95003")
+ROLES = ("test", "validation")  # of an evaluation: test flies any map; validation refuses test and training maps
 
 
 def check_validation_maps(maps: Iterable[str], allow_training: bool = False) -> tuple[str, ...]:
@@ -31,12 +35,25 @@ def check_validation_maps(maps: Iterable[str], allow_training: bool = False) -> 
     maps = tuple(str(m) for m in maps)
     if not maps:
         raise ValueError("no validation maps given")
-    test = sorted(set(maps) & set(TEST_MAPS + GENERALISATION_MAPS))
-    if test:
-        raise ValueError(f"validation maps {test} are test maps of the Table I protocol; "
+    test, gen = sorted(set(maps) & set(TEST_MAPS)), sorted(set(maps) & set(GENERALISATION_MAPS))
+    if test or gen:
+        what = " and ".join(([f"{test} are test maps"] if test else []) +
+                            ([f"{gen} are generalisation maps, test maps"] if gen else []))
+        raise ValueError(f"validation maps {what} of the Table I protocol; "
                          f"use procedural maps such as {', '.join(VALIDATION_MAPS)}")
     train = sorted(set(maps) & set(TRAINING_MAPS))
     if train and not allow_training:
         raise ValueError(f"validation maps {train} are the training maze; validation maps are procedural maps "
                          f"that neither training nor the test protocol uses, e.g. {', '.join(VALIDATION_MAPS)}")
     return maps
+
+
+def check_role(role: str, maps: Iterable[str]) -> tuple[str, ...]:
+    """Every map an evaluation of ``role`` flies (its generalisation maps too) against the role's rule.
+
+    ``test``: any map; ``validation``: :func:`check_validation_maps`. An unknown role is a ValueError.
+    """
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {', '.join(ROLES)}, got {role!r:.40}")
+    maps = tuple(str(m) for m in maps)
+    return check_validation_maps(maps) if role == "validation" else maps
