@@ -97,6 +97,7 @@ def main():
     policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
     device = torch.device(cfg.device)  # device=cuda: learner and inference on the GPU, env on the CPU (as the recipe)
     policy.to(device)
+    on_cpu = device.type == "cpu"
     loss_module, updater = make_loss(actor, cfg.loss)
     loss_module.to(device)
     opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
@@ -115,7 +116,7 @@ def main():
         for _ in range(steps_per_batch):
             a = time.perf_counter()
             with torch.no_grad():
-                td = policy(td.to(device)).to("cpu")
+                td = policy(td) if on_cpu else policy(td.to(device)).to("cpu")
             b = time.perf_counter()
             td_out, td = env.step_and_maybe_reset(td)
             c = time.perf_counter()
@@ -126,7 +127,7 @@ def main():
         rb.extend(torch.stack(batch).reshape(-1))
         for _ in range(upb):
             a = time.perf_counter()
-            sample = rb.sample().to(device)
+            sample = rb.sample() if on_cpu else rb.sample().to(device)
             b = time.perf_counter()
             gradient_step(loss_module, opt, updater, sample, cfg.optim.max_grad_norm)
             c = time.perf_counter()
