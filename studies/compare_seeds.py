@@ -4,7 +4,7 @@
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
     python studies/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
         [--trials 12] [--pair proposed baseline] [--metric flight_time] [--out runs/eval_seeds/seeds.md]
-        [--seed-means studies/data/seeds/greedy_td_s1-4.json]
+        [--seed-means studies/data/seeds/greedy_td_s1-4.json] [--all-maps] [--unpaired]
 
 Methods named ``<group>_s<seed>`` are grouped (``proposed_s0``, ``proposed_s1`` ->
 ``proposed``). For each map: every run's mean TD, the group's mean and std over
@@ -22,6 +22,11 @@ Several CSVs can be merged (the same protocol seed flies the same trials), with
 35-trial Table I run to ``proposed_s0``) and ``--trials N`` keeping trials 0..N-1
 (the first N trials of a 35-trial run are those of an N-trial run).
 
+``--all-maps`` adds a row ``all maps``: per run, the mean over the maps of its per-map means (the
+validation score of a recipe). ``--unpaired`` compares two recipes rather than seed pairs: the
+ratio of the groups' seed means with each group's seeds resampled on their own
+(:func:`vertinav.eval.seed_table.bootstrap_ratio_ci_unpaired`).
+
 ``--seed-means FILE`` adds runs whose trials are no longer at hand, from a JSON
 ``{"metric": ..., "trials": N, "means": {map: {group: {seed: mean}}}}`` of their
 per-seed means (e.g. a table of an earlier round of studies/journal.md); a seed that a CSV also
@@ -37,6 +42,8 @@ import re
 from pathlib import Path
 
 import numpy as np
+
+from vertinav.eval.seed_table import bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired
 
 _NAME = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
 
@@ -88,15 +95,21 @@ def merge_seed_means(td: dict, path: str, metric: str, trials: int | None) -> di
     return td
 
 
-def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
-    """95% percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
-    idx = np.random.default_rng(seed).integers(0, len(a), size=(n, len(a)))
-    ratios = a[idx].mean(1) / b[idx].mean(1)
-    lo, hi = np.percentile(ratios, [2.5, 97.5])
-    return float(lo), float(hi)
+def with_all_maps(td: dict) -> dict:
+    """``td`` and a row ``all maps``: per run, the mean over the maps of its per-map means (runs flown on every map)."""
+    maps = list(td)
+    out = dict(td)
+    allm = collections.defaultdict(dict)
+    for group in {g for m in maps for g in td[m]}:
+        seeds = set.intersection(*(set(td[m].get(group, {})) for m in maps))
+        for seed in seeds:
+            allm[group][seed] = float(np.mean([td[m][group][seed] for m in maps]))
+    out["all maps"] = allm
+    return out
 
 
-def render(td: dict, a: str = "proposed", b: str = "baseline", metric: str = "travel_distance") -> str:
+def render(td: dict, a: str = "proposed", b: str = "baseline", metric: str = "travel_distance",
+           unpaired: bool = False) -> str:
     label = {"travel_distance": "TD per seed (m)", "flight_time": "T per seed (s)",
              "abs_net_progress": "abs net progress per seed (m)"}.get(metric, f"{metric} per seed")
     lines = [f"| map | group | {label} | mean over seeds | std over seeds |", "|---|---|---|---|---|"]
@@ -108,13 +121,19 @@ def render(td: dict, a: str = "proposed", b: str = "baseline", metric: str = "tr
             lines.append(f"| {map_name} | {group} | {per} | {v.mean():.1f} | {v.std(ddof=1) if len(v) > 1 else 0:.1f} |")
         pa, pb = groups.get(a, {}), groups.get(b, {})
         common = sorted(set(pa) & set(pb))
-        if common:
+        if unpaired and pa and pb:  # two recipes: every seed of each, resampled on their own
+            va, vb = np.array(list(pa.values())), np.array(list(pb.values()))
+            lo, hi = bootstrap_ratio_ci_unpaired(va, vb)
+            ratios.append(f"| {map_name} | {va.mean() / vb.mean():.2f} | {len(va)} and {len(vb)} seeds "
+                          f"| {lo:.2f}-{hi:.2f} |")
+        elif common:
             wins = sum(pa[s] > pb[s] for s in common)
             va, vb = np.array([pa[s] for s in common]), np.array([pb[s] for s in common])  # paired seeds only
             lo, hi = bootstrap_ratio_ci(va, vb)
             ratios.append(f"| {map_name} | {va.mean() / vb.mean():.2f} | {wins}/{len(common)} | {lo:.2f}-{hi:.2f} |")
     if ratios:
-        lines += ["", f"| map | {a}/{b} ratio of seed means | seeds where {a} > {b} | 95% seed-bootstrap interval |",
+        lines += ["", f"| map | {a}/{b} ratio of seed means | {'seeds' if unpaired else f'seeds where {a} > {b}'} "
+                  f"| 95% seed-bootstrap interval{' (each group resampled on its own)' if unpaired else ''} |",
                   "|---|---|---|---|", *ratios]
     return "\n".join(lines) + "\n"
 
@@ -131,6 +150,9 @@ def main(argv=None):
                          "or abs_net_progress (|net_progress|)")
     ap.add_argument("--seed-means", action="append", default=[], help="JSON of per-seed means to add")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--all-maps", action="store_true", help="add a row: per run the mean over every map")
+    ap.add_argument("--unpaired", action="store_true",
+                    help="two recipes, not seed pairs: resample each group's seeds on their own")
     args = ap.parse_args(argv)
     alias = {}
     for item in args.alias:
@@ -147,7 +169,9 @@ def main(argv=None):
     td = seed_table(rows, args.metric)
     for path in args.seed_means:
         td = merge_seed_means(td, path, args.metric, args.trials)
-    text = render(td, *args.pair, metric=args.metric)
+    if args.all_maps:
+        td = with_all_maps(td)
+    text = render(td, *args.pair, metric=args.metric, unpaired=args.unpaired)
     print(text)
     if args.out:
         Path(args.out).write_text(text)

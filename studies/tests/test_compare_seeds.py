@@ -84,3 +84,21 @@ def test_seed_means_file_adds_runs_and_refuses_clashes(tmp_path):
     broken.write_text("{not json")
     with pytest.raises(SystemExit, match="not a seed-means file"):
         compare_seeds.main([str(path), "--seed-means", str(broken)])
+
+
+def test_two_recipes_over_all_maps_resample_each_group_on_its_own():
+    """--all-maps: per run the mean over the maps; --unpaired: the groups' own seeds, no pairing by seed number."""
+    rows = []
+    values = {("map_a", "old_s0"): 10, ("map_b", "old_s0"): 30, ("map_a", "old_s1"): 20, ("map_b", "old_s1"): 20,
+              ("map_a", "new_s5"): 40, ("map_b", "new_s5"): 40, ("map_a", "new_s6"): 60, ("map_b", "new_s6"): 80,
+              ("map_a", "new_s7"): 50}  # s7 flew only map_a: not in the all-maps row
+    for (m, method), v in values.items():
+        rows.append({"map": m, "method": method, "trial": "0", "travel_distance": str(v)})
+    td = compare_seeds.with_all_maps(compare_seeds.seed_table(rows))
+    assert td["all maps"]["old"] == {0: 20.0, 1: 20.0} and td["all maps"]["new"] == {5: 40.0, 6: 70.0}
+    text = compare_seeds.render(td, "new", "old", unpaired=True)
+    # all maps: (40 + 70) / 2 over 20; old has one value, so the interval spans new's resamples 40/20 .. 70/20
+    assert "| all maps | 2.75 | 2 and 2 seeds | 2.00-3.50 |" in text
+    assert "each group resampled on its own" in text
+    paired = compare_seeds.render(td, "new", "old")
+    assert "ratio of seed means" not in paired  # no seed number in common: no pairs, no ratio

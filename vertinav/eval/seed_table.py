@@ -21,7 +21,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-__all__ = ["bootstrap_ratio_ci", "PAPER_TABLE1", "MAP_KEYS", "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
+__all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -38,6 +38,20 @@ def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed:
     idx = np.random.default_rng(seed).integers(0, len(a), size=(int(samples), len(a)))
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = a[idx].mean(1) / b[idx].mean(1)
+    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
+    return float(lo), float(hi)
+
+
+def bootstrap_ratio_ci_unpaired(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0
+                                ) -> tuple[float, float]:
+    """95 % percentile interval of mean(a) / mean(b), the seeds of ``a`` and of ``b`` resampled with replacement
+    each on their own: for two recipes whose runs share no pairing (another config, other seeds)."""
+    rng = np.random.default_rng(seed)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ia = rng.integers(0, len(a), size=(int(samples), len(a)))
+    ib = rng.integers(0, len(b), size=(int(samples), len(b)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = a[ia].mean(1) / b[ib].mean(1)
     lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
     return float(lo), float(hi)
 
