@@ -661,7 +661,7 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/learner_micro.py", ["--batch", "0"], None),
     ("benchmarks/learner_micro.py", ["--rounds", "-2"], None),
     ("benchmarks/train_throughput.py", ["--frames", "0"], "--frames"),
-    ("benchmarks/train_throughput.py", ["env.frames=0"], r"frames must be in \[1, 64\]"),
+    ("benchmarks/train_throughput.py", ["env.frames=0"], r"train_throughput: env.frames=0: must be >= 1"),
 ])
 def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
     """A bad argument ends in one message and a non-zero exit (argparse's usage error: code 2)."""

@@ -65,7 +65,7 @@ def test_a_grid_of_recipes_trains_each_config(tmp_path):
     # an ablation on the validation protocol flies no test map, not even the generalisation ones
     (["evaluation.role=validation"], r"evaluation.role=validation: .*\['map_a', 'map_b', 'map_c'\] are test maps"),
     (["evaluation.role=validation", "evaluation.maps=[procedural:80001]", "eval_generalisation=true"],
-     r"\['procedural:90001', 'procedural:90002', 'procedural:90003'\] are test maps"),
+     r"\['procedural:90001', 'procedural:90002', 'procedural:90003'\] are generalisation maps, test maps of the Table I"),
     (["grid={recipe: [smoke, smokey]}"], "smokey: not a training recipe"),
     # the simulator's own rules, before Ray: the baseline reward takes none of the proposed reward's readings
     (["grid={env.env.reward: [proposed, baseline]}"], "baseline_s0: env.env.reward .*takes no readings"),
