@@ -14,7 +14,9 @@ device: cpu                # cpu | cuda | cuda:N: the learner and the policy's i
 
 env:                       # vertinav.envs.make_env pipeline
   frames: 6                # §IV-A: six depth frames
-  image: {mode: scale, min_depth: 0.1, max_depth: 6.0, size: null}
+  # size: the 36 x 48 camera's depth resized to 24 x 32 (area average) for the network: the learner's convolutions
+  # cost ~2x less, and four seeds score level with 36 x 48 on the validation maps (docs/training.md, "Ablations")
+  image: {mode: scale, min_depth: 0.1, max_depth: 6.0, size: [24, 32]}
   depth_noise: null
   num_envs: 4              # drones flown side by side in one env: batched stepping and inference
   num_workers: 1           # > 1: ParallelEnv processes, each with num_envs drones

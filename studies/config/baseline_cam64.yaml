@@ -6,5 +6,6 @@ defaults:
   - _self_
 name: d3qn_baseline_cam64
 env:
+  image: {size: null}      # the camera's own size, as the kept results were trained (the recipes resize to 24 x 32)
   env:
     camera: {height: 48, width: 64}

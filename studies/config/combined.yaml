@@ -10,6 +10,7 @@ defaults:
   - _self_
 name: d3qn_combined
 env:
+  image: {size: null}      # the camera's own size, as the kept results were trained (the recipes resize to 24 x 32)
   env:
     # d3qn.yaml's readings and two more (a list replaces d3qn.yaml's whole)
     reward_readings:

@@ -20,7 +20,10 @@ STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" /
 COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
             "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
 CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
-NAMED = [("combined", "d3qn", COMBINED), ("combined_cam64", "d3qn", COMBINED + CAM64), ("baseline_cam64", "baseline", CAM64)]
+# they flew the camera's own size: the recipes' default image was null (the camera's size) then, 24 x 32 now
+NATIVE = ["env.image.size=null"]
+NAMED = [("combined", "d3qn", NATIVE + COMBINED), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64),
+         ("baseline_cam64", "baseline", NATIVE + CAM64)]
 
 
 def compose_study(name: str):
