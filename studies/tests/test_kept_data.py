@@ -216,3 +216,20 @@ def test_the_camera_matched_table1_of_seed_0():
     assert (td, t) == ("1.19 / 1.51 / 1.89", "1.16 / 3.10 / 7.97")
     with open(SEEDS.parent / "cam64_s0" / "trials.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == 3 * 3 * 35
+
+
+def test_the_input_ablation_gives_its_figures():
+    """docs/training.md, "Ablations on the validation maps": 24 x 32 against 36 x 48 over all three maps."""
+    import compare_seeds
+
+    data = ROOT / "studies" / "data" / "validation"
+    args = [str(data / "default_36x48.csv"), str(data / "in24x32.csv"), "--alias", "proposed=default_s99",
+            "--pair", "in24x32", "default", "--all-maps", "--unpaired"]
+    td = compare_seeds.main(args)
+    assert "| all maps | default | s0 47.8, s1 46.9, s99 75.0 | 56.6 |" in td
+    assert "| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2 | 55.8 |" in td
+    assert "| all maps | 0.99 | 4 and 3 seeds | 0.75-1.28 |" in td
+    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
+    assert "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |" in progress
+    assert "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1 | 39.8 |" in progress
+    assert "| all maps | 0.98 | 4 and 3 seeds | 0.55-1.45 |" in progress
