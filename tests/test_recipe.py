@@ -173,7 +173,7 @@ def test_describe_policy_names_reward_readings_and_input():
 # The combined reading with a 48 x 64 camera, as overrides (the named configs are in studies/config).
 COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
             "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
-CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
+CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64", "env.image.size=null"]  # as studies/config/combined_cam64.yaml
 
 
 def test_cam64_recipe_trains_on_48x64_frames(tmp_path):
