@@ -287,6 +287,7 @@ def test_fine_tuning_from_a_slim_policy_file(tmp_path):
     policy_file = ROOT / "checkpoints" / "d3qn_proposed.pt"
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
         cfg = compose("d3qn", overrides=[f"run_dir={tmp_path}", f"checkpoint.init_from={policy_file}",
+                                         "env.image.size=null",  # the committed agent sees the camera's 36 x 48
                                          "collector.total_frames=16", "collector.init_random_frames=32",
                                          "buffer.size=100", "logger.eval_interval=0", "checkpoint.snapshots=false"])
     RECIPE.main(cfg)  # 16 random frames: no gradient step, the weights stay the file's
