@@ -2,13 +2,15 @@
 
     python benchmarks/train_throughput.py [--frames 3000] [--config-name d3qn] [key=value ...]
     python benchmarks/train_throughput.py --against fbf9df7 [--rounds 2]   # side by side with a git revision
+    python benchmarks/train_throughput.py --against fbf9df7 --here network.geometry=patch4   # a key REV lacks
 
 Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short
 stretch and times env stepping, policy inference, replay sampling and learning
 separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``. With ``--against REV`` the
 same measurement runs on the code of ``REV`` (a temporary ``git worktree``) and on this
 checkout in alternating subprocesses, and the last line adds ``ratio=<this / REV>`` (median
-frames/s of the rounds): a shared, noisy machine slows both alike.
+frames/s of the rounds): a shared, noisy machine slows both alike. ``--here KEY=VALUE`` overrides
+(repeatable) apply to this checkout's runs only: a setting the older revision does not have.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torchrl.envs import RewardSum
 
-from vertinav.training.builders import make_loss, make_policy, make_replay, make_train_env
+from vertinav.training.builders import make_learner, make_replay, make_train_env
 from vertinav.training.config import validate
 from vertinav.training.learner import gradient_step
 
@@ -49,7 +51,7 @@ def _frames_per_s(code_root: Path, argv: list[str]) -> float:
     return float(re.search(r"frames_per_s=([0-9.]+)", out.stdout.strip().splitlines()[-1]).group(1))
 
 
-def against(rev: str, rounds: int, argv: list[str]):
+def against(rev: str, rounds: int, argv: list[str], here: list[str] = ()):
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / f"rev-{rev}"
         subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True,
@@ -58,7 +60,7 @@ def against(rev: str, rounds: int, argv: list[str]):
             ours, theirs = [], []
             for _ in range(rounds):
                 theirs.append(_frames_per_s(tree, argv))
-                ours.append(_frames_per_s(ROOT, argv))
+                ours.append(_frames_per_s(ROOT, [*argv, *here]))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
     a, b = statistics.median(ours), statistics.median(theirs)
@@ -71,12 +73,16 @@ def main():
     ap.add_argument("--config-name", default="d3qn")
     ap.add_argument("--against", default=None, help="a git revision to measure side by side")
     ap.add_argument("--rounds", type=int, default=2, help="alternating rounds with --against")
+    ap.add_argument("--here", action="append", default=[], metavar="KEY=VALUE",
+                    help="with --against: an override for this checkout's runs only (repeatable)")
     args, overrides = ap.parse_known_args()
+    if args.here and not args.against:
+        raise SystemExit("--here applies with --against only; pass the override itself otherwise")
     if args.frames < 1 or args.rounds < 1:
         raise SystemExit("--frames and --rounds must be >= 1")
     if args.against:
         return against(args.against, args.rounds, ["--frames", str(args.frames), "--config-name", args.config_name,
-                                                   *overrides])
+                                                   *overrides], args.here)
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
@@ -93,14 +99,10 @@ def main():
     torch.manual_seed(0)
     env.append_transform(RewardSum())
     env.set_seed(0)
-    net, actor, policy = make_policy(cfg, env)  # the recipe's network and exploration policy
-    policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
     device = torch.device(cfg.device)  # device=cuda: learner and inference on the GPU, env on the CPU (as the recipe)
-    policy.to(device)
     on_cpu = device.type == "cpu"
-    loss_module, updater = make_loss(actor, cfg.loss)
-    loss_module.to(device)
-    opt = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
+    net, actor, policy, loss_module, updater, opt = make_learner(cfg, env, device)  # the recipe's learner
+    policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
     # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
     rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
     fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)

@@ -21,8 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import RewardSum
 
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
-from vertinav.training.builders import (make_eval_env, make_logger, make_loss, make_model, make_policy,
-                                        make_replay, make_train_env)
+from vertinav.training.builders import (make_eval_env, make_learner, make_logger, make_model, make_replay,
+                                        make_train_env)
 from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state, to_cpu)
@@ -85,12 +85,9 @@ def train(cfg: DictConfig, stop: StopRequest):
 
     env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
-    net, actor, policy = make_policy(cfg, env)  # the Q network, its greedy actor, epsilon-greedy exploration
     device = torch.device(cfg.device)  # the learner and inference; env, replay buffer and checkpoints stay on the CPU
-    policy.to(device)  # before the loss copies the target network from it
-    loss_module, target_updater = make_loss(actor, cfg.loss)
-    loss_module.to(device)  # its own buffers too; the shared online parameters keep their identity
-    optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
+    # the Q network, its greedy actor, epsilon-greedy exploration, DQNLoss with its target updater, Adam
+    net, actor, policy, loss_module, target_updater, optimizer = make_learner(cfg, env, device)
     buffer, n_step = make_replay(cfg.buffer, cfg.optim.batch_size, cfg.loss, cfg.augment)
 
     counters = {"frames": 0, "updates": 0, "episodes": 0}

@@ -662,6 +662,8 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/learner_micro.py", ["--rounds", "-2"], None),
     ("benchmarks/train_throughput.py", ["--frames", "0"], "--frames"),
     ("benchmarks/train_throughput.py", ["env.frames=0"], r"train_throughput: env.frames=0: must be >= 1"),
+    ("benchmarks/train_throughput.py", ["--here", "network.geometry=patch4"], "--here applies with --against only"),
+    ("benchmarks/train_throughput.py", ["network.geometry=patch8"], r"network.geometry='patch8': must be"),
 ])
 def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
     """A bad argument ends in one message and a non-zero exit (argparse's usage error: code 2)."""

@@ -1,4 +1,5 @@
-"""The learner's options: LayerNorm in the Q network (PQN), DrQ's random shift, BBF's shrink-and-perturb."""
+"""The learner's options: LayerNorm in the Q network (PQN), the convolutions' geometry, DrQ's random shift,
+BBF's shrink-and-perturb, the fused Adam."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from vertinav.modules import make_q_network
-from vertinav.modules.q_network import ChannelLayerNorm
+from vertinav.modules.q_network import GEOMETRIES, ChannelLayerNorm
 from vertinav.policy import load_checkpoint, load_q_network
 from vertinav.training.augment import RandomShift, random_shift
 from vertinav.training.resets import shrink_and_perturb
@@ -63,6 +64,68 @@ def test_layer_norm_makes_the_q_values_blind_to_the_scale_of_a_layer(arch):
 def test_an_unknown_norm_is_refused():
     with pytest.raises(ValueError, match="norm must be one of"):
         make_q_network({**SMALL, "norm": "batch"}, height=36, width=48)
+
+
+# -------------------------------------------------------------------------------------- conv geometry
+@pytest.mark.parametrize("arch", ["tsm", "stacked"])
+def test_both_geometries_end_on_the_same_feature_grid_with_their_own_kernels(arch):
+    cfg = {**SMALL, "arch": arch, "shift": "forward" if arch == "tsm" else "none"}
+    pixels = torch.randint(0, 256, (2, 6, 24, 32), dtype=torch.uint8)
+    for name, geometry in GEOMETRIES.items():
+        net = make_q_network({**cfg, "geometry": name}, height=24, width=32)
+        assert (net.feat_h, net.feat_w) == (3, 4), name
+        got = [(c.kernel_size[0], c.stride[0], c.padding[0]) for c in (net.conv1, net.conv2, net.conv3)]
+        assert tuple(got) == geometry, name
+        assert net(pixels).shape == (2, 10)
+    assert make_q_network({**cfg, "geometry": "patch4"}, height=36, width=48).feat_h == 5  # 36 -> 9 -> 9 -> 5
+
+
+def test_a_patch4_conv1_feature_sees_its_own_4x4_patch_only():
+    """Stride 4 and kernel 4, no padding: a pixel changes the conv1 output at its own patch, nowhere else
+    (stride2's 5x5 kernel of stride 2 reaches the neighbours)."""
+    torch.manual_seed(0)
+    frames = torch.rand(1, 1, 24, 32)
+    poked = frames.clone()
+    poked[0, 0, 9, 14] += 1.0  # patch row 9 // 4 = 2, column 14 // 4 = 3
+    for name, touched in (("patch4", {(2, 3)}), ("stride2", None)):
+        conv1 = make_q_network({**SMALL, "geometry": name}, height=24, width=32).conv1
+        with torch.no_grad():
+            diff = (conv1(poked) - conv1(frames)).abs().amax(1)[0]
+        changed = {tuple(ij) for ij in torch.nonzero(diff > 0).tolist()}
+        if touched is None:
+            assert len(changed) > 1
+        else:
+            assert changed == touched
+
+
+def test_an_unknown_geometry_is_refused():
+    with pytest.raises(ValueError, match="geometry must be one of"):
+        make_q_network({**SMALL, "geometry": "patch8"}, height=24, width=32)
+
+
+# ---------------------------------------------------------------------------------------- fused Adam
+def test_the_fused_adam_steps_as_the_per_tensor_loop_does():
+    """make_optimizer's fused Adam against torch's for-loop Adam from the same weights and gradients."""
+    from vertinav.training.builders import make_optimizer
+
+    torch.manual_seed(0)
+    net = make_q_network(SMALL, height=24, width=32)
+    twin = copy.deepcopy(net)
+    fused = make_optimizer(net, OmegaConf.create({"lr": 1e-3}))
+    loop = torch.optim.Adam(twin.parameters(), lr=1e-3, foreach=False, fused=False)
+    assert fused.param_groups[0]["fused"] and fused.param_groups[0]["lr"] == 1e-3
+    for step in range(5):
+        pixels = torch.randint(0, 256, (8, 6, 24, 32), dtype=torch.uint8, generator=torch.Generator().manual_seed(step))
+        for model, opt in ((net, fused), (twin, loop)):
+            opt.zero_grad()
+            model(pixels).square().mean().backward()
+            opt.step()
+    for a, b in zip(net.parameters(), twin.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+    torch.manual_seed(0)
+    start = make_q_network(SMALL, height=24, width=32)
+    moved = max(float((a - s).abs().max()) for a, s in zip(net.parameters(), start.parameters()))
+    assert moved > 1e-4  # the five steps moved the weights: the comparison is not of two untouched copies
 
 
 # ------------------------------------------------------------------------------------------ random shift
@@ -161,6 +224,7 @@ def test_the_recipe_trains_with_every_option_and_resets_on_schedule(tmp_path, mo
     real = recipe.shrink_and_perturb
     monkeypatch.setattr(recipe, "shrink_and_perturb", lambda net, a: calls.append(a) or real(net, a))
     overrides = [f"run_dir={tmp_path}", "logger.eval_interval=0", "collector.total_frames=160", "network.norm=layer",
+                 "network.geometry=patch4",
                  "augment.random_shift=3", "optim.updates_per_batch=8", "optim.reset_interval=20",
                  "optim.reset_shrink=0.8"]
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
@@ -169,12 +233,14 @@ def test_the_recipe_trains_with_every_option_and_resets_on_schedule(tmp_path, mo
     assert counters["frames"] == 160 and counters["updates"] == 56  # 8 per 16-frame batch from 64 frames on
     assert calls == [0.8, 0.8]  # at updates 20 and 40
     stored = OmegaConf.create(load_checkpoint(tmp_path / "checkpoint.pt")["config"])
-    assert stored.network.norm == "layer" and stored.augment.random_shift == 3
-    net, _ = load_q_network(tmp_path / "checkpoint.pt")  # the policy file rebuilds the normed network
+    assert stored.network.norm == "layer" and stored.augment.random_shift == 3 and stored.network.geometry == "patch4"
+    net, _ = load_q_network(tmp_path / "checkpoint.pt")  # the policy file rebuilds the normed patch4 network
     assert isinstance(net.norm1, ChannelLayerNorm) and net.head.fc_norm is not None
+    assert net.geometry == "patch4" and net.conv1.stride == (4, 4)
 
 
 @pytest.mark.parametrize("override, rule", [("network.norm=batch", "'none' or 'layer'"),
+                                            ("network.geometry=patch8", "'stride2' or 'patch4'"),
                                             ("augment.random_shift=-1", ">= 0"),
                                             ("optim.reset_shrink=2", "in [0, 1]")])
 def test_bad_option_values_are_refused_with_their_rule(override, rule):

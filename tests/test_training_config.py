@@ -158,7 +158,8 @@ def test_a_run_from_before_a_key_existed_resumes_at_its_default():
     unless the new config sets one of them to something else."""
     now = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
     old = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
-    del old["augment"], old["network"]["norm"], old["optim"]["reset_interval"], old["optim"]["reset_shrink"]
+    del old["augment"], old["network"]["norm"], old["network"]["geometry"], old["optim"]["reset_interval"]
+    del old["optim"]["reset_shrink"]
     for key in ("backend", "num_collectors", "sync"):
         del old["collector"][key]
     assert training_differences(old, now) == []

@@ -39,18 +39,32 @@ __all__ = [
     "ARCHS",
     "SHIFTS",
     "NORMS",
+    "GEOMETRIES",
 ]
 
 ARCHS = ("tsm", "stacked")
 SHIFTS = ("forward", "bidirectional", "none")
 NORMS = ("none", "layer")
 
-# (kernel, stride, padding) of conv1..conv3.
-_CONV_GEOMETRY = ((5, 2, 2), (3, 2, 1), (3, 2, 1))
+#: (kernel, stride, padding) of conv1..conv3, by name. The paper fixes only the layer sequence
+#: (conv, shift, conv, shift, conv, MLP), not these sizes (docs/interpretations.md, "network.geometry").
+#: ``stride2``: 5x5 then two 3x3 convolutions, each of stride 2 (24 x 32 -> 12 x 16 -> 6 x 8 -> 3 x 4).
+#: ``patch4``: a 4x4 stride-4 patch convolution, a 3x3 of stride 1, a 3x3 of stride 2
+#: (24 x 32 -> 6 x 8 -> 6 x 8 -> 3 x 4): the same output grid from fewer, cheaper convolution calls.
+GEOMETRIES = {
+    "stride2": ((5, 2, 2), (3, 2, 1), (3, 2, 1)),
+    "patch4": ((4, 4, 0), (3, 1, 1), (3, 2, 1)),
+}
 
 
-def _conv_out(size: int) -> int:
-    for k, s, p in _CONV_GEOMETRY:
+def _geometry(name: str) -> tuple:
+    if name not in GEOMETRIES:
+        raise ValueError(f"geometry must be one of {tuple(GEOMETRIES)}, got {name!r}")
+    return GEOMETRIES[name]
+
+
+def _conv_out(size: int, geometry: str = "stride2") -> int:
+    for k, s, p in _geometry(geometry):
         size = (size + 2 * p - k) // s + 1
     return size
 
@@ -130,7 +144,7 @@ class _FramesQNetworkBase(nn.Module):
     width: int
     input_scale: float
 
-    def _init_common(self, num_actions, frames, height, width, input_scale):
+    def _init_common(self, num_actions, frames, height, width, input_scale, geometry="stride2"):
         if int(num_actions) < 1:
             raise ValueError(f"num_actions must be >= 1, got {num_actions}")
         if int(frames) < 1:
@@ -140,8 +154,9 @@ class _FramesQNetworkBase(nn.Module):
         self.height = int(height)
         self.width = int(width)
         self.input_scale = float(input_scale)
-        self.feat_h = _conv_out(self.height)
-        self.feat_w = _conv_out(self.width)
+        self.geometry = str(geometry)
+        self.feat_h = _conv_out(self.height, self.geometry)
+        self.feat_w = _conv_out(self.width, self.geometry)
         if self.feat_h < 1 or self.feat_w < 1:
             raise ValueError(f"frame size {height}x{width} is too small for 3 convs")
 
@@ -198,6 +213,8 @@ class TSMQNetwork(_FramesQNetworkBase):
             ``None``: 5 for ``"forward"``, 8 for ``"bidirectional"``.
         input_scale: factor applied after float conversion.
         norm: ``"none"`` (paper) or ``"layer"`` (LayerNorm before each ReLU, PQN).
+        geometry: kernel, stride and padding of the three convolutions, a name of
+            :data:`GEOMETRIES` (``"stride2"`` or ``"patch4"``).
 
     Returns (``forward``): action values of shape ``[*batch, num_actions]``.
     """
@@ -214,15 +231,16 @@ class TSMQNetwork(_FramesQNetworkBase):
         fold_div: int | None = None,
         input_scale: float = 1.0 / 255.0,
         norm: str = "none",
+        geometry: str = "stride2",
     ) -> None:
         super().__init__()
-        self._init_common(num_actions, frames, height, width, input_scale)
+        self._init_common(num_actions, frames, height, width, input_scale, geometry)
         if shift not in SHIFTS:
             raise ValueError(f"shift must be one of {SHIFTS}, got {shift!r}")
         c1, c2, c3 = _check_channels(channels)
         self.channels = (c1, c2, c3)
         self.shift_mode = shift
-        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = _CONV_GEOMETRY
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = GEOMETRIES[self.geometry]
         self.conv1 = nn.Conv2d(1, c1, k1, stride=s1, padding=p1)
         self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
@@ -278,12 +296,13 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         hidden: int = 256,
         input_scale: float = 1.0 / 255.0,
         norm: str = "none",
+        geometry: str = "stride2",
     ) -> None:
         super().__init__()
-        self._init_common(num_actions, frames, height, width, input_scale)
+        self._init_common(num_actions, frames, height, width, input_scale, geometry)
         c1, c2, c3 = _check_channels(channels)
         self.channels = (c1, c2, c3)
-        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = _CONV_GEOMETRY
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = GEOMETRIES[self.geometry]
         self.conv1 = nn.Conv2d(self.frames, c1, k1, stride=s1, padding=p1)
         self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
@@ -302,7 +321,7 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         return q.reshape(*batch_shape, self.num_actions)
 
 
-_CFG_KEYS = ("arch", "shift", "channels", "hidden", "fold_div", "input_scale", "norm")
+_CFG_KEYS = ("arch", "shift", "channels", "hidden", "fold_div", "input_scale", "norm", "geometry")
 
 
 def make_q_network(
@@ -326,7 +345,9 @@ def make_q_network(
     * ``input_scale``: default ``1/255``;
     * ``norm``: ``"none"`` (default, the paper's network) or ``"layer"``: LayerNorm before every
       ReLU, over the channels of each pixel after a convolution and over the head's hidden layer
-      (PQN, Gallici et al. 2024).
+      (PQN, Gallici et al. 2024);
+    * ``geometry``: ``"stride2"`` (default) or ``"patch4"``: the convolutions' kernels and
+      strides (:data:`GEOMETRIES`).
 
     Unknown keys raise :class:`ValueError` naming the key.
     """
@@ -348,6 +369,8 @@ def make_q_network(
         kwargs["input_scale"] = float(cfg["input_scale"])
     if cfg.get("norm") is not None:
         kwargs["norm"] = str(cfg["norm"])
+    if cfg.get("geometry") is not None:
+        kwargs["geometry"] = str(cfg["geometry"])
     if arch == "tsm":
         if cfg.get("shift") is not None:
             kwargs["shift"] = cfg["shift"]

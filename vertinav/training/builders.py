@@ -94,6 +94,31 @@ def make_loss(actor, loss_cfg):
                           hard_update_period=c["hard_update_period"], loss_function=c["loss_function"])
 
 
+def make_optimizer(loss_module, optim_cfg) -> torch.optim.Adam:
+    """Adam over the loss module's trainable (online network) parameters, ``optim.lr``.
+
+    ``fused=True``: one kernel updates every parameter (torch's fused Adam, on CPU and CUDA) instead
+    of a Python loop of ~10 element-wise calls per tensor; the same algorithm, equal to the loop to
+    float rounding (tests/test_learner_options.py), ~2-3 ms less per update of the default network
+    (docs/training.md, "Where the time goes").
+    """
+    return torch.optim.Adam(loss_module.parameters(), lr=float(optim_cfg.lr), fused=True)
+
+
+def make_learner(cfg, env, device: torch.device | str = "cpu"):
+    """Everything that learns, on ``device``: ``(net, actor, policy, loss_module, target_updater, optimizer)``.
+
+    The recipe's network and epsilon-greedy policy (:func:`make_policy`), moved to ``device`` before the
+    loss copies its target network from them; the loss module and its buffers on ``device`` too (the
+    online parameters keep their identity); Adam over them (:func:`make_optimizer`).
+    """
+    net, actor, policy = make_policy(cfg, env)
+    policy.to(device)
+    loss_module, target_updater = make_loss(actor, cfg.loss)
+    loss_module.to(device)
+    return net, actor, policy, loss_module, target_updater, make_optimizer(loss_module, cfg.optim)
+
+
 def make_replay(buffer_cfg, batch_size: int, loss_cfg, augment_cfg=None):
     """Uniform replay (``LazyTensorStorage``) and, for ``loss.n_steps > 1``, TorchRL's ``MultiStepTransform``.
 

@@ -75,6 +75,8 @@ class NetworkConfig:
     hidden: int = _key("width of the dueling head's hidden layer", ">= 1")
     norm: str = _opt("none", "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
                      "'none' or 'layer'")
+    geometry: str = _opt("stride2", "the convolutions' kernels and strides: 'stride2' (5x5, 3x3, 3x3, each stride 2) "
+                                    "or 'patch4' (4x4 stride-4 patches, 3x3, 3x3 stride 2)", "'stride2' or 'patch4'")
 
 
 @dataclass
@@ -324,6 +326,7 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "network.channels": lambda v: len(v) == 3 and all(_num(x) and x >= 1 for x in v),
     "network.hidden": _ge(1),
     "network.norm": _one_of("none", "layer"),
+    "network.geometry": _one_of("stride2", "patch4"),
     "loss.gamma": _unit,
     "loss.tau": lambda v: _num(v) and 0.0 < v <= 1.0,
     "loss.target_update": _one_of("soft", "hard"),
