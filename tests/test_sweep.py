@@ -132,17 +132,22 @@ def _wait_until_no_process_names(path: Path, timeout: float):
         time.sleep(0.2)
 
 
+def _wait_for_a_checkpoint(proc, sweep_dir: Path, log: Path, timeout: float):
+    """Until a run of the sweep ``proc`` has written its first checkpoint; the sweep must still run."""
+    deadline = time.monotonic() + timeout
+    while not list(sweep_dir.glob("*/checkpoint.pt")):
+        assert proc.poll() is None, log.read_text()[-3000:]
+        assert time.monotonic() < deadline, f"no checkpoint after {timeout} s"
+        time.sleep(0.05)
+
+
 @needs_ray
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
     with open(tmp_path / "killed.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, process_group=0)
         try:
-            deadline = time.monotonic() + 300
-            while not list(tmp_path.glob("*/checkpoint.pt")):
-                assert proc.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
-                assert time.monotonic() < deadline, "no checkpoint after 300 s"
-                time.sleep(0.05)
+            _wait_for_a_checkpoint(proc, tmp_path, tmp_path / "killed.log", timeout=300)
         finally:  # the sweep and its Ray, at once
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
@@ -190,11 +195,7 @@ def test_ctrl_c_stops_the_running_runs_and_cancels_the_queued_ones(tmp_path):
     with open(tmp_path / "sweep.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
         try:
-            deadline = time.monotonic() + 600
-            while not list(tmp_path.glob("smoke_s*/checkpoint.pt")):
-                assert proc.poll() is None, (tmp_path / "sweep.log").read_text()[-3000:]
-                assert time.monotonic() < deadline, "no checkpoint after 600 s"
-                time.sleep(0.05)
+            _wait_for_a_checkpoint(proc, tmp_path, tmp_path / "sweep.log", timeout=600)
             proc.send_signal(signal.SIGINT)
             rc = proc.wait(timeout=120)
         finally:
