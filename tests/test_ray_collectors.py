@@ -118,6 +118,49 @@ def test_two_ray_collectors_give_full_batches_and_take_the_pushed_weights(local_
         assert (batch == GREEDY_ACTION).all(), "the remote collectors did not take the weights of call 4"
 
 
+def _collect(cfg, change_after=None):
+    """The actions of every batch of a seeded Ray collection; the learner turns greedy after batch
+    ``change_after`` and calls update_policy_weights_() after every batch, as the recipe does."""
+    torch.manual_seed(0)  # the same initial weights
+    make_env, _, net, policy = build(cfg)
+    collector = make_collector(cfg, make_env, policy, seed=7)
+    seen = []
+    for i, data in enumerate(collector):
+        seen.append(actions(data))
+        if i == change_after:
+            greedy_to(net, policy, GREEDY_ACTION)
+        collector.update_policy_weights_()
+    collector.shutdown()
+    return type(collector).__name__, seen
+
+
+def test_a_prefetching_collector_collects_each_batch_with_the_weights_of_one_batch_earlier(local_ray):
+    """Batch k+1 is asked for before the learner learns from batch k: with unchanged weights the batches
+    are those of the plain Ray collector; a push after batch 2 reaches batch 4, not batch 3."""
+    cfg = dict(backend="ray", num_collectors=1, init_random_frames=0, total_frames=96)
+    plain_name, plain = _collect(smoke_cfg(**cfg))
+    name, same = _collect(smoke_cfg(**cfg, prefetch=True))
+    assert (plain_name, name) == ("RayCollector", "PrefetchingRayCollector")
+    assert len(same) == len(plain) == 6 and all(torch.equal(a, b) for a, b in zip(same, plain))
+    _, lagged = _collect(smoke_cfg(**cfg, prefetch=True), change_after=2)
+    assert all(torch.equal(a, b) for a, b in zip(lagged[:4], plain[:4]))  # batch 3 was on its way already
+    assert not (lagged[3] == GREEDY_ACTION).all()
+    for batch in lagged[4:]:
+        assert (batch == GREEDY_ACTION).all()
+    _, again = _collect(smoke_cfg(**cfg, prefetch=True), change_after=2)
+    assert all(torch.equal(a, b) for a, b in zip(again, lagged))  # a function of the seed
+
+
+@pytest.mark.parametrize("collector, rule", [({"prefetch": True}, "needs collector.backend=ray"),
+                                             ({"backend": "ray", "sync": False, "prefetch": True},
+                                              "needs collector.sync=true"),
+                                             ({"backend": "ray", "prefetch": 1}, "must be true or false")])
+def test_prefetch_needs_synchronous_ray_collectors(collector, rule):
+    cfg = smoke_cfg(**collector)
+    with pytest.raises(ValueError, match=rule):
+        collector_settings(cfg.collector)
+
+
 def test_ray_collection_is_a_function_of_the_seed(local_ray):
     cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=32)
     runs = []

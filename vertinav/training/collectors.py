@@ -23,6 +23,11 @@ Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
     collector's ``frames_per_batch`` frames, first ready first served (collectors keep
     collecting while the learner learns); batches of different collectors interleave, so
     it is refused with ``loss.n_steps > 1``.
+``prefetch``
+    with ``sync``: ask the collectors for the next batch before handing this one to the learner
+    (:class:`PrefetchingRayCollector`), so that the envs step while the learner learns, on a
+    core of their own. Every batch is then collected with the weights of one batch earlier (batch
+    k+1 with the weights pushed after learning from batch k-1). A function of the seed, as without.
 ``weight_update_interval``
     ``update_policy_weights_()`` calls per push (1: every call pushes; called once a batch, as the
     recipe does, it is the number of batches a collector collects with one set of weights).
@@ -43,8 +48,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 BACKENDS = ("local", "ray")
-RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "weight_update_interval": 1, "num_cpus": 1, "num_gpus": 0,
-                "memory": None}
+RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1,
+                "num_gpus": 0, "memory": None}
 
 
 def collector_settings(collector_cfg) -> dict:
@@ -59,12 +64,19 @@ def collector_settings(collector_cfg) -> dict:
         raise ValueError(f"collector.backend={c['backend']!r}: must be one of {', '.join(BACKENDS)}")
     for key, value in RAY_DEFAULTS.items():
         c.setdefault(key, value)
+    if c["backend"] != "ray" and c["prefetch"] is not False:
+        raise ValueError(f"collector.prefetch={c['prefetch']!r}: needs collector.backend=ray (the local collector "
+                         "steps its env in this process, between learning phases)")
     if c["backend"] == "ray":
         for key in ("num_collectors", "weight_update_interval"):
             if isinstance(c[key], bool) or not isinstance(c[key], int) or c[key] < 1:
                 raise ValueError(f"collector.{key}={c[key]!r}: must be an integer >= 1")
-        if not isinstance(c["sync"], bool):
-            raise ValueError(f"collector.sync={c['sync']!r}: must be true or false")
+        for key in ("sync", "prefetch"):
+            if not isinstance(c[key], bool):
+                raise ValueError(f"collector.{key}={c[key]!r}: must be true or false")
+        if c["prefetch"] and not c["sync"]:
+            raise ValueError("collector.prefetch=true needs collector.sync=true (asynchronous collectors collect "
+                             "ahead already)")
         for key in ("num_cpus", "num_gpus"):
             if not isinstance(c[key], (int, float)) or isinstance(c[key], bool) or c[key] < 0:
                 raise ValueError(f"collector.{key}={c[key]!r}: must be a number >= 0")
@@ -136,6 +148,8 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     from torchrl.collectors import Collector
     from torchrl.collectors.weight_update import RayWeightUpdater
 
+    from vertinav.training.prefetch import PrefetchingRayCollector
+
     n_steps = int(OmegaConf.select(cfg, "loss.n_steps", default=1) if isinstance(cfg, DictConfig)
                   else cfg.get("loss", {}).get("n_steps", 1))
     if not c["sync"] and n_steps > 1:
@@ -154,19 +168,21 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     k = int(c["num_collectors"])
     env_fns = [make_env_fn if seed is None else
                functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1)) for i in range(k)]
-    collector = Collector(
-        env_fns, policy, backend="ray", num_collectors=int(c["num_collectors"]), sync=bool(c["sync"]),
-        frames_per_batch=int(c["frames_per_batch"]), total_frames=total, init_random_frames=init_random,
-        device="cpu",
-        backend_options={
-            # a batch leaves its actor as one buffer: pickling 41 tensors one by one costs ten times more
-            "collector_kwargs": {"auto_register_policy_transforms": False, "postproc": _consolidate},
-            "remote_configs": remote,
-            "ray_init_config": dict(ray_init_config or {}),
-            "weight_updater": placeholder,
-            "max_weight_update_interval": -1,  # no pushes of its own: the learner's calls push
-            "postproc": _flatten_collectors if c["sync"] else None,
-        })
+    options = {
+        "frames_per_batch": int(c["frames_per_batch"]), "total_frames": total, "init_random_frames": init_random,
+        "device": "cpu",
+        # a batch leaves its actor as one buffer: pickling 41 tensors one by one costs ten times more
+        "collector_kwargs": {"auto_register_policy_transforms": False, "postproc": _consolidate},
+        "remote_configs": remote,
+        "ray_init_config": dict(ray_init_config or {}),
+        "weight_updater": placeholder,
+        "max_weight_update_interval": -1,  # no pushes of its own: the learner's calls push
+        "postproc": _flatten_collectors if c["sync"] else None,
+    }
+    if c["prefetch"]:
+        collector = PrefetchingRayCollector(env_fns, policy, num_collectors=k, sync=True, **options)
+    else:
+        collector = Collector(env_fns, policy, backend="ray", num_collectors=k, sync=bool(c["sync"]), **options)
     collector.weight_updater = RayWeightUpdater(policy_weights=collector.policy_weights,
                                                 remote_collectors=collector.remote_collectors,
                                                 max_interval=int(c["weight_update_interval"]) - 1)

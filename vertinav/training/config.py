@@ -121,6 +121,8 @@ class CollectorConfig:
                                  "(docs/scale-out.md)", "'local' or 'ray'")
     num_collectors: int = _opt(2, "remote collectors (backend ray)", ">= 1")
     sync: bool = _opt(True, "backend ray: every batch holds an equal share of each collector (needed by n-step returns)")
+    prefetch: bool = _opt(False, "backend ray, sync: collect the next batch while the learner learns from this one "
+                                 "(each batch with the weights of one batch earlier; docs/scale-out.md)")
     weight_update_interval: int = _opt(1, "backend ray: batches a collector collects with one set of the learner's "
                                           "weights", ">= 1")
     num_cpus: float = _opt(1.0, "backend ray: CPUs reserved per collector", ">= 0")
@@ -429,6 +431,12 @@ def validate(cfg) -> None:
         check(fpb % drones == 0, f"collector.frames_per_batch={fpb}: must be a multiple of the drones flown "
                                  f"(env.num_envs x env.num_workers = {drones})")
     errors += _device_errors(plain)
+    from vertinav.training.collectors import collector_settings
+
+    try:  # the backend's own rules (Ray keys, prefetch), before the envs are built
+        collector_settings(plain["collector"])
+    except ValueError as err:
+        errors.append(str(err))
     if plain["logger"]["backend"] == "tensorboard":
         import importlib.util
 
