@@ -663,6 +663,8 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/train_throughput.py", ["--frames", "0"], "--frames"),
     ("benchmarks/train_throughput.py", ["env.frames=0"], r"train_throughput: env.frames=0: must be >= 1"),
     ("benchmarks/train_throughput.py", ["--here", "network.geometry=patch4"], "--here applies with --against only"),
+    ("benchmarks/recipe_throughput.py", ["--frames", "100"], None),
+    ("benchmarks/recipe_throughput.py", ["--variant", "no name"], None),
     ("benchmarks/train_throughput.py", ["network.geometry=patch8"], r"network.geometry='patch8': must be"),
 ])
 def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):

@@ -233,3 +233,21 @@ def test_the_input_ablation_gives_its_figures():
     assert "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |" in progress
     assert "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1 | 39.8 |" in progress
     assert "| all maps | 0.98 | 4 and 3 seeds | 0.55-1.45 |" in progress
+
+
+def test_the_geometry_ablation_gives_its_figures():
+    """docs/training.md, "The convolutions' geometry": patch4 against stride2 (both 24 x 32) over all three maps."""
+    import compare_seeds
+
+    data = ROOT / "studies" / "data" / "validation"
+    args = [str(data / "in24x32.csv"), str(data / "patch4.csv"), "--pair", "patch4", "in24x32", "--all-maps",
+            "--unpaired"]
+    td = compare_seeds.main(args)
+    assert "| all maps | patch4 | s0 17.3, s1 58.1, s2 28.4 | 34.6 |" in td
+    assert "| all maps | 0.62 | 3 and 4 seeds | 0.32-1.03 |" in td
+    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
+    assert "| all maps | patch4 | s0 11.9, s1 61.2, s2 27.3 | 33.4 |" in progress
+    assert "| all maps | 0.84 | 3 and 4 seeds | 0.30-1.80 |" in progress
+    with open(data / "patch4.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 3 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 11
