@@ -63,8 +63,8 @@ def _geometry(name: str) -> tuple:
     return GEOMETRIES[name]
 
 
-def _conv_out(size: int, geometry: str = "stride2") -> int:
-    for k, s, p in _geometry(geometry):
+def _conv_out(size: int, geometry: tuple) -> int:
+    for k, s, p in geometry:
         size = (size + 2 * p - k) // s + 1
     return size
 
@@ -155,8 +155,9 @@ class _FramesQNetworkBase(nn.Module):
         self.width = int(width)
         self.input_scale = float(input_scale)
         self.geometry = str(geometry)
-        self.feat_h = _conv_out(self.height, self.geometry)
-        self.feat_w = _conv_out(self.width, self.geometry)
+        self.conv_geometry = _geometry(self.geometry)  # ((kernel, stride, padding) of conv1..conv3)
+        self.feat_h = _conv_out(self.height, self.conv_geometry)
+        self.feat_w = _conv_out(self.width, self.conv_geometry)
         if self.feat_h < 1 or self.feat_w < 1:
             raise ValueError(f"frame size {height}x{width} is too small for 3 convs")
 
@@ -240,7 +241,7 @@ class TSMQNetwork(_FramesQNetworkBase):
         c1, c2, c3 = _check_channels(channels)
         self.channels = (c1, c2, c3)
         self.shift_mode = shift
-        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = GEOMETRIES[self.geometry]
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = self.conv_geometry
         self.conv1 = nn.Conv2d(1, c1, k1, stride=s1, padding=p1)
         self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)
@@ -302,7 +303,7 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         self._init_common(num_actions, frames, height, width, input_scale, geometry)
         c1, c2, c3 = _check_channels(channels)
         self.channels = (c1, c2, c3)
-        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = GEOMETRIES[self.geometry]
+        (k1, s1, p1), (k2, s2, p2), (k3, s3, p3) = self.conv_geometry
         self.conv1 = nn.Conv2d(self.frames, c1, k1, stride=s1, padding=p1)
         self.conv2 = nn.Conv2d(c1, c2, k2, stride=s2, padding=p2)
         self.conv3 = nn.Conv2d(c2, c3, k3, stride=s3, padding=p3)

@@ -99,8 +99,8 @@ def make_optimizer(loss_module, optim_cfg) -> torch.optim.Adam:
 
     ``fused=True``: one kernel updates every parameter (torch's fused Adam, on CPU and CUDA) instead
     of a Python loop of ~10 element-wise calls per tensor; the same algorithm, equal to the loop to
-    float rounding (tests/test_learner_options.py), ~2-3 ms less per update of the default network
-    (docs/training.md, "Where the time goes").
+    float rounding (tests/test_learner_options.py). The loop took 2.8 ms of a 29.6 ms update of the
+    default network (docs/training.md, "Throughput").
     """
     return torch.optim.Adam(loss_module.parameters(), lr=float(optim_cfg.lr), fused=True)
 

@@ -25,7 +25,10 @@ __all__ = ["PrefetchingRayCollector"]
 
 
 class PrefetchingRayCollector(RayCollector):
-    """``RayCollector(..., sync=True)`` that keeps one batch of every remote collector in flight."""
+    """``RayCollector(..., sync=True)`` that keeps one batch of every remote collector in flight.
+
+    Only the synchronous iterator prefetches (``RayCollector.iterator`` calls it with ``sync=True``;
+    ``make_collector`` builds this class with nothing else)."""
 
     def _request(self) -> list:
         return [collector.next.remote() for collector in self.remote_collectors]
@@ -33,8 +36,6 @@ class PrefetchingRayCollector(RayCollector):
     def _sync_iterator(self) -> Iterator[TensorDictBase]:
         import ray
 
-        if not self._sync:
-            raise ValueError("PrefetchingRayCollector prefetches synchronous batches: build it with sync=True")
         pending = None
         while self.collected_frames < self.total_frames and not self._stop_event.is_set():
             if pending is None:  # the first batch, or the first after a pause: nothing was asked for yet
