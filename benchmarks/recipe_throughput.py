@@ -28,7 +28,7 @@ DEFAULT_VARIANTS = {
     "ray": "collector.backend=ray collector.num_collectors=1 threads=1",
     "ray_prefetch": "collector.backend=ray collector.num_collectors=1 collector.prefetch=true threads=1",
 }
-DONE = re.compile(r"done: (\d+) frames, (\d+) updates.*collect (\d+)s, learn (\d+)s")
+DONE = re.compile(r"done: (\d+) frames, (\d+) updates.*collect ([\d.]+)s, learn ([\d.]+)s")
 
 
 def run(overrides: list[str], frames: int, run_dir: Path) -> float:
@@ -39,8 +39,8 @@ def run(overrides: list[str], frames: int, run_dir: Path) -> float:
     match = DONE.search(out.stdout)
     if out.returncode != 0 or match is None:
         raise SystemExit(f"recipe_throughput: {' '.join(overrides)} failed:\n{(out.stdout + out.stderr)[-2000:]}")
-    done, _, collect, learn = (int(g) for g in match.groups())
-    return done / max(collect + learn, 1)
+    frames, collect, learn = int(match[1]), float(match[3]), float(match[4])
+    return frames / max(collect + learn, 1e-3)
 
 
 def main():

@@ -249,7 +249,7 @@ def train(cfg: DictConfig, stop: StopRequest):
               f"resume with: {resume_command()}")
     else:
         print(f"done: {counters['frames']} frames, {counters['updates']} updates, {counters['episodes']} episodes; "
-              f"collect {timers['collect']:.0f}s, learn {timers['learn']:.0f}s; checkpoint {run.checkpoint}")
+              f"collect {timers['collect']:.1f}s, learn {timers['learn']:.1f}s; checkpoint {run.checkpoint}")
     return counters
 
 

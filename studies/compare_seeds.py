@@ -38,14 +38,11 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
-import re
 from pathlib import Path
 
 import numpy as np
 
-from vertinav.eval.seed_table import bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired
-
-_NAME = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
+from vertinav.eval.seed_table import bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired, split_method
 
 
 # derived metrics: name -> (trials.csv column, transform of its value)
@@ -62,10 +59,10 @@ def seed_table(rows: list[dict], metric: str = "travel_distance") -> dict:
     td = collections.defaultdict(lambda: collections.defaultdict(dict))
     per_run = collections.defaultdict(list)
     for r in rows:
-        m = _NAME.match(r["method"])
-        if m is None:
+        group, seed = split_method(r["method"])  # <group>_s<seed>, as the library's seed table groups runs
+        if seed is None:
             continue
-        per_run[(r["map"], m["group"], int(m["seed"]))].append(float(transform(float(r[column]))))
+        per_run[(r["map"], group, seed)].append(float(transform(float(r[column]))))
     if not per_run:
         raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
     for (map_name, group, seed), v in per_run.items():

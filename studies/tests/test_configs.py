@@ -13,6 +13,8 @@ import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+import vertinav.training.config  # noqa: F401  registers the schema the recipes compose on, as recipes/d3qn.py does
+
 ROOT = Path(__file__).resolve().parents[2]
 STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" / "config"
 
