@@ -128,6 +128,27 @@ def test_the_fused_adam_steps_as_the_per_tensor_loop_does():
     assert moved > 1e-4  # the five steps moved the weights: the comparison is not of two untouched copies
 
 
+# ------------------------------------------------------------------- several seeds as one grouped network
+def test_the_grouped_benchmark_network_computes_what_the_separate_networks_do():
+    """benchmarks/learner_grouped.py times K networks against one grouped network: the same work only
+    if the grouped one gives each seed's Q values and gradients (here checked on its input layer)."""
+    bench = load_script("benchmarks/learner_grouped.py")
+    torch.manual_seed(0)
+    nets = [make_q_network({"channels": list(bench.CH), "hidden": bench.HIDDEN}, height=bench.H, width=bench.W)
+            for _ in range(3)]
+    grouped = bench.GroupedTSM.from_networks(nets)
+    pixels = torch.randint(0, 256, (3, 5, bench.T, bench.H, bench.W), dtype=torch.uint8)
+    q_grouped = grouped(pixels)
+    q_separate = torch.stack([net(pixels[i]) for i, net in enumerate(nets)])
+    assert q_grouped.shape == (3, 5, bench.ACTIONS)
+    torch.testing.assert_close(q_grouped, q_separate, rtol=0, atol=1e-5)
+    assert float((q_separate[0] - q_separate[1]).abs().max()) > 1e-3  # three different networks, not one
+    q_grouped.square().sum().backward()
+    q_separate.square().sum().backward()
+    torch.testing.assert_close(grouped.conv1.weight.grad, torch.cat([n.conv1.weight.grad for n in nets]),
+                               rtol=1e-4, atol=1e-6)
+
+
 # ------------------------------------------------------------------------------------------ random shift
 def _stack(b=8, t=6, h=10, w=12):
     frame = torch.arange(h * w, dtype=torch.int64).reshape(h, w)
