@@ -25,7 +25,8 @@ CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
 # they flew the camera's own size: the recipes' default image was null (the camera's size) then, 24 x 32 now
 NATIVE = ["env.image.size=null"]
 NAMED = [("combined", "d3qn", NATIVE + COMBINED), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64),
-         ("baseline_cam64", "baseline", NATIVE + CAM64)]
+         ("baseline_cam64", "baseline", NATIVE + CAM64),
+         ("literal", "d3qn", ["env.env.reward_readings=[]"])]  # the protocol's reading 1 (docs/table1_protocol.md)
 
 
 def compose_study(name: str):
@@ -67,6 +68,7 @@ def test_the_studies_configs_do_not_shadow_a_recipe():
     ("combined", {"clearance_gating": {"hull_half_height": 0.05}, "cruise_altitude": {"altitude": 1.2, "weight": 0.1},
                   "swept_path": {"half_width": 0.5}, "face_toward_cruise": {"band": 0.2, "min_span_deg": 36.0}}),
     ("baseline_cam64", None),
+    ("literal", {}),
 ])
 def test_the_simulator_flies_the_named_readings(config_name, readings):
     """The readings the simulator builds from the named config, with every parameter's value."""

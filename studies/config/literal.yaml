@@ -1,0 +1,10 @@
+# The proposed reward read literally (Eqs. 7-9 as the paper gives them, no named reading: docs/interpretations.md):
+# reading 1 of the seed-level Table I's validation stage (docs/table1_protocol.md).
+# python recipes/d3qn.py --config-dir studies/config --config-name literal
+defaults:
+  - d3qn
+  - _self_
+name: d3qn_literal
+env:
+  env:
+    reward_readings: []    # a list replaces d3qn.yaml's whole
