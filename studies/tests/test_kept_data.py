@@ -251,3 +251,52 @@ def test_the_geometry_ablation_gives_its_figures():
     with open(data / "patch4.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 3 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 11
+
+
+def test_the_random_shift_ablation_gives_its_figures():
+    """docs/training.md, "Random-shift augmentation": augment.random_shift=1 against the default (both 24 x 32)."""
+    import compare_seeds
+
+    data = ROOT / "studies" / "data" / "validation"
+    args = [str(data / "in24x32.csv"), str(data / "shift1.csv"), "--pair", "shift1", "in24x32", "--all-maps",
+            "--unpaired"]
+    td = compare_seeds.main(args)
+    assert "| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5 | 49.9 |" in td
+    assert "| all maps | 0.89 | 4 and 4 seeds | 0.78-1.01 |" in td
+    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
+    assert "| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2 | 44.5 |" in progress
+    assert "| all maps | 1.12 | 4 and 4 seeds | 0.76-2.00 |" in progress
+    with open(data / "shift1.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 43
+
+
+def test_a_kept_validation_checkpoint_flies_its_kept_trials():
+    """checkpoints/validation/ holds the slim final weights of the validation runs: seed 3 of the random-shift
+    ablation flies its 12 kept trials on procedural:80002 again (the validation protocol, to a 40 s cap), and
+    each trial that ended before 40 s ends the same way, at the same time and distance."""
+    from vertinav.eval.protocol import evaluate_job
+    from vertinav.policy import load_q_network
+
+    path = ROOT / "checkpoints" / "validation" / "shift1_s3.pt"
+    with open(ROOT / "studies" / "data" / "validation" / "shift1.csv", newline="") as f:
+        kept = {int(r["trial"]): r for r in csv.DictReader(f)
+                if r["method"] == "shift1_s3" and r["map"] == "procedural:80002"}
+    assert len(kept) == 12
+    info = load_q_network(path)[1]
+    cfg = {"seed": 1234, "start_noise": {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0},  # recipes/config/evaluate.yaml
+           "jobs": 1, "threads": 1, "flight_time_cap": 40.0, "methods": {"shift1_s3": path}, "record": {"trials": 0},
+           "epsilon": 0.0, "depth_noise": None, "disturbance": None}
+    _, _, results, _, _ = evaluate_job(("procedural:80002", "shift1_s3", 12, cfg, info["image"], info["frames"],
+                                        info["camera"]))
+    ended = 0
+    for i, got in enumerate(results):
+        want = kept[i]
+        if float(want["flight_time"]) < 40.0:
+            ended += 1
+            assert got["end"] == want["end"], f"trial {i}"
+            assert got["flight_time"] == pytest.approx(float(want["flight_time"]), abs=1e-3), f"trial {i}"
+            assert got["travel_distance"] == pytest.approx(float(want["travel_distance"]), abs=1e-3), f"trial {i}"
+        else:
+            assert got["end"] != "collision" and got["flight_time"] == pytest.approx(40.0, abs=0.21), f"trial {i}"
+    assert ended == 3  # trials 2, 5 and 6 collide before 40 s
