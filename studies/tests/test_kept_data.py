@@ -300,3 +300,26 @@ def test_a_kept_validation_checkpoint_flies_its_kept_trials():
         else:
             assert got["end"] != "collision" and got["flight_time"] == pytest.approx(40.0, abs=0.21), f"trial {i}"
     assert ended == 3  # trials 2, 5 and 6 collide before 40 s
+
+
+def test_the_ten_seed_check_gives_its_figures():
+    """docs/training.md, "The ten-seed check": seeds 4 and 5 of the default, beside seeds 0-3 and the 36 x 48 default."""
+    import compare_seeds
+
+    data = ROOT / "studies" / "data" / "validation"
+    args = [str(data / "in24x32.csv"), str(data / "in24x32_s4-5.csv"), str(data / "default_36x48.csv"),
+            "--alias", "proposed=default_s99", "--pair", "in24x32", "default", "--all-maps", "--unpaired"]
+    td = compare_seeds.main(args)
+    assert "| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2, s4 27.6, s5 63.3 | 52.3 |" in td
+    assert "| all maps | 0.93 | 6 and 3 seeds | 0.66-1.25 |" in td
+    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
+    assert "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1, s4 27.4, s5 18.5 | 34.2 |" in progress
+    assert "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |" in progress
+    assert "| all maps | 0.85 | 6 and 3 seeds | 0.53-1.26 |" in progress
+    shift = [str(data / "in24x32.csv"), str(data / "in24x32_s4-5.csv"), str(data / "shift1.csv"),
+             "--pair", "shift1", "in24x32", "--all-maps", "--unpaired"]
+    assert "| all maps | 0.95 | 4 and 6 seeds | 0.80-1.21 |" in compare_seeds.main(shift)
+    assert "| all maps | 1.30 | 4 and 6 seeds | 0.89-2.08 |" in compare_seeds.main([*shift, "--metric", "abs_net_progress"])
+    with open(data / "in24x32_s4-5.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 10
