@@ -323,3 +323,21 @@ def test_the_ten_seed_check_gives_its_figures():
     with open(data / "in24x32_s4-5.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 10
+
+
+def test_six_seeds_of_the_random_shift_give_their_figures():
+    """docs/training.md, "Random-shift augmentation": six seeds of the shift against six of the default."""
+    import compare_seeds
+
+    data = ROOT / "studies" / "data" / "validation"
+    args = [str(data / name) for name in ("in24x32.csv", "in24x32_s4-5.csv", "shift1.csv", "shift1_s4-5.csv")]
+    args += ["--pair", "shift1", "in24x32", "--all-maps", "--unpaired"]
+    td = compare_seeds.main(args)
+    assert "| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5, s4 32.1, s5 98.3 | 55.0 |" in td
+    assert "| all maps | 1.05 | 6 and 6 seeds | 0.75-1.52 |" in td
+    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
+    assert "| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2, s4 33.2, s5 102.5 | 52.3 |" in progress
+    assert "| all maps | 1.53 | 6 and 6 seeds | 0.94-2.64 |" in progress
+    with open(data / "shift1_s4-5.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 9
