@@ -107,10 +107,11 @@ def _wait_for_checkpoint(run_dir, proc, at_least: int = 1, timeout=240):
 def test_kill_9_at_random_points_then_resume_is_bit_for_bit(reference, tmp_path):
     rng = random.Random(20240611)
     seen = []
-    for at_least in (rng.choice([32, 64]), rng.choice([96, 128])):  # two kills, each at a random moment
+    for choice in (rng.choice([32, 64]), rng.choice([96, 128])):  # two kills, each at a random moment
         proc = _start(tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        _wait_for_checkpoint(tmp_path, proc, at_least)
-        time.sleep(rng.uniform(0.0, 0.4))  # mid-batch, mid-update or mid-write of the next checkpoint
+        # past the first kill's checkpoint: on a fast machine the first run may have written 128 frames by then
+        _wait_for_checkpoint(tmp_path, proc, max(choice, seen[-1] + 1) if seen else choice)
+        time.sleep(rng.uniform(0.0, 0.1))  # mid-batch, mid-update or mid-write of the next checkpoint
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         seen.append(load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["frames"])
