@@ -191,7 +191,7 @@ def test_ctrl_c_stops_the_running_runs_and_cancels_the_queued_ones(tmp_path):
     """Three runs on two CPUs: the third is queued when Ctrl-C comes; the two running ones checkpoint and
     stop, the queued one never starts (no folder), and the sweep exits 130 without a traceback."""
     cmd = [*SWEEP[:SWEEP.index("seeds=[0,1]")], "seeds=[0,1,2]", *SWEEP[SWEEP.index("seeds=[0,1]") + 1:],
-           f"sweep_dir={tmp_path}"]
+           f"sweep_dir={tmp_path}", "collector.total_frames=3200"]  # long enough that the Ctrl-C lands mid-run
     with open(tmp_path / "sweep.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
         try:
