@@ -19,6 +19,7 @@ from vertinav.training.sweep import (Run, SweepError, bootstrap_ratio_ci, checkp
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE_FRAMES = 320
+KILLED_FRAMES = 1600  # the killed sweep's runs
 # two seeds of the smoke recipe on a 2-CPU local Ray; a checkpoint every 64 frames leaves time to kill mid-run;
 # 2 short trials on one map
 SWEEP = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--config-name", "smoke", "seeds=[0,1]", "ray.num_cpus=2",
@@ -143,7 +144,9 @@ def _wait_for_a_checkpoint(proc, sweep_dir: Path, log: Path, timeout: float):
 
 @needs_ray
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
-    cmd = [*SWEEP, f"sweep_dir={tmp_path}"]
+    # 1600 frames: the runs are ~1500 frames from their end when the first checkpoint (64 frames) is seen, so the
+    # kill lands mid-run even on a fast machine (with 320 frames both runs could finish before their SIGTERM came)
+    cmd = [*SWEEP, f"sweep_dir={tmp_path}", f"collector.total_frames={KILLED_FRAMES}"]
     with open(tmp_path / "killed.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, process_group=0)
         try:
@@ -155,20 +158,22 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     _wait_until_no_process_names(tmp_path, timeout=120)
     at_kill = {name: checkpoint_frames(tmp_path / name) for name in ("smoke_s0", "smoke_s1")}
     # at least one run was stopped mid-way; on an idle machine the other may have finished before the kill
-    resumed = {name: frames for name, frames in at_kill.items() if frames and frames < SMOKE_FRAMES}
-    assert resumed, at_kill
+    resumed = {name: frames for name, frames in at_kill.items() if frames and frames < KILLED_FRAMES}
+    logs = {name: (tmp_path / name / "train.log").read_text()[-1500:] for name in at_kill
+            if (tmp_path / name / "train.log").exists()}
+    assert resumed, (at_kill, logs)
 
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert out.stdout.strip().splitlines()[-1] == "seeds_done=2"
     for name, frames in at_kill.items():
-        assert checkpoint_frames(tmp_path / name) == SMOKE_FRAMES
+        assert checkpoint_frames(tmp_path / name) == KILLED_FRAMES
         log = (tmp_path / name / "train.log").read_text()
-        if frames == SMOKE_FRAMES:  # finished before the kill: evaluated, not trained again
-            assert f"[trained] {name}: complete at {SMOKE_FRAMES} frames (not trained again)" in out.stdout
+        if frames == KILLED_FRAMES:  # finished before the kill: evaluated, not trained again
+            assert f"[trained] {name}: complete at {KILLED_FRAMES} frames (not trained again)" in out.stdout
         elif frames:  # continued from the checkpoint, not trained from 0 again
             assert f"[start] {name}: resumes from {frames} frames" in out.stdout
-            assert f"[trained] {name}: {frames} -> {SMOKE_FRAMES} frames" in out.stdout
+            assert f"[trained] {name}: {frames} -> {KILLED_FRAMES} frames" in out.stdout
             assert f"resumed from {tmp_path / name / 'checkpoint.pt'} at {frames} frames" in log
         assert f"[done] {name}: evaluated" in out.stdout
     table = json.loads((tmp_path / "sweep.json").read_text())
@@ -181,7 +186,7 @@ def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and again.stdout.strip().splitlines()[-1] == "seeds_done=2"
     for name in at_kill:
-        assert f"[trained] {name}: complete at {SMOKE_FRAMES} frames (not trained again)" in again.stdout
+        assert f"[trained] {name}: complete at {KILLED_FRAMES} frames (not trained again)" in again.stdout
         assert f"[done] {name}: evaluation reused" in again.stdout
     assert "Started a local Ray" not in again.stdout + again.stderr  # nothing to run: Ray is not started
     assert json.loads((tmp_path / "sweep.json").read_text())["per_run"] == table["per_run"]

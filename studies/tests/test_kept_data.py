@@ -218,126 +218,80 @@ def test_the_camera_matched_table1_of_seed_0():
         assert len(list(csv.DictReader(f))) == 3 * 3 * 35
 
 
-def test_the_input_ablation_gives_its_figures():
-    """docs/training.md, "Ablations on the validation maps": 24 x 32 against 36 x 48 over all three maps."""
-    import compare_seeds
-
-    data = ROOT / "studies" / "data" / "validation"
-    args = [str(data / "default_36x48.csv"), str(data / "in24x32.csv"), "--alias", "proposed=default_s99",
-            "--pair", "in24x32", "default", "--all-maps", "--unpaired"]
-    td = compare_seeds.main(args)
-    assert "| all maps | default | s0 47.8, s1 46.9, s99 75.0 | 56.6 |" in td
-    assert "| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2 | 55.8 |" in td
-    assert "| all maps | 0.99 | 4 and 3 seeds | 0.75-1.28 |" in td
-    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
-    assert "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |" in progress
-    assert "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1 | 39.8 |" in progress
-    assert "| all maps | 0.98 | 4 and 3 seeds | 0.55-1.45 |" in progress
-
-
-def test_the_geometry_ablation_gives_its_figures():
-    """docs/training.md, "The convolutions' geometry": patch4 against stride2 (both 24 x 32) over all three maps."""
-    import compare_seeds
-
-    data = ROOT / "studies" / "data" / "validation"
-    args = [str(data / "in24x32.csv"), str(data / "patch4.csv"), "--pair", "patch4", "in24x32", "--all-maps",
-            "--unpaired"]
-    td = compare_seeds.main(args)
-    assert "| all maps | patch4 | s0 17.3, s1 58.1, s2 28.4 | 34.6 |" in td
-    assert "| all maps | 0.62 | 3 and 4 seeds | 0.32-1.03 |" in td
-    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
-    assert "| all maps | patch4 | s0 11.9, s1 61.2, s2 27.3 | 33.4 |" in progress
-    assert "| all maps | 0.84 | 3 and 4 seeds | 0.30-1.80 |" in progress
-    with open(data / "patch4.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == 3 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 11
-
-
-def test_the_random_shift_ablation_gives_its_figures():
-    """docs/training.md, "Random-shift augmentation": augment.random_shift=1 against the default (both 24 x 32)."""
-    import compare_seeds
-
-    data = ROOT / "studies" / "data" / "validation"
-    args = [str(data / "in24x32.csv"), str(data / "shift1.csv"), "--pair", "shift1", "in24x32", "--all-maps",
-            "--unpaired"]
-    td = compare_seeds.main(args)
-    assert "| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5 | 49.9 |" in td
-    assert "| all maps | 0.89 | 4 and 4 seeds | 0.78-1.01 |" in td
-    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
-    assert "| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2 | 44.5 |" in progress
-    assert "| all maps | 1.12 | 4 and 4 seeds | 0.76-2.00 |" in progress
-    with open(data / "shift1.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == 4 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 43
-
-
 def test_a_kept_validation_checkpoint_flies_its_kept_trials():
     """checkpoints/validation/ holds the slim final weights of the validation runs: seed 3 of the random-shift
     ablation flies its 12 kept trials on procedural:80002 again (the validation protocol, to a 40 s cap), and
     each trial that ended before 40 s ends the same way, at the same time and distance."""
-    from vertinav.eval.protocol import evaluate_job
-    from vertinav.policy import load_q_network
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
 
-    path = ROOT / "checkpoints" / "validation" / "shift1_s3.pt"
-    with open(ROOT / "studies" / "data" / "validation" / "shift1.csv", newline="") as f:
-        kept = {int(r["trial"]): r for r in csv.DictReader(f)
-                if r["method"] == "shift1_s3" and r["map"] == "procedural:80002"}
+    kept = kept_trials(ROOT / "studies" / "data" / "validation" / "shift1.csv", "shift1_s3", "procedural:80002")
     assert len(kept) == 12
-    info = load_q_network(path)[1]
-    cfg = {"seed": 1234, "start_noise": {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0},  # recipes/config/evaluate.yaml
-           "jobs": 1, "threads": 1, "flight_time_cap": 40.0, "methods": {"shift1_s3": path}, "record": {"trials": 0},
-           "epsilon": 0.0, "depth_noise": None, "disturbance": None}
-    _, _, results, _, _ = evaluate_job(("procedural:80002", "shift1_s3", 12, cfg, info["image"], info["frames"],
-                                        info["camera"]))
-    ended = 0
-    for i, got in enumerate(results):
-        want = kept[i]
-        if float(want["flight_time"]) < 40.0:
-            ended += 1
-            assert got["end"] == want["end"], f"trial {i}"
-            assert got["flight_time"] == pytest.approx(float(want["flight_time"]), abs=1e-3), f"trial {i}"
-            assert got["travel_distance"] == pytest.approx(float(want["travel_distance"]), abs=1e-3), f"trial {i}"
-        else:
-            assert got["end"] != "collision" and got["flight_time"] == pytest.approx(40.0, abs=0.21), f"trial {i}"
-    assert ended == 3  # trials 2, 5 and 6 collide before 40 s
+    results = refly(ROOT / "checkpoints" / "validation" / "shift1_s3.pt", "shift1_s3", "procedural:80002", 12, 40.0)
+    assert reflight_mismatches(results, kept, 40.0) == ([], 3)  # trials 2, 5 and 6 collide before 40 s
 
 
-def test_the_ten_seed_check_gives_its_figures():
-    """docs/training.md, "The ten-seed check": seeds 4 and 5 of the default, beside seeds 0-3 and the 36 x 48 default."""
+# docs/training.md's ablations on the validation maps: (trial files, extra arguments, pair) -> per metric, the
+# lines studies/compare_seeds.py prints over all three maps (seed means, then the ratio with its interval)
+VALIDATION = ROOT / "studies" / "data" / "validation"
+S99 = ["--alias", "proposed=default_s99"]  # the committed agent (a seed 0 of an earlier revision) as the 36 x 48 default's s99
+ABLATIONS = {
+    "input: 24 x 32 against 36 x 48": (
+        ["default_36x48.csv", "in24x32.csv"], S99, ("in24x32", "default"), {
+            "travel_distance": ["| all maps | default | s0 47.8, s1 46.9, s99 75.0 | 56.6 |",
+                                "| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2 | 55.8 |",
+                                "| all maps | 0.99 | 4 and 3 seeds | 0.75-1.28 |"],
+            "abs_net_progress": ["| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |",
+                                 "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1 | 39.8 |",
+                                 "| all maps | 0.98 | 4 and 3 seeds | 0.55-1.45 |"]}),
+    "the convolutions' geometry: patch4 against stride2": (
+        ["in24x32.csv", "patch4.csv"], [], ("patch4", "in24x32"), {
+            "travel_distance": ["| all maps | patch4 | s0 17.3, s1 58.1, s2 28.4 | 34.6 |",
+                                "| all maps | 0.62 | 3 and 4 seeds | 0.32-1.03 |"],
+            "abs_net_progress": ["| all maps | patch4 | s0 11.9, s1 61.2, s2 27.3 | 33.4 |",
+                                 "| all maps | 0.84 | 3 and 4 seeds | 0.30-1.80 |"]}),
+    "random shift, seeds 0-3": (
+        ["in24x32.csv", "shift1.csv"], [], ("shift1", "in24x32"), {
+            "travel_distance": ["| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5 | 49.9 |",
+                                "| all maps | 0.89 | 4 and 4 seeds | 0.78-1.01 |"],
+            "abs_net_progress": ["| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2 | 44.5 |",
+                                 "| all maps | 1.12 | 4 and 4 seeds | 0.76-2.00 |"]}),
+    "the ten-seed check: six seeds of the default against the 36 x 48 default": (
+        ["in24x32.csv", "in24x32_s4-5.csv", "default_36x48.csv"], S99, ("in24x32", "default"), {
+            "travel_distance": ["| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2, s4 27.6, s5 63.3 | 52.3 |",
+                                "| all maps | 0.93 | 6 and 3 seeds | 0.66-1.25 |"],
+            "abs_net_progress": ["| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1, s4 27.4, s5 18.5 | 34.2 |",
+                                 "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |",
+                                 "| all maps | 0.85 | 6 and 3 seeds | 0.53-1.26 |"]}),
+    "random shift seeds 0-3 against six seeds of the default": (
+        ["in24x32.csv", "in24x32_s4-5.csv", "shift1.csv"], [], ("shift1", "in24x32"), {
+            "travel_distance": ["| all maps | 0.95 | 4 and 6 seeds | 0.80-1.21 |"],
+            "abs_net_progress": ["| all maps | 1.30 | 4 and 6 seeds | 0.89-2.08 |"]}),
+    "random shift, six seeds against six": (
+        ["in24x32.csv", "in24x32_s4-5.csv", "shift1.csv", "shift1_s4-5.csv"], [], ("shift1", "in24x32"), {
+            "travel_distance": ["| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5, s4 32.1, s5 98.3 | 55.0 |",
+                                "| all maps | 1.05 | 6 and 6 seeds | 0.75-1.52 |"],
+            "abs_net_progress": ["| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2, s4 33.2, s5 102.5 | 52.3 |",
+                                 "| all maps | 1.53 | 6 and 6 seeds | 0.94-2.64 |"]}),
+}
+# the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
+VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
+                    "in24x32_s4-5.csv": (2 * 3 * 12, 10), "shift1_s4-5.csv": (2 * 3 * 12, 9)}
+
+
+@pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
+@pytest.mark.parametrize("ablation", ABLATIONS)
+def test_the_validation_ablations_give_their_figures(ablation, metric):
     import compare_seeds
 
-    data = ROOT / "studies" / "data" / "validation"
-    args = [str(data / "in24x32.csv"), str(data / "in24x32_s4-5.csv"), str(data / "default_36x48.csv"),
-            "--alias", "proposed=default_s99", "--pair", "in24x32", "default", "--all-maps", "--unpaired"]
-    td = compare_seeds.main(args)
-    assert "| all maps | in24x32 | s0 53.4, s1 67.6, s2 50.0, s3 52.2, s4 27.6, s5 63.3 | 52.3 |" in td
-    assert "| all maps | 0.93 | 6 and 3 seeds | 0.66-1.25 |" in td
-    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
-    assert "| all maps | in24x32 | s0 19.0, s1 60.3, s2 26.0, s3 54.1, s4 27.4, s5 18.5 | 34.2 |" in progress
-    assert "| all maps | default | s0 49.5, s1 35.4, s99 36.4 | 40.5 |" in progress
-    assert "| all maps | 0.85 | 6 and 3 seeds | 0.53-1.26 |" in progress
-    shift = [str(data / "in24x32.csv"), str(data / "in24x32_s4-5.csv"), str(data / "shift1.csv"),
-             "--pair", "shift1", "in24x32", "--all-maps", "--unpaired"]
-    assert "| all maps | 0.95 | 4 and 6 seeds | 0.80-1.21 |" in compare_seeds.main(shift)
-    assert "| all maps | 1.30 | 4 and 6 seeds | 0.89-2.08 |" in compare_seeds.main([*shift, "--metric", "abs_net_progress"])
-    with open(data / "in24x32_s4-5.csv", newline="") as f:
+    files, extra, pair, lines = ABLATIONS[ablation]
+    text = compare_seeds.main([*(str(VALIDATION / f) for f in files), *extra, "--pair", *pair, "--all-maps",
+                               "--unpaired", "--metric", metric])
+    for line in lines[metric]:
+        assert line in text
+
+
+@pytest.mark.parametrize("name", VALIDATION_FILES)
+def test_the_kept_validation_trials_have_their_collisions(name):
+    with open(VALIDATION / name, newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 10
-
-
-def test_six_seeds_of_the_random_shift_give_their_figures():
-    """docs/training.md, "Random-shift augmentation": six seeds of the shift against six of the default."""
-    import compare_seeds
-
-    data = ROOT / "studies" / "data" / "validation"
-    args = [str(data / name) for name in ("in24x32.csv", "in24x32_s4-5.csv", "shift1.csv", "shift1_s4-5.csv")]
-    args += ["--pair", "shift1", "in24x32", "--all-maps", "--unpaired"]
-    td = compare_seeds.main(args)
-    assert "| all maps | shift1 | s0 49.5, s1 47.2, s2 54.4, s3 48.5, s4 32.1, s5 98.3 | 55.0 |" in td
-    assert "| all maps | 1.05 | 6 and 6 seeds | 0.75-1.52 |" in td
-    progress = compare_seeds.main([*args, "--metric", "abs_net_progress"])
-    assert "| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2, s4 33.2, s5 102.5 | 52.3 |" in progress
-    assert "| all maps | 1.53 | 6 and 6 seeds | 0.94-2.64 |" in progress
-    with open(data / "shift1_s4-5.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == 2 * 3 * 12 and sum(r["end"] == "collision" for r in rows) == 9
+    assert (len(rows), sum(r["end"] == "collision" for r in rows)) == VALIDATION_FILES[name]
