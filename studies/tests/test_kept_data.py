@@ -272,10 +272,21 @@ ABLATIONS = {
                                 "| all maps | 1.05 | 6 and 6 seeds | 0.75-1.52 |"],
             "abs_net_progress": ["| all maps | shift1 | s0 50.9, s1 37.6, s2 39.4, s3 50.2, s4 33.2, s5 102.5 | 52.3 |",
                                  "| all maps | 1.53 | 6 and 6 seeds | 0.94-2.64 |"]}),
+    "LayerNorm, seeds 0-3, against the default's seeds 0-3": (
+        ["in24x32.csv", "layer.csv"], [], ("layer", "in24x32"), {
+            "travel_distance": ["| all maps | layer | s0 84.8, s1 67.2, s2 40.9, s3 80.4 | 68.3 |",
+                                "| all maps | 1.22 | 4 and 4 seeds | 0.89-1.55 |"],
+            "abs_net_progress": ["| all maps | layer | s0 71.1, s1 25.6, s2 7.2, s3 13.5 | 29.4 |",
+                                 "| all maps | 0.74 | 4 and 4 seeds | 0.23-1.68 |"]}),
+    "LayerNorm, seeds 0-3, against six seeds of the default": (
+        ["in24x32.csv", "in24x32_s4-5.csv", "layer.csv"], [], ("layer", "in24x32"), {
+            "travel_distance": ["| all maps | 1.31 | 4 and 6 seeds | 0.92-1.78 |"],
+            "abs_net_progress": ["| all maps | 0.86 | 4 and 6 seeds | 0.28-1.93 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
-                    "in24x32_s4-5.csv": (2 * 3 * 12, 10), "shift1_s4-5.csv": (2 * 3 * 12, 9)}
+                    "in24x32_s4-5.csv": (2 * 3 * 12, 10), "shift1_s4-5.csv": (2 * 3 * 12, 9),
+                    "layer.csv": (4 * 3 * 12, 10)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
