@@ -13,12 +13,11 @@ baseline ratios with seed-bootstrap intervals, the paper's figures), ``NAME.md``
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 
-from vertinav.eval.seed_table import plot_seed_spread, render_seed_table, seed_table
+from vertinav.eval.seed_table import plot_seed_spread, read_trials, render_seed_table, seed_table
 
 
 def main(argv=None) -> int:
@@ -34,18 +33,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.bootstrap_samples < 1:
         raise SystemExit("--bootstrap-samples must be >= 1")
-    rows = []
-    for path in args.trials:
-        try:
-            with open(path, newline="") as f:
-                part = list(csv.DictReader(f))
-        except OSError as err:
-            raise SystemExit(f"seed_table: cannot read {path}: {err.strerror}") from None
-        missing = {"map", "method", "trial", "travel_distance", "flight_time", "net_progress"} - set(part[0] if part
-                                                                                                      else {})
-        if missing:
-            raise SystemExit(f"seed_table: {path} is not a trials table (no column {sorted(missing)[0]!r})")
-        rows += part
+    try:
+        rows = read_trials(args.trials)
+    except ValueError as err:
+        raise SystemExit(f"seed_table: {err}") from None
     if args.maps:
         keep = {m.strip() for m in args.maps.split(",")}
         rows = [r for r in rows if r["map"] in keep]

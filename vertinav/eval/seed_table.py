@@ -15,13 +15,16 @@ Input: trial rows with ``map``, ``method``, ``travel_distance``, ``flight_time``
 
 from __future__ import annotations
 
+import csv
 import math
 import re
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
+__all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials",
+           "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -54,6 +57,28 @@ def bootstrap_ratio_ci_unpaired(a: np.ndarray, b: np.ndarray, samples: int = 100
         ratios = a[ia].mean(1) / b[ib].mean(1)
     lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
     return float(lo), float(hi)
+
+
+TRIAL_COLUMNS = ("map", "method", "trial", "travel_distance", "flight_time", "end", "net_progress")
+
+
+def read_trials(paths: Iterable[str | Path]) -> list[dict]:
+    """The rows of one or more ``trials.csv`` files (``recipes/evaluate.py``'s or a sweep's), joined.
+
+    A file that cannot be read, or that lacks one of :data:`TRIAL_COLUMNS`, is a ValueError naming it.
+    """
+    rows: list[dict] = []
+    for path in paths:
+        try:
+            with open(path, newline="") as f:
+                part = list(csv.DictReader(f))
+        except OSError as err:
+            raise ValueError(f"cannot read {path}: {err.strerror}") from None
+        missing = [c for c in TRIAL_COLUMNS if c not in (part[0] if part else {})]
+        if missing:
+            raise ValueError(f"{path} is not a trials table (no column {missing[0]!r})")
+        rows += part
+    return rows
 
 
 def split_method(method: str) -> tuple[str, int | None]:
