@@ -282,11 +282,17 @@ ABLATIONS = {
         ["in24x32.csv", "in24x32_s4-5.csv", "layer.csv"], [], ("layer", "in24x32"), {
             "travel_distance": ["| all maps | 1.31 | 4 and 6 seeds | 0.92-1.78 |"],
             "abs_net_progress": ["| all maps | 0.86 | 4 and 6 seeds | 0.28-1.93 |"]}),
+    "the combined reading, seeds 0-1, against six seeds of the default (docs/table1_protocol.md)": (
+        ["in24x32.csv", "in24x32_s4-5.csv", "combined.csv"], [], ("combined", "in24x32"), {
+            "travel_distance": ["| all maps | combined | s0 92.0, s1 46.9 | 69.5 |",
+                                "| all maps | 1.33 | 2 and 6 seeds | 0.80-2.02 |"],
+            "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2 | 73.0 |",
+                                 "| all maps | 2.13 | 2 and 6 seeds | 1.16-3.73 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
                     "in24x32_s4-5.csv": (2 * 3 * 12, 10), "shift1_s4-5.csv": (2 * 3 * 12, 9),
-                    "layer.csv": (4 * 3 * 12, 10)}
+                    "layer.csv": (4 * 3 * 12, 10), "combined.csv": (2 * 3 * 12, 6)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -306,3 +312,14 @@ def test_the_kept_validation_trials_have_their_collisions(name):
     with open(VALIDATION / name, newline="") as f:
         rows = list(csv.DictReader(f))
     assert (len(rows), sum(r["end"] == "collision" for r in rows)) == VALIDATION_FILES[name]
+
+
+def test_the_validation_table_of_the_readings_so_far():
+    """docs/table1_protocol.md, "Measured so far": the combined reading's seeds 0-1 against the default's."""
+    from vertinav.eval.seed_table import read_trials
+    from vertinav.eval.validation_table import validation_table
+
+    rows = read_trials([VALIDATION / "in24x32.csv", VALIDATION / "combined.csv"])
+    table = validation_table(rows, {"default": "in24x32", "combined": "combined"}, seeds=[0, 1])
+    scores = {c: (round(v["score"], 1), round(v["td"], 1), v["collisions"]) for c, v in table["candidates"].items()}
+    assert scores == {"default": (39.6, 60.5, 0), "combined": (73.0, 69.5, 6)} and table["choice"] == "combined"
