@@ -76,13 +76,9 @@ def test_method_names_carry_the_group_and_seed(name, parts):
     assert split_method(name) == parts
 
 
-def test_the_command_writes_json_markdown_and_picture(tmp_path):
-    path = tmp_path / "trials.csv"
+def test_the_command_writes_json_markdown_and_picture(tmp_path, write_trials_csv):
     rows = rows_of(VALUES)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = write_trials_csv(rows)
     out = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
                           "--baseline", "base", "--out", str(tmp_path / "out"), "--bootstrap-samples", "2000",
                           "--bootstrap-seed", "3"], capture_output=True, text=True, timeout=120)

@@ -74,15 +74,9 @@ def test_bad_tables_are_refused(rows, candidates, message):
         validation_table(rows, candidates)
 
 
-def test_the_recipe_writes_the_table_and_refuses_an_unreadable_file(tmp_path):
-    import csv
-
-    path = tmp_path / "trials.csv"
+def test_the_recipe_writes_the_table_and_refuses_an_unreadable_file(tmp_path, write_trials_csv):
     rows = rows_of(VALUES)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = write_trials_csv(rows)
     assert len(read_trials([path, path])) == 2 * len(rows)
     cmd = [sys.executable, str(ROOT / "recipes" / "validation_table.py"), str(path), "--candidates",
            "literal=lit,comb", "--seeds", "0,1", "--out", str(tmp_path / "out")]
