@@ -23,7 +23,6 @@ Outputs (``out_dir``): table1.md, table1.json, trials.csv, pictures.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import multiprocessing
@@ -41,7 +40,8 @@ from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
-from vertinav.eval.seed_table import MAP_KEYS, PAPER_TABLE1, plot_seed_spread, render_seed_table, seed_table
+from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, plot_seed_spread, render_seed_table, seed_table,
+                                      write_trials)
 from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
@@ -205,8 +205,9 @@ def main(argv=None):
         results_by_job[(map_name, method)] = (results, paths)
         bar.write(line)
         bar.update(1)
-        append_rows(partial, [{"map": map_name, "method": method, "trial": i, **r} for i, r in enumerate(results)],
-                    first=bar.n == 1)
+        # each finished job's trials at once, so a stopped evaluation keeps what it flew
+        write_trials(partial, [{"map": map_name, "method": method, "trial": i, **r} for i, r in enumerate(results)],
+                     append=bar.n > 1)
     bar.close()
     if n_jobs > 1:
         pool.close()
@@ -264,15 +265,6 @@ def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
         plot_seed_spread(table, out / f"{name}{suffix}.png")
 
 
-def append_rows(path: Path, rows: list[dict], first: bool):
-    """Write one finished job's trials to ``trials.csv`` at once (a new file for the first job)."""
-    with open(path, "w" if first else "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        if first:
-            w.writeheader()
-        w.writerows(rows)
-
-
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
     table = {MAP_KEYS[m]: {k: {kk: vv for kk, vv in v.items() if kk in ("td_mean", "td_std", "t_mean", "t_std",
                                                                          "trials")}
@@ -281,10 +273,7 @@ def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
     (out / "table1.json").write_text(json.dumps(table, indent=2))
     (out / "summary.json").write_text(json.dumps({"summary": summary, "elapsed_s": elapsed,
                                                   "config": cfg}, indent=2, default=str))
-    with open(out / "trials.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_trials(out / "trials.csv", rows)
     lines = ["| Map | Method | TD (m) ours | T (s) ours | TD (m) paper | T (s) paper | collisions "
              "| net progress (m) | bars crossed |",
              "|---|---|---|---|---|---|---|---|---|"]

@@ -8,19 +8,16 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-import csv  # noqa: E402
-
 import pytest  # noqa: E402
 
 
 @pytest.fixture
 def write_trials_csv(tmp_path):
     """``write_trials_csv(rows)`` -> the path of a trials.csv in ``tmp_path`` holding ``rows`` (dicts, one header)."""
+    from vertinav.eval.seed_table import write_trials
+
     def write(rows, name="trials.csv"):
         path = tmp_path / name
-        with open(path, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_trials(path, rows)
         return path
     return write

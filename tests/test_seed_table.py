@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vertinav.eval.seed_table import bootstrap_ratio_ci, render_seed_table, seed_table, split_method
+from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, read_trials, render_seed_table, seed_table,
+                                      split_method, write_trials)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -112,3 +113,23 @@ def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path)
     assert table["A"]["proposed"]["seed_td_means"][1] == pytest.approx(td["proposed_s1"])
     assert table["A"]["proposed"]["seeds"] == [0, 1] and table["protocol"]["trials"] == 2
     assert (tmp_path / "seeds.md").exists() and (tmp_path / "seeds.png").exists()
+
+
+def test_write_trials_round_trips_appends_under_one_header_and_refuses_rows_it_could_not_read(tmp_path):
+    rows = rows_of(VALUES)
+    path = tmp_path / "trials.csv"
+    write_trials(path, rows[:3])
+    write_trials(path, rows[3:], append=True)
+    assert read_trials([path]) == rows
+    assert path.read_text().count("travel_distance") == 1
+    write_trials(path, rows[:2])                         # without append: a new table
+    assert read_trials([path]) == rows[:2]
+    fresh = tmp_path / "fresh.csv"
+    write_trials(fresh, rows[:1], append=True)           # appending to no file writes the header
+    assert read_trials([fresh]) == rows[:1]
+    for column in TRIAL_COLUMNS:
+        with pytest.raises(ValueError, match=f"lack the column '{column}'"):
+            write_trials(tmp_path / "bad.csv", [{k: v for k, v in rows[0].items() if k != column}])
+    with pytest.raises(ValueError, match="no trial rows"):
+        write_trials(tmp_path / "empty.csv", [])
+    assert not (tmp_path / "bad.csv").exists() and not (tmp_path / "empty.csv").exists()

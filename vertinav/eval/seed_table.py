@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials",
+__all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
            "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
@@ -79,6 +79,27 @@ def read_trials(paths: Iterable[str | Path]) -> list[dict]:
             raise ValueError(f"{path} is not a trials table (no column {missing[0]!r})")
         rows += part
     return rows
+
+
+def write_trials(path: str | Path, rows: list[Mapping], append: bool = False) -> None:
+    """Write trial rows as a ``trials.csv`` (:func:`read_trials` reads it back), the header from the first
+    row; ``append=True`` adds them to an existing file without a second header (a new file gets one).
+
+    Rows without one of :data:`TRIAL_COLUMNS` are a ValueError, so no table is written that cannot be read.
+    """
+    if not rows:
+        raise ValueError(f"no trial rows to write to {path}")
+    fields = list(rows[0])
+    missing = [c for c in TRIAL_COLUMNS if c not in fields]
+    if missing:
+        raise ValueError(f"trial rows for {path} lack the column {missing[0]!r}")
+    path = Path(path)
+    header = not (append and path.exists() and path.stat().st_size > 0)
+    with open(path, "a" if append else "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        if header:
+            w.writeheader()
+        w.writerows(rows)
 
 
 def split_method(method: str) -> tuple[str, int | None]:

@@ -10,7 +10,6 @@ progress through a ``ray.util.queue.Queue``. ``sweep_dir`` must be a folder ever
 
 from __future__ import annotations
 
-import csv
 import ctypes
 import hashlib
 import itertools
@@ -27,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vertinav.eval.seed_table import bootstrap_ratio_ci  # noqa: F401  (the sweep's table uses it)
+from vertinav.eval.seed_table import bootstrap_ratio_ci, write_trials
 
 STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to write its checkpoint
 RECIPE_KEY = "recipe"  # a grid key that picks the training config instead of overriding a key
@@ -357,10 +356,7 @@ def write_outputs(sweep_dir: Path, table: dict, trials: dict, plan: dict, name: 
     (sweep_dir / f"{name}.md").write_text(render_table(table))
     rows = [{"map": m, "method": run, "trial": i, **t} for (run, m), res in trials.items() for i, t in enumerate(res)]
     if rows:
-        with open(sweep_dir / ("trials.csv" if name == "sweep" else f"{name}_trials.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_trials(sweep_dir / ("trials.csv" if name == "sweep" else f"{name}_trials.csv"), rows)
 
 
 # ---------------------------------------------------------------------------------- the driver
