@@ -1,9 +1,10 @@
-# The combined reading of the proposed reward (studies/journal.md, rounds 16-17; off in d3qn.yaml):
+# The combined reading of the proposed reward (studies/journal.md, rounds 16-17), the recipe's reading
+# (recipes/config/d3qn.yaml, chosen on the validation maps: docs/results/validation.md) at the camera's own size:
 # - the turning zone from the drone's swept path (Eq. 8, the `swept_path` reading),
 # - a bar face across the corridor seen from off the flight level read as the way back to it
 #   (Eq. 9, the `face_toward_cruise` reading),
 # - training episodes end at real contact only, as the baseline's do.
-# Six seed pairs, greedy: TD ratio to the baseline 1.49 / 2.02 / 2.19 (default readings 1.04 / 1.29 / 1.86).
+# Six seed pairs at 36 x 48, greedy, on the test maps: TD ratio to the baseline 1.49 / 2.02 / 2.19.
 # python recipes/d3qn.py --config-dir studies/config --config-name combined
 defaults:
   - d3qn
@@ -12,7 +13,7 @@ name: d3qn_combined
 env:
   image: {size: null}      # the camera's own size, as the kept results were trained (the recipes resize to 24 x 32)
   env:
-    # d3qn.yaml's readings and two more (a list replaces d3qn.yaml's whole)
+    # the readings of d3qn.yaml, written out: the kept results' reading whatever the recipe's default becomes
     reward_readings:
       - clearance_gating
       - cruise_altitude

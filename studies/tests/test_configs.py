@@ -26,7 +26,10 @@ CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
 NATIVE = ["env.image.size=null"]
 NAMED = [("combined", "d3qn", NATIVE + COMBINED), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64),
          ("baseline_cam64", "baseline", NATIVE + CAM64),
-         ("literal", "d3qn", ["env.env.reward_readings=[]"])]  # the protocol's reading 1 (docs/table1_protocol.md)
+         # the protocol's readings 1 and 2 (docs/table1_protocol.md); 3, the chosen, is d3qn.yaml's
+         ("literal", "d3qn", ["env.env.reward_readings=[]", "env.env.terminate_on_lidar=true"]),
+         ("clearance_cruise", "d3qn", ["env.env.reward_readings=[clearance_gating,cruise_altitude]",
+                                       "env.env.terminate_on_lidar=true"])]
 
 
 def compose_study(name: str):
@@ -69,6 +72,8 @@ def test_the_studies_configs_do_not_shadow_a_recipe():
                   "swept_path": {"half_width": 0.5}, "face_toward_cruise": {"band": 0.2, "min_span_deg": 36.0}}),
     ("baseline_cam64", None),
     ("literal", {}),
+    ("clearance_cruise", {"clearance_gating": {"hull_half_height": 0.05},
+                          "cruise_altitude": {"altitude": 1.2, "weight": 0.1}}),
 ])
 def test_the_simulator_flies_the_named_readings(config_name, readings):
     """The readings the simulator builds from the named config, with every parameter's value."""
@@ -82,3 +87,16 @@ def test_the_simulator_flies_the_named_readings(config_name, readings):
         assert isinstance(reward, BaselineReward)
     else:
         assert {r.name: asdict(r) for r in reward.readings} == readings
+
+
+def test_the_recipe_trains_the_reading_the_validation_table_chose():
+    """recipes/config/d3qn.yaml flies the reading docs/results/validation.json chose: the combined one at 24 x 32,
+    which is what the validation stage trained (studies/config/combined.yaml with env.image.size=[24,32])."""
+    import json
+
+    chosen = json.loads((ROOT / "docs" / "results" / "validation.json").read_text())["choice"]
+    assert chosen == "combined"
+    recipe, stage = compose_recipe("d3qn", []), compose_study("combined")
+    stage.env.image.size = [24, 32]
+    stage.name = recipe.name
+    assert recipe == stage and recipe.env.env.terminate_on_lidar is False

@@ -282,17 +282,18 @@ ABLATIONS = {
         ["in24x32.csv", "in24x32_s4-5.csv", "layer.csv"], [], ("layer", "in24x32"), {
             "travel_distance": ["| all maps | 1.31 | 4 and 6 seeds | 0.92-1.78 |"],
             "abs_net_progress": ["| all maps | 0.86 | 4 and 6 seeds | 0.28-1.93 |"]}),
-    "the combined reading, seeds 0-1, against six seeds of the default (docs/table1_protocol.md)": (
+    "the combined reading, seeds 0-2, against six seeds of the clearance_cruise reading (docs/training.md)": (
         ["in24x32.csv", "in24x32_s4-5.csv", "combined.csv"], [], ("combined", "in24x32"), {
-            "travel_distance": ["| all maps | combined | s0 92.0, s1 46.9 | 69.5 |",
-                                "| all maps | 1.33 | 2 and 6 seeds | 0.80-2.02 |"],
-            "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2 | 73.0 |",
-                                 "| all maps | 2.13 | 2 and 6 seeds | 1.16-3.73 |"]}),
+            "travel_distance": ["| all maps | combined | s0 92.0, s1 46.9, s2 99.9 | 79.6 |",
+                                "| all maps | 1.52 | 3 and 6 seeds | 0.93-2.16 |"],
+            "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2, s2 102.0 | 82.7 |",
+                                 "| all maps | 2.42 | 3 and 6 seeds | 1.42-4.07 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
                     "in24x32_s4-5.csv": (2 * 3 * 12, 10), "shift1_s4-5.csv": (2 * 3 * 12, 9),
-                    "layer.csv": (4 * 3 * 12, 10), "combined.csv": (2 * 3 * 12, 6)}
+                    "layer.csv": (4 * 3 * 12, 10), "combined.csv": (3 * 3 * 12, 20),
+                    "literal.csv": (3 * 3 * 12, 2)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -314,12 +315,22 @@ def test_the_kept_validation_trials_have_their_collisions(name):
     assert (len(rows), sum(r["end"] == "collision" for r in rows)) == VALIDATION_FILES[name]
 
 
-def test_the_validation_table_of_the_readings_so_far():
-    """docs/table1_protocol.md, "Measured so far": the combined reading's seeds 0-1 against the default's."""
-    from vertinav.eval.seed_table import read_trials
-    from vertinav.eval.validation_table import validation_table
+def test_the_committed_validation_table_is_rebuilt_from_the_kept_trials(tmp_path):
+    """docs/results/validation.{json,md}, the table that chose the recipe's reading (docs/table1_protocol.md),
+    come out of the kept trials byte for byte, and they choose the combined reading."""
+    import subprocess
+    import sys
 
-    rows = read_trials([VALIDATION / "in24x32.csv", VALIDATION / "combined.csv"])
-    table = validation_table(rows, {"default": "in24x32", "combined": "combined"}, seeds=[0, 1])
+    committed = ROOT / "docs" / "results"
+    files = json.loads((committed / "validation.json").read_text())["trials_files"]
+    assert files == [f"studies/data/validation/{n}.csv" for n in ("in24x32", "combined", "literal")]
+    out = subprocess.run([sys.executable, "recipes/validation_table.py", *files, "--candidates",
+                          "default=in24x32,literal,combined", "--seeds", "0,1,2", "--out", str(tmp_path),
+                          "--name", "validation"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    for suffix in (".json", ".md"):
+        assert (tmp_path / f"validation{suffix}").read_text() == (committed / f"validation{suffix}").read_text()
+    table = json.loads((committed / "validation.json").read_text())
     scores = {c: (round(v["score"], 1), round(v["td"], 1), v["collisions"]) for c, v in table["candidates"].items()}
-    assert scores == {"default": (39.6, 60.5, 0), "combined": (73.0, 69.5, 6)} and table["choice"] == "combined"
+    assert scores == {"default": (35.1, 57.0, 5), "literal": (29.5, 35.3, 2), "combined": (82.7, 79.6, 20)}
+    assert table["choice"] == "combined" and table["tied"] == ["combined"]
