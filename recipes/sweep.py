@@ -80,8 +80,12 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    if extra_dir:
-        overrides = [*overrides, f"hydra.searchpath=[file://{CONFIG_DIR}]"]
+    if extra_dir:  # as recipes/d3qn.py --config-dir DIR: the recipes of DIR and of recipes/config are both found
+        if (Path(config_dir) / f"{name}.yaml").exists():
+            beside = CONFIG_DIR                                   # DIR's recipe, whose defaults name recipes/config's
+        else:
+            config_dir, beside = CONFIG_DIR, Path(extra_dir).resolve()   # recipes/config's (d3qn, baseline)
+        overrides = [*overrides, f"hydra.searchpath=[file://{beside}]"]
     try:
         with initialize_config_dir(str(config_dir), version_base="1.3"):
             return hydra_compose(name, overrides=list(overrides))

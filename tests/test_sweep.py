@@ -54,6 +54,21 @@ def test_a_grid_of_recipes_trains_each_config(tmp_path):
     assert settings.pair == ["smoke", "no_shift"]
 
 
+def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_path):
+    """docs/table1_protocol.md's final sweep: --config-dir studies/config, and a grid of d3qn and baseline (recipes/config)
+    with literal (studies/config), each composed as recipes/d3qn.py --config-dir would compose it."""
+    from hydra import compose, initialize_config_dir
+
+    runs, settings = _sweep_module().prepare(["--config-dir", str(ROOT / "studies" / "config"), "seeds=[0]",
+                                              f"sweep_dir={tmp_path}", "grid={recipe: [d3qn, baseline, literal]}"])
+    assert [(r.name, r.recipe) for r in runs] == [("d3qn_s0", "d3qn"), ("baseline_s0", "baseline"),
+                                                  ("literal_s0", "literal")]
+    assert settings.recipe_cmd[-2:] == ["--config-dir", str(ROOT / "studies" / "config")]
+    with initialize_config_dir(str(ROOT / "studies" / "config"), version_base="1.3"):
+        literal = compose("literal", overrides=[f"hydra.searchpath=[file://{ROOT / 'recipes' / 'config'}]"])
+    assert list(literal.env.env.reward_readings) == [] and literal.env.env.terminate_on_lidar is True
+
+
 @pytest.mark.parametrize("args,message", [
     (["seeds=[0,0]"], "a seed is given twice"),
     (["seed=3"], "seed is set for each run by the sweep"),
