@@ -1,0 +1,53 @@
+"""The committed slim checkpoints of the seed-level Table I's runs (checkpoints/table1_seeds/<row>_s<seed>.pt,
+docs/table1_protocol.md): each holds its row's recipe at its seed, fully trained, so the table is rebuilt from them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import vertinav.training.config  # noqa: F401  registers the schema the recipes compose on
+from vertinav.eval.seed_table import split_method
+from vertinav.policy import load_checkpoint
+from vertinav.training.config import training_differences
+
+ROOT = Path(__file__).resolve().parents[1]
+KEPT = ROOT / "checkpoints" / "table1_seeds"
+RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
+FILES = sorted(KEPT.glob("*.pt"))
+
+
+def row_recipe(row: str, seed: int) -> dict:
+    """The row's training config at ``seed``, as the protocol's sweep composes it (``--config-dir studies/config``)."""
+    home, beside = (RECIPES, STUDIES) if (RECIPES / f"{row}.yaml").exists() else (STUDIES, RECIPES)
+    with initialize_config_dir(str(home), version_base="1.3"):
+        cfg = compose(row, overrides=[f"seed={seed}", f"hydra.searchpath=[file://{beside}]"])
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_the_rows_that_have_seeds_are_the_protocols():
+    rows = {split_method(p.stem)[0] for p in FILES}
+    assert FILES and rows <= {"d3qn", "baseline", "literal"}
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_a_kept_seed_is_its_rows_recipe_at_its_seed_fully_trained(path):
+    row, seed = split_method(path.stem)
+    ckpt = load_checkpoint(path)  # checks the content hash
+    saved = yaml.safe_load(ckpt["config"])
+    now = row_recipe(row, seed)
+    assert saved["seed"] == seed
+    assert training_differences(saved, now) == []
+    assert ckpt["counters"]["frames"] == now["collector"]["total_frames"] == 150000
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_validation_stages_runs_are_seeds_0_to_2_of_their_rows(seed):
+    """docs/table1_protocol.md, "The final runs": the same agents, not retrained."""
+    validation = ROOT / "checkpoints" / "validation"
+    for row, reading in (("d3qn", "combined"), ("literal", "literal")):
+        assert (KEPT / f"{row}_s{seed}.pt").read_bytes() == (validation / f"{reading}_s{seed}.pt").read_bytes()
