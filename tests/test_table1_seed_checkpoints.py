@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from script_loader import load_script
 
 import vertinav.training.config  # noqa: F401  registers the schema the recipes compose on
 from vertinav.eval.seed_table import split_method
@@ -17,15 +17,13 @@ from vertinav.training.config import training_differences
 
 ROOT = Path(__file__).resolve().parents[1]
 KEPT = ROOT / "checkpoints" / "table1_seeds"
-RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
+STUDIES = ROOT / "studies" / "config"
 FILES = sorted(KEPT.glob("*.pt"))
 
 
 def row_recipe(row: str, seed: int) -> dict:
-    """The row's training config at ``seed``, as the protocol's sweep composes it (``--config-dir studies/config``)."""
-    home, beside = (RECIPES, STUDIES) if (RECIPES / f"{row}.yaml").exists() else (STUDIES, RECIPES)
-    with initialize_config_dir(str(home), version_base="1.3"):
-        cfg = compose(row, overrides=[f"seed={seed}", f"hydra.searchpath=[file://{beside}]"])
+    """The row's training config at ``seed``, composed by the protocol's sweep (``--config-dir studies/config``)."""
+    cfg = load_script("recipes/sweep.py").compose(STUDIES, row, [f"seed={seed}"], str(STUDIES))
     return OmegaConf.to_container(cfg, resolve=True)
 
 
