@@ -40,8 +40,8 @@ from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
-from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, plot_seed_spread, render_seed_table, seed_table,
-                                      write_trials)
+from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, check_rows, plot_seed_spread, render_seed_table,
+                                      seed_table, write_trials)
 from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
@@ -94,11 +94,15 @@ def check_config(cfg: dict):
         raise SystemExit("evaluation config: methods must name at least one method (name: checkpoint or null)")
     st = cfg.get("seed_table")
     if st is not None:
-        groups = st.get("groups") if isinstance(st, dict) else None
-        if not isinstance(st, dict) or set(st) - {"name", "groups"} or \
-                (groups is not None and (not isinstance(groups, dict) or set(groups) != {"baseline", "proposed"})):
-            raise SystemExit("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, "
-                             f"proposed: GROUP}}, got {st!r:.80}")
+        shape = ("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, proposed: "
+                 "GROUP[, ROW: GROUP ...]}, out_dir: DIR}")
+        if not isinstance(st, dict) or set(st) - {"name", "groups", "out_dir"}:
+            raise SystemExit(f"{shape}, got {st!r:.80}")
+        if st.get("groups") is not None:
+            try:
+                check_rows(st["groups"])
+            except ValueError as err:
+                raise SystemExit(f"{shape}: {err}") from None
     gen = cfg.get("generalisation") or {}
     flown = [*cfg["maps"], *(f"procedural:{g}" for g in gen.get("seeds", []))]
     try:  # choices are made on validation maps: no test map, no training maze, no generalisation map
@@ -247,10 +251,16 @@ def main(argv=None):
 
 def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
     """With ``seed_table`` set: Table I over seeds (vertinav/eval/seed_table.py) from the methods named
-    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``; the generalisation maps as ``<name>_generalisation``."""
+    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``; the generalisation maps as ``<name>_generalisation``.
+
+    They go to ``seed_table.out_dir`` when it is set (``recipes/config/table1_seeds.yaml``: docs/results, while
+    the trials and per-method tables stay in the run's ``out_dir``), else beside the other outputs."""
     st = cfg.get("seed_table")
     if not st:
         return
+    if st.get("out_dir"):
+        out = Path(st["out_dir"])
+        out.mkdir(parents=True, exist_ok=True)
     name = st.get("name") or "table1_seeds"
     groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
     protocol = {k: cfg.get(k) for k in ("maps", "trials", "flight_time_cap", "seed", "start_noise", "epsilon")}

@@ -1,10 +1,10 @@
 """Table I over seeds from flown trials: ``python recipes/seed_table.py TRIALS.csv [...] --out DIR``.
 
     python recipes/seed_table.py runs/table1_seeds/trials.csv runs/eval/<random>/trials.csv \\
-        --proposed d3qn --baseline baseline --out docs/results --name table1_seeds
+        --proposed d3qn --baseline baseline --row literal=literal --out docs/results --name table1_seeds
 
 Reads the ``trials.csv`` of a sweep or of ``recipes/evaluate.py`` (several files are joined), takes
-the methods named ``<group>_s<seed>`` of the two groups and the ``random`` method, and writes
+the methods named ``<group>_s<seed>`` of the two groups (and of any ``--row``) and the ``random`` method, and writes
 ``NAME.json`` (per map: every seed mean of TD, T and net progress, their means, the proposed /
 baseline ratios with seed-bootstrap intervals, the paper's figures), ``NAME.md`` and ``NAME.png``
 (TD per seed). Maps other than A, B, C keep their names (``--maps`` picks some).
@@ -25,6 +25,9 @@ def main(argv=None) -> int:
     ap.add_argument("trials", nargs="+", help="trials.csv files (a sweep's or recipes/evaluate.py's)")
     ap.add_argument("--proposed", default="proposed", help="the group of the proposed reward's runs (<group>_s<seed>)")
     ap.add_argument("--baseline", default="baseline", help="the group of the baseline reward's runs")
+    ap.add_argument("--row", action="append", default=[], metavar="ROW=GROUP",
+                    help="a further row of the same table with its own ratios to the baseline, e.g. literal=literal "
+                         "(another reading of the proposed reward); repeatable")
     ap.add_argument("--maps", default=None, help="comma-separated maps to keep (default: every map in the files)")
     ap.add_argument("--out", required=True, help="the folder to write NAME.json, NAME.md and NAME.png into")
     ap.add_argument("--name", default="table1_seeds")
@@ -33,6 +36,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.bootstrap_samples < 1:
         raise SystemExit("--bootstrap-samples must be >= 1")
+    groups = {"baseline": args.baseline, "proposed": args.proposed}
+    for item in args.row:
+        row, sep, group = item.partition("=")
+        if not sep or not row or not group or row in groups:
+            raise SystemExit(f"seed_table: --row {item!r}: ROW=GROUP, a row other than baseline and proposed")
+        groups[row] = group
     try:
         rows = read_trials(args.trials)
     except ValueError as err:
@@ -41,7 +50,7 @@ def main(argv=None) -> int:
         keep = {m.strip() for m in args.maps.split(",")}
         rows = [r for r in rows if r["map"] in keep]
     try:
-        table = seed_table(rows, {"baseline": args.baseline, "proposed": args.proposed},
+        table = seed_table(rows, groups,
                            samples=args.bootstrap_samples, boot_seed=args.bootstrap_seed,
                            protocol={"trials_files": [str(p) for p in args.trials]})
     except ValueError as err:

@@ -615,6 +615,10 @@ ROOT = Path(__file__).resolve().parents[1]
     (["epsilon=2"], r"epsilon must be in \[0, 1\]"),
     (["generalisation.trials=0"], r"generalisation.trials must be in \[1"),
     (["maps=[]"], "maps must be a non-empty list"),
+    (["seed_table={name: t, group: x}"], r"seed_table must be null or \{name: NAME"),
+    (["seed_table={groups: {baseline: b}}"], "the rows must include baseline and proposed"),
+    (["seed_table={groups: {baseline: b, proposed: p, random: r}}"], "row name 'random'"),
+    (["seed_table={groups: {baseline: b, proposed: b}}"], "two rows read the same group"),
 ])
 def test_evaluate_arguments_refused_before_flying(argv, match, tmp_path):
     evaluate = _script("recipes/evaluate.py")

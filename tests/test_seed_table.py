@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, read_trials, render_seed_table, seed_table,
-                                      split_method, write_trials)
+from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, plot_seed_spread, read_trials,
+                                      render_seed_table, seed_table, split_method, write_trials)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -55,6 +55,40 @@ def test_the_table_has_the_paper_layout_seed_means_and_the_ratio_of_means():
     assert "| A | proposed | 2 | 75.0 | 60.0-90.0 |" in md and "| A | 2.50 [2.25, 3.00] | 1.75 |" in md
 
 
+def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_baseline(tmp_path):
+    lit = {("map_a", "lit_s0"): [(20.0, 200.0, 5.0), (20.0, 200.0, 5.0)],    # seed mean 20
+           ("map_a", "lit_s1"): [(60.0, 400.0, 30.0), (60.0, 400.0, 10.0)]}   # 60
+    groups = {"baseline": "base", "proposed": "prop", "literal": "lit"}
+    t = seed_table(rows_of({**VALUES, **lit}), groups, samples=2000, boot_seed=3)
+    a = t["A"]
+    assert a["literal"]["seed_td_means"] == [20.0, 60.0] and a["literal"]["np_mean"] == 12.5
+    assert a["literal_td_ratio"]["value"] == pytest.approx(40.0 / 30.0)
+    assert a["literal_td_ratio"]["ci95"] == list(bootstrap_ratio_ci(np.array([20.0, 60.0]), np.array([20.0, 40.0]),
+                                                                    2000, 3))
+    assert a["literal_td_ratio"]["proposed_higher"] == 1  # seed 1: 60 > 40; seed 0: 20 = 20
+    # the proposed row's keys are those of a two-row table
+    two = seed_table(rows_of(VALUES), {"baseline": "base", "proposed": "prop"}, samples=2000, boot_seed=3)["A"]
+    assert {k: a[k] for k in two} == two and set(a) - set(two) == {"literal", "literal_td_ratio", "literal_t_ratio",
+                                                                    "literal_np_ratio"}
+    md = render_seed_table(t)
+    assert "| A | literal | 2 | 40.0 | 20.0-60.0 |" in md
+    assert "| Map | literal / baseline TD [95 % seed-bootstrap] |" in md and "| A | 1.33 [" in md
+    plot_seed_spread(t, tmp_path / "spread.png")
+    assert (tmp_path / "spread.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("groups, match", [
+    ({"baseline": "base"}, "must include baseline and proposed"),
+    ({"baseline": "base", "proposed": "prop", "random": "rnd"}, "row name 'random'"),
+    ({"baseline": "base", "proposed": "prop", "x_ratio": "lit"}, "not ending in _ratio"),
+    ({"baseline": "base", "proposed": "prop", "lit": "base"}, "two rows read the same group"),
+    ({"baseline": "base", "proposed": ""}, "row proposed: its group must be a method-name prefix"),
+])
+def test_rows_that_would_clash_in_the_table_are_refused(groups, match):
+    with pytest.raises(ValueError, match=match):
+        seed_table(rows_of(VALUES), groups)
+
+
 def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():
     same = {("map_b", "baseline_s0"): [(10.0, 1.0, 1.0)], ("map_b", "baseline_s1"): [(30.0, 1.0, 1.0)],
             ("map_b", "proposed_s0"): [(10.0, 1.0, 1.0)], ("map_b", "proposed_s1"): [(30.0, 1.0, 1.0)]}
@@ -88,6 +122,18 @@ def test_the_command_writes_json_markdown_and_picture(tmp_path, write_trials_csv
     assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(90 / 40), pytest.approx(60 / 20)]
     assert (tmp_path / "out" / "table1_seeds.md").read_text() in out.stdout
     assert (tmp_path / "out" / "table1_seeds.png").stat().st_size > 10_000
+    lit = rows_of({("map_a", "lit_s0"): [(20.0, 200.0, 5.0)], ("map_a", "lit_s1"): [(60.0, 400.0, 30.0)]})
+    with_row = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path),
+                               str(write_trials_csv(lit, "lit.csv")), "--proposed", "prop", "--baseline", "base",
+                               "--row", "literal=lit", "--out", str(tmp_path / "rows"), "--bootstrap-samples", "100"],
+                              capture_output=True, text=True, timeout=120)
+    assert with_row.returncode == 0, with_row.stderr
+    table = json.loads((tmp_path / "rows" / "table1_seeds.json").read_text())
+    assert table["A"]["literal_td_ratio"]["value"] == pytest.approx(40.0 / 30.0)
+    assert table["protocol"]["groups"] == {"baseline": "base", "proposed": "prop", "literal": "lit"}
+    clash = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--row", "proposed=x",
+                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert clash.returncode != 0 and "--row 'proposed=x': ROW=GROUP" in clash.stderr
     bad = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(tmp_path / "none.csv"),
                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [
@@ -100,10 +146,13 @@ def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path)
            "trials=2", "flight_time_cap=5.0", "record.trials=0", "jobs=1", "threads=1", f"out_dir={tmp_path}",
            "~methods", "+methods={random: null, baseline_s0: checkpoints/d3qn_baseline.pt, "
            "baseline_s1: checkpoints/d3qn_baseline.pt, proposed_s0: checkpoints/d3qn_proposed.pt, "
-           "proposed_s1: checkpoints/d3qn_proposed.pt}", "+seed_table={name: seeds}"]
+           "proposed_s1: checkpoints/d3qn_proposed.pt, literal_s0: checkpoints/d3qn_proposed.pt}",
+           f"+seed_table={{name: seeds, out_dir: {tmp_path / 'tables'}, "
+           "groups: {baseline: baseline, proposed: proposed, literal: literal}}"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    table = json.loads((tmp_path / "seeds.json").read_text())
+    assert not (tmp_path / "seeds.json").exists()  # the seed table goes to seed_table.out_dir, the trials stay
+    table = json.loads((tmp_path / "tables" / "seeds.json").read_text())
     with open(tmp_path / "trials.csv", newline="") as f:
         trials = list(csv.DictReader(f))
     td = {m: np.mean([float(r["travel_distance"]) for r in trials if r["method"] == m])
@@ -112,7 +161,9 @@ def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path)
     assert table["A"]["baseline"]["seed_td_means"][0] == pytest.approx(td["baseline_s0"])
     assert table["A"]["proposed"]["seed_td_means"][1] == pytest.approx(td["proposed_s1"])
     assert table["A"]["proposed"]["seeds"] == [0, 1] and table["protocol"]["trials"] == 2
-    assert (tmp_path / "seeds.md").exists() and (tmp_path / "seeds.png").exists()
+    assert table["A"]["literal"]["seed_td_means"] == table["A"]["proposed"]["seed_td_means"][:1]  # the same agent
+    assert table["A"]["literal_td_ratio"]["seeds"] == [0]
+    assert (tmp_path / "tables" / "seeds.md").exists() and (tmp_path / "tables" / "seeds.png").exists()
 
 
 def test_write_trials_round_trips_appends_under_one_header_and_refuses_rows_it_could_not_read(tmp_path):

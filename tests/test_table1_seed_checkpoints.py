@@ -43,6 +43,23 @@ def test_a_kept_seed_is_its_rows_recipe_at_its_seed_fully_trained(path):
     assert ckpt["counters"]["frames"] == now["collector"]["total_frames"] == 150000
 
 
+def test_the_named_evaluation_flies_every_committed_seed_by_the_table1_protocol():
+    """``python recipes/evaluate.py --config-name table1_seeds`` rebuilds the table from exactly these files, on
+    Table I's trials (evaluate.yaml's protocol keys), with the generalisation maps of docs/table1_protocol.md."""
+    evaluate = load_script("recipes/evaluate.py")
+    cfg = evaluate.load_config(ROOT / "recipes" / "config" / "table1_seeds.yaml", [])
+    evaluate.check_config(cfg)
+    table1 = evaluate.load_config(ROOT / "recipes" / "config" / "evaluate.yaml", [])
+    assert cfg["methods"] == {"random": None, **{p.stem: f"checkpoints/table1_seeds/{p.name}" for p in FILES}}
+    for key in ("role", "seed", "maps", "flight_time_cap", "start_noise", "epsilon", "depth_noise", "disturbance"):
+        assert cfg[key] == table1[key], key
+    assert set(cfg) == set(table1)
+    assert cfg["trials"] == cfg["generalisation"]["trials"] == 12
+    assert cfg["generalisation"]["seeds"] == [95001, 95002, 95003]
+    assert cfg["seed_table"] == {"name": "table1_seeds", "out_dir": "docs/results",
+                                 "groups": {"baseline": "baseline", "proposed": "d3qn", "literal": "literal"}}
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_validation_stages_runs_are_seeds_0_to_2_of_their_rows(seed):
     """docs/table1_protocol.md, "The final runs": the same agents, not retrained."""

@@ -22,6 +22,7 @@ depth_noise: null               # DepthNoise arguments: fly on monocular-estimat
 disturbance: null               # in-flight air disturbance, e.g. {force_std: 0.05, time_constant: 1.0} (N, s); null: deterministic
 threads: 2                      # torch threads when jobs = 1
 jobs: 2                         # (map, method) jobs flown in parallel processes
-seed_table: null                # {name: table1_seeds, groups: {baseline: baseline, proposed: proposed}}: Table I over
-                                # seeds from methods named <group>_s<seed> (vertinav/eval/seed_table.py)
+seed_table: null                # {name: table1_seeds, groups: {baseline: baseline, proposed: proposed[, ROW: GROUP]},
+                                # out_dir: DIR}: Table I over seeds from methods named <group>_s<seed>
+                                # (vertinav/eval/seed_table.py); out_dir: where its files go (null: out_dir)
 backend: local                  # local: jobs in processes of this machine; ray: each job a Ray task (pip install -e '.[ray]')

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
-           "split_method", "seed_table", "render_seed_table", "plot_seed_spread"]
+           "split_method", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -108,6 +108,28 @@ def split_method(method: str) -> tuple[str, int | None]:
     return (m["group"], int(m["seed"])) if m else (method, None)
 
 
+def check_rows(groups: Mapping[str, str]) -> None:
+    """The rows of a seed table: ``baseline`` and ``proposed`` and any other names, each its own group.
+
+    A ValueError says what is wrong: a missing row, a row named ``random`` (the random policy's own row),
+    a name that is not a plain word, or two rows reading one group.
+    """
+    if not isinstance(groups, Mapping) or not {"baseline", "proposed"} <= set(groups):
+        raise ValueError(f"the rows must include baseline and proposed, got {sorted(groups)!r:.80}")
+    for row, group in groups.items():
+        if row == "random" or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", str(row)) or str(row).endswith("_ratio"):
+            raise ValueError(f"row name {row!r:.40}: a plain word other than 'random', not ending in _ratio")
+        if not isinstance(group, str) or not group:
+            raise ValueError(f"row {row}: its group must be a method-name prefix, got {group!r:.40}")
+    if len(set(groups.values())) != len(groups):
+        raise ValueError(f"two rows read the same group: {dict(groups)!r:.80}")
+
+
+def extra_rows(table: Mapping) -> list[str]:
+    """The table's rows beyond random, baseline and proposed, in the order they were given."""
+    return [r for r in table["protocol"]["groups"] if r not in ("baseline", "proposed")]
+
+
 def _value(row: Mapping, key: str) -> float:
     v = float(row[key])
     return abs(v) if key == "net_progress" else v  # net progress counts either direction of the circuit
@@ -120,7 +142,9 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
 
     ``groups``: table row -> the group of the method names, default ``{"baseline": "baseline",
     "proposed": "proposed"}`` (a sweep over ``{recipe: [d3qn, baseline]}`` names them ``d3qn`` and
-    ``baseline``: pass ``{"baseline": "baseline", "proposed": "d3qn"}``). Each trained row holds
+    ``baseline``: pass ``{"baseline": "baseline", "proposed": "d3qn"}``). Rows beyond these two (e.g.
+    ``{"literal": "literal"}``, another reading of the proposed reward) are rows of the same table, each
+    with its own ratios to the baseline under ``<row>_td_ratio``, ``<row>_t_ratio``, ``<row>_np_ratio``. Each trained row holds
     ``seeds``, ``trials`` (per seed), ``seed_td_means``, ``seed_t_means``, ``seed_np_means`` and their
     means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
     mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval.
@@ -128,6 +152,7 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     group with no seeds, or two rows for one trial.
     """
     groups = dict(groups or {"baseline": "baseline", "proposed": "proposed"})
+    check_rows(groups)
     by_name = {g: row for row, g in groups.items()}
     trials: dict = {}  # (map, row, seed or None) -> {trial: row}
     for r in rows:
@@ -161,22 +186,24 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
                 e[f"seed_{k}_means"] = [float(np.mean([_value(t, c) for t in x])) for x in res]
                 e[f"{k}_mean"] = float(np.mean(e[f"seed_{k}_means"]))
             entry[row] = e
-        if "baseline" in entry and "proposed" in entry:
-            common = sorted(set(entry["baseline"]["seeds"]) & set(entry["proposed"]["seeds"]))
+        for row in groups:
+            if row == "baseline":
+                continue
+            prefix = "" if row == "proposed" else f"{row}_"
+            common = sorted(set(entry["baseline"]["seeds"]) & set(entry[row]["seeds"]))
             for k in METRICS:
-                a = np.array([entry["proposed"][f"seed_{k}_means"][entry["proposed"]["seeds"].index(s)]
-                              for s in common])
+                a = np.array([entry[row][f"seed_{k}_means"][entry[row]["seeds"].index(s)] for s in common])
                 b = np.array([entry["baseline"][f"seed_{k}_means"][entry["baseline"]["seeds"].index(s)]
                               for s in common])
                 value = float(a.mean() / b.mean()) if len(common) and b.mean() > 0 else math.inf
                 lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
-                entry[f"{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
-                                       "proposed_higher": int((a > b).sum())}
-            paper = PAPER_TABLE1.get(m)
-            if paper:
-                entry["paper"] = {row: {"td": v[0], "t": v[1]} for row, v in paper.items()}
-                entry["paper"]["td_ratio"] = paper["proposed"][0] / paper["baseline"][0]
-                entry["paper"]["t_ratio"] = paper["proposed"][1] / paper["baseline"][1]
+                entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
+                                               "proposed_higher": int((a > b).sum())}
+        paper = PAPER_TABLE1.get(m)
+        if paper:
+            entry["paper"] = {row: {"td": v[0], "t": v[1]} for row, v in paper.items()}
+            entry["paper"]["td_ratio"] = paper["proposed"][0] / paper["baseline"][0]
+            entry["paper"]["t_ratio"] = paper["proposed"][1] / paper["baseline"][1]
         out[MAP_KEYS.get(m, m)] = entry
     out["protocol"] = {"bootstrap": {"samples": int(samples), "seed": int(boot_seed),
                                      "resampled": "seeds, with replacement"}, "groups": groups,
@@ -198,7 +225,7 @@ def render_seed_table(table: Mapping) -> str:
     for m in maps:
         e = table[m]
         paper = e.get("paper", {})
-        for row in ("random", "baseline", "proposed"):
+        for row in ("random", "baseline", "proposed", *extra_rows(table)):
             if row not in e:
                 continue
             r = e[row]
@@ -216,14 +243,23 @@ def render_seed_table(table: Mapping) -> str:
         lines.append(f"| {m} | {_ci(e['td_ratio'])} | {paper.get('td_ratio', math.nan):.2f} | {_ci(e['t_ratio'])} "
                      f"| {paper.get('t_ratio', math.nan):.2f} | {_ci(e['np_ratio'])} "
                      f"| {e['td_ratio']['proposed_higher']}/{len(e['td_ratio']['seeds'])} |")
+    for row in extra_rows(table):
+        lines += ["", f"| Map | {row} / baseline TD [95 % seed-bootstrap] | T ratio [95 %] | net-progress ratio [95 %] "
+                  f"| seeds where {row} flies farther |", "|---|---|---|---|---|"]
+        for m in maps:
+            e = table[m]
+            if f"{row}_td_ratio" in e:
+                r = e[f"{row}_td_ratio"]
+                lines.append(f"| {m} | {_ci(r)} | {_ci(e[f'{row}_t_ratio'])} | {_ci(e[f'{row}_np_ratio'])} "
+                             f"| {r['proposed_higher']}/{len(r['seeds'])} |")
     b = table["protocol"]["bootstrap"]
-    lines += ["", f"Ratios: mean of the proposed seed means over mean of the baseline seed means; interval: "
+    lines += ["", f"Ratios: mean of a row's seed means over mean of the baseline seed means; interval: "
               f"{b['samples']} resamples of the seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
     return "\n".join(lines) + "\n"
 
 
 def plot_seed_spread(table: Mapping, path) -> None:
-    """TD per seed, both rewards, each map: one dot per seed, a bar at the mean of seed means, the random
+    """TD per seed, every row (both rewards and any further reading), each map: one dot per seed, a bar at the mean of seed means, the random
     policy's mean dashed and the paper's figures as crosses."""
     import matplotlib
 
@@ -231,11 +267,14 @@ def plot_seed_spread(table: Mapping, path) -> None:
     import matplotlib.pyplot as plt
 
     maps = [k for k in table if k != "protocol"]
-    fig, axes = plt.subplots(1, len(maps), figsize=(3.0 * len(maps) + 1.2, 3.6), squeeze=False)
-    colors = {"baseline": "tab:orange", "proposed": "tab:blue"}
+    fig, axes = plt.subplots(1, len(maps), figsize=((1.0 + len(table["protocol"]["groups"])) * len(maps) + 1.2, 3.6),
+                             squeeze=False)
+    rows = ["baseline", "proposed", *extra_rows(table)]
+    palette = iter(["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"])
+    colors = {"baseline": "tab:orange", "proposed": "tab:blue", **{r: next(palette, "tab:gray") for r in rows[2:]}}
     for ax, m in zip(axes[0], maps):
         e = table[m]
-        for i, row in enumerate(("baseline", "proposed")):
+        for i, row in enumerate(rows):
             if row not in e:
                 continue
             v = np.asarray(e[row]["seed_td_means"])
@@ -247,8 +286,8 @@ def plot_seed_spread(table: Mapping, path) -> None:
                 ax.plot(i + 0.38, p["td"], "x", color="k", ms=7, mew=1.5, label="paper" if m == maps[0] and i == 0 else None)
         if "random" in e:
             ax.axhline(e["random"]["td_mean"], color="0.5", ls="--", lw=1, label="random policy" if m == maps[0] else None)
-        ax.set_xticks([0, 1], ["baseline", "proposed"])
-        ax.set_xlim(-0.6, 1.6)
+        ax.set_xticks(range(len(rows)), rows)
+        ax.set_xlim(-0.6, len(rows) - 0.4)
         ax.set_ylim(bottom=0)
         title = f"map {m}" if len(m) == 1 else m
         if "td_ratio" in e:

@@ -1,0 +1,42 @@
+# The seed-level Table I from the committed slim checkpoints (docs/table1_protocol.md): every seed's agent
+# of the proposed reward (d3qn: the reading the validation table chose), of the baseline and of the paper's
+# literal reading flies maps A, B, C and the generalisation maps, 12 trials each, beside the random policy.
+#   python recipes/evaluate.py --config-name table1_seeds
+# The seed tables go to docs/results/ (table1_seeds.{json,md,png}, table1_seeds_generalisation.*); the trials
+# and the per-method tables to out_dir. The same trials as the final sweep's flights: same seed, same starts.
+# A config of its own, not evaluate.yaml's defaults: those would add evaluate.yaml's methods (a merge keeps
+# keys); the protocol keys below are evaluate.yaml's, which tests/test_table1_seed_checkpoints.py pins.
+role: test
+seed: 1234
+trials: 12
+maps: [map_a, map_b, map_c]
+flight_time_cap: 1000.0
+start_noise: {xy: 0.3, z: 0.15, yaw_deg: 15.0}
+epsilon: 0.0
+depth_noise: null
+disturbance: null
+methods:
+  random: null
+  d3qn_s0: checkpoints/table1_seeds/d3qn_s0.pt
+  d3qn_s1: checkpoints/table1_seeds/d3qn_s1.pt
+  d3qn_s2: checkpoints/table1_seeds/d3qn_s2.pt
+  d3qn_s3: checkpoints/table1_seeds/d3qn_s3.pt
+  d3qn_s4: checkpoints/table1_seeds/d3qn_s4.pt
+  baseline_s0: checkpoints/table1_seeds/baseline_s0.pt
+  baseline_s1: checkpoints/table1_seeds/baseline_s1.pt
+  literal_s0: checkpoints/table1_seeds/literal_s0.pt
+  literal_s1: checkpoints/table1_seeds/literal_s1.pt
+  literal_s2: checkpoints/table1_seeds/literal_s2.pt
+generalisation:
+  seeds: [95001, 95002, 95003]
+  trials: 12
+record:
+  trials: 0
+seed_table:
+  name: table1_seeds
+  groups: {baseline: baseline, proposed: d3qn, literal: literal}
+  out_dir: docs/results
+out_dir: runs/eval/table1_seeds_${now:%Y-%m-%d_%H-%M-%S}
+threads: 2
+jobs: 2
+backend: local
