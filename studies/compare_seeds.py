@@ -42,36 +42,34 @@ from pathlib import Path
 
 import numpy as np
 
-from vertinav.eval.seed_table import bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired, split_method
+from vertinav.eval.seed_table import bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired, group_trials
 
 
 # derived metrics: name -> (trials.csv column, transform of its value)
 DERIVED = {"abs_net_progress": ("net_progress", abs)}
 
 
-def seed_table(rows: list[dict], metric: str = "travel_distance") -> dict:
+def seed_means(rows: list[dict], metric: str = "travel_distance") -> dict:
     """``{map: {group: {seed: mean of metric}}}`` from trials.csv rows (metric: a numeric column, or a DERIVED one)."""
     column, transform = DERIVED.get(metric, (metric, float))
     if rows and column not in rows[0]:
         numeric = [k for k in rows[0] if k not in ("map", "method", "trial", "end")]
         raise SystemExit(f"--metric {metric!r} is not a column of trials.csv; columns: {', '.join(numeric)}"
                          f"; derived: {', '.join(DERIVED)}")
-    td = collections.defaultdict(lambda: collections.defaultdict(dict))
-    per_run = collections.defaultdict(list)
-    for r in rows:
-        group, seed = split_method(r["method"])  # <group>_s<seed>, as the library's seed table groups runs
-        if seed is None:
-            continue
-        per_run[(r["map"], group, seed)].append(float(transform(float(r[column]))))
+    try:  # <group>_s<seed> runs, grouped as the library's seed table groups them
+        per_run = group_trials(rows, None, random=None)
+    except ValueError as err:
+        raise SystemExit(f"compare_seeds: {err}") from None
     if not per_run:
         raise SystemExit("no method is named <group>_s<seed> (e.g. proposed_s0) in this trials.csv")
-    for (map_name, group, seed), v in per_run.items():
-        td[map_name][group][seed] = float(np.mean(v))
+    td = collections.defaultdict(lambda: collections.defaultdict(dict))
+    for (map_name, group, seed), trials in per_run.items():
+        td[map_name][group][seed] = float(np.mean([float(transform(float(t[column]))) for t in trials.values()]))
     return td
 
 
 def merge_seed_means(td: dict, path: str, metric: str, trials: int | None) -> dict:
-    """Add the per-seed means of a ``--seed-means`` JSON file to a ``seed_table``."""
+    """Add the per-seed means of a ``--seed-means`` JSON file to a :func:`seed_means` table."""
     import json
 
     try:
@@ -159,11 +157,13 @@ def main(argv=None):
         alias[old] = new
     rows = []
     for path in args.trials_csv:
-        with open(path, newline="") as f:
-            for r in csv.DictReader(f):
-                if args.trials is None or int(r["trial"]) < args.trials:
-                    rows.append({**r, "method": alias.get(r["method"], r["method"])})
-    td = seed_table(rows, args.metric)
+        try:
+            with open(path, newline="") as f:
+                rows += [{**r, "method": alias.get(r["method"], r["method"])} for r in csv.DictReader(f)
+                         if args.trials is None or int(r["trial"]) < args.trials]
+        except OSError as err:
+            raise SystemExit(f"compare_seeds: cannot read {path}: {err.strerror}") from None
+    td = seed_means(rows, args.metric)
     for path in args.seed_means:
         td = merge_seed_means(td, path, args.metric, args.trials)
     if args.all_maps:

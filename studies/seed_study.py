@@ -33,7 +33,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from compare_seeds import render, seed_table
+from compare_seeds import render, seed_means
 
 STUDIES = Path(__file__).resolve().parent
 RECIPES = STUDIES.parent / "recipes"
@@ -105,7 +105,7 @@ def main(argv=None) -> str:
         rows = [r for path in [d[kind] for d in done] + list(against) for r in _read(path)
                 if int(r["trial"]) < args.trials]
         other = _group_of(against) if against else None  # None: the per-seed means only, no ratio
-        report.append(f"## {args.group}, {kind}\n\n{render(seed_table(rows, args.metric), args.group, other, args.metric)}")
+        report.append(f"## {args.group}, {kind}\n\n{render(seed_means(rows, args.metric), args.group, other, args.metric)}")
     out = "\n".join(report)
     print(out)
     return out

@@ -23,7 +23,7 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    table = compare_seeds.seed_table(list(csv.DictReader(open(path))))
+    table = compare_seeds.seed_means(list(csv.DictReader(open(path))))
     assert table["map_a"]["proposed"] == {0: 20.0, 1: 5.0} and table["map_a"]["baseline"] == {0: 5.0, 1: 10.0}
     assert "random" not in table["map_a"]  # not a <group>_s<seed> name
     text = compare_seeds.main([str(path), "--out", str(tmp_path / "seeds.md")])
@@ -33,30 +33,35 @@ def test_seed_comparison_groups_runs_and_counts_wins(tmp_path):
     assert (tmp_path / "seeds.md").read_text() == text
     # a seed only one group has stays out of the ratio and the win count
     unpaired = [{"map": "map_a", "method": "proposed_s2", "trial": 0, "travel_distance": "1000"}]
-    assert "| map_a | 1.67 | 1/2 |" in compare_seeds.render(compare_seeds.seed_table(list(csv.DictReader(open(path))) + unpaired))
+    assert "| map_a | 1.67 | 1/2 |" in compare_seeds.render(compare_seeds.seed_means(list(csv.DictReader(open(path))) + unpaired))
     # any two groups: baseline over proposed is the inverse ratio, and s1 is now the win
     assert "| map_a | 0.60 | 1/2 |" in compare_seeds.main([str(path), "--pair", "baseline", "proposed"])
     # merging: "random" renamed into a run of its own group, and only the first trial of each run kept
-    merged = compare_seeds.main([str(path), str(path), "--alias", "random=random_s7", "--trials", "1"])
+    merged = compare_seeds.main([str(path), "--alias", "random=random_s7", "--trials", "1"])
     assert "| map_a | random | s7 1.0 |" in merged
     assert "| map_a | proposed | s0 10.0, s1 4.0 |" in merged
+    # the same trial twice (a file given twice, or two files of one run) is named, not averaged in
+    with pytest.raises(SystemExit, match="compare_seeds: map_a: proposed_s0 has trial 0 twice"):
+        compare_seeds.main([str(path), str(path)])
+    with pytest.raises(SystemExit, match=f"compare_seeds: cannot read {tmp_path / 'none.csv'}"):
+        compare_seeds.main([str(tmp_path / "none.csv")])
     with pytest.raises(SystemExit, match="_s<seed>"):
-        compare_seeds.seed_table([{"map": "map_a", "method": "random", "travel_distance": "1"}])
+        compare_seeds.seed_means([{"map": "map_a", "method": "random", "travel_distance": "1"}])
     # another column: flight time, where s1 is the proposed win; a column that is not there is named
     rows_t = [{"map": "map_a", "method": m, "trial": 0, "travel_distance": "1", "flight_time": t}
               for m, t in {"proposed_s0": "100", "proposed_s1": "900", "baseline_s0": "200", "baseline_s1": "300"}.items()]
-    text_t = compare_seeds.render(compare_seeds.seed_table(rows_t, "flight_time"), metric="flight_time")
+    text_t = compare_seeds.render(compare_seeds.seed_means(rows_t, "flight_time"), metric="flight_time")
     assert "T per seed (s)" in text_t and "| map_a | 2.00 | 1/2 |" in text_t  # (100 + 900) / (200 + 300)
     with pytest.raises(SystemExit, match="'flightime' is not a column.*flight_time"):
-        compare_seeds.seed_table(rows_t, "flightime")
+        compare_seeds.seed_means(rows_t, "flightime")
     # the absolute net progress: a shuttle that ends 8 m behind its start counts as 8 m, not -8 m
     rows_p = [{"map": "map_a", "method": m, "trial": i, "net_progress": p}
               for m, ps in {"proposed_s0": ("-8", "4"), "baseline_s0": ("3", "-1")}.items() for i, p in enumerate(ps)]
-    text_p = compare_seeds.render(compare_seeds.seed_table(rows_p, "abs_net_progress"), metric="abs_net_progress")
+    text_p = compare_seeds.render(compare_seeds.seed_means(rows_p, "abs_net_progress"), metric="abs_net_progress")
     assert "abs net progress per seed (m)" in text_p and "| map_a | proposed | s0 6.0 |" in text_p
     assert "| map_a | 3.00 | 1/1 |" in text_p  # 6 / 2
     with pytest.raises(SystemExit, match="derived: abs_net_progress"):
-        compare_seeds.seed_table([{"map": "map_a", "method": "proposed_s0", "flight_time": "1"}], "abs_net_progress")
+        compare_seeds.seed_means([{"map": "map_a", "method": "proposed_s0", "flight_time": "1"}], "abs_net_progress")
 
 
 def test_seed_means_file_adds_runs_and_refuses_clashes(tmp_path):
@@ -94,7 +99,7 @@ def test_two_recipes_over_all_maps_resample_each_group_on_its_own():
               ("map_a", "new_s7"): 50}  # s7 flew only map_a: not in the all-maps row
     for (m, method), v in values.items():
         rows.append({"map": m, "method": method, "trial": "0", "travel_distance": str(v)})
-    td = compare_seeds.with_all_maps(compare_seeds.seed_table(rows))
+    td = compare_seeds.with_all_maps(compare_seeds.seed_means(rows))
     assert td["all maps"]["old"] == {0: 20.0, 1: 20.0} and td["all maps"]["new"] == {5: 40.0, 6: 70.0}
     text = compare_seeds.render(td, "new", "old", unpaired=True)
     # all maps: (40 + 70) / 2 over 20; old has one value, so the interval spans new's resamples 40/20 .. 70/20

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
-           "split_method", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread"]
+           "split_method", "group_trials", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -108,6 +108,32 @@ def split_method(method: str) -> tuple[str, int | None]:
     return (m["group"], int(m["seed"])) if m else (method, None)
 
 
+def group_trials(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None, random: str | None = "random"
+                 ) -> dict:
+    """``{(map, row, seed): {trial index: trial row}}``: the trials of each run, a run being one seed of a row.
+
+    ``groups``: row -> the group of its method names (``<group>_s<seed>``); None: every method so named is a
+    run of its own group. The method ``random`` (when ``random`` is given) is keyed ``(map, "random", None)``;
+    other methods are left out. A ValueError names a run with the same trial twice.
+    """
+    by_name = None if groups is None else {g: row for row, g in groups.items()}
+    trials: dict = {}
+    for r in rows:
+        group, seed = split_method(str(r["method"]))
+        if random is not None and str(r["method"]) == random:
+            key = (r["map"], "random", None)
+        elif seed is not None and (by_name is None or group in by_name):
+            key = (r["map"], group if by_name is None else by_name[group], seed)
+        else:
+            continue
+        per = trials.setdefault(key, {})
+        t = int(r["trial"])
+        if t in per:
+            raise ValueError(f"{r['map']}: {r['method']} has trial {t} twice")
+        per[t] = r
+    return trials
+
+
 def check_rows(groups: Mapping[str, str]) -> None:
     """The rows of a seed table: ``baseline`` and ``proposed`` and any other names, each its own group.
 
@@ -153,21 +179,7 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     """
     groups = dict(groups or {"baseline": "baseline", "proposed": "proposed"})
     check_rows(groups)
-    by_name = {g: row for row, g in groups.items()}
-    trials: dict = {}  # (map, row, seed or None) -> {trial: row}
-    for r in rows:
-        group, seed = split_method(str(r["method"]))
-        if str(r["method"]) == random:
-            key = (r["map"], "random", None)
-        elif seed is not None and group in by_name:
-            key = (r["map"], by_name[group], seed)
-        else:
-            continue
-        per = trials.setdefault(key, {})
-        t = int(r["trial"])
-        if t in per:
-            raise ValueError(f"{r['map']}: {r['method']} has trial {t} twice")
-        per[t] = r
+    trials = group_trials(rows, groups, random)
     maps = list(dict.fromkeys(k[0] for k in trials))
     out: dict = {}
     for m in maps:
