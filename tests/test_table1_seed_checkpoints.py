@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 from script_loader import load_script
 
 import vertinav.training.config  # noqa: F401  registers the schema the recipes compose on
+from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
 from vertinav.eval.seed_table import split_method
 from vertinav.policy import load_checkpoint
 from vertinav.training.config import training_differences
@@ -66,3 +67,13 @@ def test_the_validation_stages_runs_are_seeds_0_to_2_of_their_rows(seed):
     validation = ROOT / "checkpoints" / "validation"
     for row, reading in (("d3qn", "combined"), ("literal", "literal")):
         assert (KEPT / f"{row}_s{seed}.pt").read_bytes() == (validation / f"{reading}_s{seed}.pt").read_bytes()
+
+
+def test_a_committed_seed_flies_its_kept_validation_trials_again():
+    """The ten-seed check's flights of seed 3 (studies/data/validation/combined_s3-4.csv, docs/training.md) from
+    the committed slim file: the first 4 trials on procedural:80001 to 60 s, two of which end in a collision
+    before it (at 24.0 and 55.4 s), the same end, time and distance; the other two still fly at 60 s."""
+    kept = kept_trials(ROOT / "studies" / "data" / "validation" / "combined_s3-4.csv", "combined_s3", "procedural:80001")
+    assert len(kept) == 12
+    results = refly(KEPT / "d3qn_s3.pt", "combined_s3", "procedural:80001", 4, 60.0)
+    assert reflight_mismatches(results, kept, 60.0) == ([], 2)
