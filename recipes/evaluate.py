@@ -9,8 +9,9 @@ training recipe's syntax (``out_dir=docs/results``, ``methods.baseline=null``,
 forms (``--trials`` sets the generalisation maps' trials too); ``--quick`` flies 2 trials per
 map and method to a 60 s cap and records no video (it prints what it cuts).
 Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
-grows as each job ends. The committed table in ``docs/results/`` is rewritten only by the
-named config that says so: ``python recipes/evaluate.py --config-name table1``.
+grows as each job ends. The committed tables in ``docs/results/`` are rewritten only by the
+named configs that say so: ``python recipes/evaluate.py --config-name table1`` (the committed pair)
+and ``--config-name table1_seeds`` (the seed-level table from the committed seeds' checkpoints).
 
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
@@ -41,7 +42,7 @@ from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, check_rows, plot_seed_spread, render_seed_table,
-                                      seed_table, write_trials)
+                                      seed_table, split_method, write_trials)
 from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
@@ -96,13 +97,20 @@ def check_config(cfg: dict):
     if st is not None:
         shape = ("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, proposed: "
                  "GROUP[, ROW: GROUP ...]}, out_dir: DIR}")
-        if not isinstance(st, dict) or set(st) - {"name", "groups", "out_dir"}:
+        if not isinstance(st, dict) or not st or set(st) - {"name", "groups", "out_dir"}:
             raise SystemExit(f"{shape}, got {st!r:.80}")
-        if st.get("groups") is not None:
-            try:
-                check_rows(st["groups"])
-            except ValueError as err:
-                raise SystemExit(f"{shape}: {err}") from None
+        for key in ("name", "out_dir"):
+            if st.get(key) is not None and (not isinstance(st[key], str) or not st[key].strip()):
+                raise SystemExit(f"{shape}: {key} must be null or a non-empty string, got {st[key]!r:.40}")
+        groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
+        try:
+            check_rows(groups)
+        except ValueError as err:
+            raise SystemExit(f"{shape}: {err}") from None
+        seeded = {split_method(str(m))[0] for m in cfg["methods"] if split_method(str(m))[1] is not None}
+        for row, group in groups.items():
+            if group not in seeded:  # found now, not after the flights
+                raise SystemExit(f"evaluation config: seed_table row {row}: no method is named {group}_s<seed>")
     gen = cfg.get("generalisation") or {}
     flown = [*cfg["maps"], *(f"procedural:{g}" for g in gen.get("seeds", []))]
     try:  # choices are made on validation maps: no test map, no training maze, no generalisation map
@@ -140,7 +148,7 @@ def main(argv=None):
     config = Path(args.config) if args.config else CONFIG_DIR / f"{args.config_name or 'evaluate'}.yaml"
     if args.config_name and not config.is_file():
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
-                       "- evaluate\n" in p.read_text())
+                       "- evaluate\n" in p.read_text() or "\nrole: " in p.read_text())
         raise SystemExit(f"no evaluation config {args.config_name!r} in {CONFIG_DIR}; known: {known}")
     short = {}  # the short forms go first: an explicit override (generalisation.trials=2) still wins
     if args.quick:

@@ -619,6 +619,13 @@ ROOT = Path(__file__).resolve().parents[1]
     (["seed_table={groups: {baseline: b}}"], "the rows must include baseline and proposed"),
     (["seed_table={groups: {baseline: b, proposed: p, random: r}}"], "row name 'random'"),
     (["seed_table={groups: {baseline: b, proposed: b}}"], "two rows read the same group"),
+    (["seed_table={groups: {baseline: b, proposed: p, paper: x}}"], "row name 'paper'"),
+    (["seed_table={groups: 5}"], "the rows must be a mapping row -> group"),
+    (["seed_table={}"], r"seed_table must be null or \{name: NAME"),
+    (["seed_table={out_dir: 5}"], "out_dir must be null or a non-empty string"),
+    (["~methods", "+methods={baseline_s0: null, proposed_s0: null}", "+seed_table={groups: {baseline: baseline, "
+      "proposed: proposed, literal: litral}}"], "seed_table row literal: no method is named litral_s<seed>"),
+    (["+seed_table={name: t}"], "seed_table row baseline: no method is named baseline_s<seed>"),
 ])
 def test_evaluate_arguments_refused_before_flying(argv, match, tmp_path):
     evaluate = _script("recipes/evaluate.py")

@@ -80,6 +80,8 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
 @pytest.mark.parametrize("groups, match", [
     ({"baseline": "base"}, "must include baseline and proposed"),
     ({"baseline": "base", "proposed": "prop", "random": "rnd"}, "row name 'random'"),
+    ({"baseline": "base", "proposed": "prop", "paper": "pp"}, "row name 'paper'"),
+    ({"baseline": "base", "proposed": "prop", "protocol": "pp"}, "row name 'protocol'"),
     ({"baseline": "base", "proposed": "prop", "x_ratio": "lit"}, "not ending in _ratio"),
     ({"baseline": "base", "proposed": "prop", "lit": "base"}, "two rows read the same group"),
     ({"baseline": "base", "proposed": ""}, "row proposed: its group must be a method-name prefix"),
@@ -87,6 +89,15 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
 def test_rows_that_would_clash_in_the_table_are_refused(groups, match):
     with pytest.raises(ValueError, match=match):
         seed_table(rows_of(VALUES), groups)
+
+
+def test_a_row_that_shares_no_seed_with_the_baseline_has_no_ratio():
+    only_s5 = {("map_a", "lit_s5"): [(20.0, 200.0, 5.0)]}
+    t = seed_table(rows_of({**VALUES, **only_s5}), {"baseline": "base", "proposed": "prop", "literal": "lit"},
+                   samples=100)
+    r = t["A"]["literal_td_ratio"]
+    assert r["seeds"] == [] and np.isnan(r["value"]) and all(np.isnan(r["ci95"]))
+    assert t["A"]["td_ratio"]["value"] == pytest.approx(2.5)
 
 
 def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():

@@ -22,8 +22,11 @@ methods:
   d3qn_s2: checkpoints/table1_seeds/d3qn_s2.pt
   d3qn_s3: checkpoints/table1_seeds/d3qn_s3.pt
   d3qn_s4: checkpoints/table1_seeds/d3qn_s4.pt
+  d3qn_s5: checkpoints/table1_seeds/d3qn_s5.pt
   baseline_s0: checkpoints/table1_seeds/baseline_s0.pt
   baseline_s1: checkpoints/table1_seeds/baseline_s1.pt
+  baseline_s2: checkpoints/table1_seeds/baseline_s2.pt
+  baseline_s3: checkpoints/table1_seeds/baseline_s3.pt
   literal_s0: checkpoints/table1_seeds/literal_s0.pt
   literal_s1: checkpoints/table1_seeds/literal_s1.pt
   literal_s2: checkpoints/table1_seeds/literal_s2.pt
@@ -31,6 +34,7 @@ generalisation:
   seeds: [95001, 95002, 95003]
   trials: 12
 record:
+  dir: runs/recordings
   trials: 0
 seed_table:
   name: table1_seeds

@@ -1,8 +1,9 @@
 """Table I over seeds (paper §V-B, Table I): each trained seed is one sample, not each trial.
 
 A run's agent flies ``n`` trials per map; its *seed mean* is the mean of those trials. Per map and
-reward the table gives every seed mean of TD and T, their mean, and the proposed/baseline ratio of
-the means of seed means, with a 95 % percentile interval from resampling seeds with replacement
+row (the baseline, the proposed reward and any further one, such as another reading of it) the table
+gives every seed mean of TD and T, their mean, and each row's ratio to the baseline of the means of
+seed means, over the seeds the two share, with a 95 % percentile interval from resampling seeds with replacement
 (the two rewards' seed lists resampled together, index by index, as
 :func:`vertinav.training.sweep.bootstrap_ratio_ci` does). A ratio whose interval holds 1 is not a
 difference. Beside TD it reports the net progress along the circuit, since TD also counts a drone
@@ -33,6 +34,7 @@ PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
 }
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 METRICS = {"td": "travel_distance", "t": "flight_time", "np": "net_progress"}
+RESERVED_ROWS = ("random", "paper", "protocol")  # keys of a map's entry or of the table that are not rows
 _SEEDED = re.compile(r"^(?P<group>.+)_s(?P<seed>[0-9]+)$")
 
 
@@ -137,14 +139,19 @@ def group_trials(rows: Iterable[Mapping], groups: Mapping[str, str] | None = Non
 def check_rows(groups: Mapping[str, str]) -> None:
     """The rows of a seed table: ``baseline`` and ``proposed`` and any other names, each its own group.
 
-    A ValueError says what is wrong: a missing row, a row named ``random`` (the random policy's own row),
-    a name that is not a plain word, or two rows reading one group.
+    A ValueError says what is wrong: a missing row, a row named as a key the table holds itself
+    (``random``: the random policy's row, ``paper``, ``protocol``), a name that is not a plain word, or
+    two rows reading one group.
     """
-    if not isinstance(groups, Mapping) or not {"baseline", "proposed"} <= set(groups):
-        raise ValueError(f"the rows must include baseline and proposed, got {sorted(groups)!r:.80}")
+    if not isinstance(groups, Mapping):
+        raise ValueError(f"the rows must be a mapping row -> group, got {groups!r:.80}")
+    if not {"baseline", "proposed"} <= set(groups):
+        raise ValueError(f"the rows must include baseline and proposed, got {sorted(map(str, groups))!r:.80}")
     for row, group in groups.items():
-        if row == "random" or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", str(row)) or str(row).endswith("_ratio"):
-            raise ValueError(f"row name {row!r:.40}: a plain word other than 'random', not ending in _ratio")
+        if row in RESERVED_ROWS or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", str(row)) \
+                or str(row).endswith("_ratio"):
+            raise ValueError(f"row name {row!r:.40}: a plain word other than {', '.join(RESERVED_ROWS)}, "
+                             "not ending in _ratio")
         if not isinstance(group, str) or not group:
             raise ValueError(f"row {row}: its group must be a method-name prefix, got {group!r:.40}")
     if len(set(groups.values())) != len(groups):
@@ -175,7 +182,8 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
     mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval.
     A map is keyed ``A``/``B``/``C`` for the test maps, by its name otherwise. A ValueError names a
-    group with no seeds, or two rows for one trial.
+    row with no seeds on a map, rows :func:`check_rows` refuses, or two rows for one trial. A row that
+    shares no seed with the baseline has a ratio of NaN.
     """
     groups = dict(groups or {"baseline": "baseline", "proposed": "proposed"})
     check_rows(groups)
@@ -207,7 +215,7 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
                 a = np.array([entry[row][f"seed_{k}_means"][entry[row]["seeds"].index(s)] for s in common])
                 b = np.array([entry["baseline"][f"seed_{k}_means"][entry["baseline"]["seeds"].index(s)]
                               for s in common])
-                value = float(a.mean() / b.mean()) if len(common) and b.mean() > 0 else math.inf
+                value = (math.nan if not len(common) else float(a.mean() / b.mean()) if b.mean() > 0 else math.inf)
                 lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
                 entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
                                                "proposed_higher": int((a > b).sum())}
