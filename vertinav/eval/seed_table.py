@@ -312,6 +312,9 @@ def plot_seed_spread(table: Mapping, path) -> None:
         title = f"map {m}" if len(m) == 1 else m
         if "td_ratio" in e:
             title += f"\nproposed / baseline TD {_ci(e['td_ratio'])}"
+        for row in rows[2:]:
+            if f"{row}_td_ratio" in e:
+                title += f"\n{row} / baseline TD {_ci(e[f'{row}_td_ratio'])}"
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("TD per seed: mean over trials (m)")
     fig.legend(loc="center right", fontsize=7)
