@@ -5,7 +5,8 @@
 
 Prints, for the default camera resolution and for 128x160: the simulator core
 (`NavSimulator.step`), the TorchRL env (`DroneNavEnv.step`), and 2 workers
-(`ParallelEnv`, aggregate steps/s); the core with the in-flight air disturbance on; and the floor, i.e. the same rays through raw
+(`ParallelEnv`, aggregate steps/s); the core with the in-flight air disturbance on; the flight-only
+simulator that evaluation flies (no Lidar read, no reward), against the full one; and the floor, i.e. the same rays through raw
 `mj_multiRay` plus the same number of raw `mj_step` calls. Last line:
 ``steps_per_s=<default-res single-process TorchRL env> floor_ratio=<env time / floor time>``.
 """
@@ -150,6 +151,16 @@ def main():
         if label == "default":  # what the in-flight disturbance (20 OU draws per step) costs the core
             pushed, _ = sim_rate({**cfg, "disturbance": {"force_std": 0.05, "time_constant": 1.0}}, steps)
             print(f"    with the air disturbance: simulator core {pushed:7.0f} steps/s ({pushed / core:.2f}x without)")
+            # what evaluation flies (vertinav.eval.protocol): no Lidar read, no reward; the same flights
+            # 12 batched drones as a map's 12 trials, the two alternating over 3 rounds (medians)
+            ev = {**cfg, "terminate_on_lidar": False}
+            full_b, flight_b = [], []
+            for _ in range(3):
+                full_b.append(batched_rate(ev, steps, num_envs=12))
+                flight_b.append(batched_rate({**ev, "flight_only": True}, steps, num_envs=12))
+            full_b, flight_b = float(np.median(full_b)), float(np.median(flight_b))
+            print(f"    flight only (evaluation), 12 drones batched: {flight_b:7.0f} drone-steps/s against "
+                  f"{full_b:7.0f} with Lidars and reward ({flight_b / full_b:.2f}x)")
     rate, ratio = results["default"]
     # the single-process figure: one DroneNavEnv process, its natively batched drones (drone-steps/s)
     print(f"steps_per_s={rate:.0f} floor_ratio={ratio:.2f}")

@@ -50,6 +50,41 @@ def test_check_env_specs_baseline_reward():
     assert set(env.observation_spec["reward_terms"].keys()) == {"forward", "maneuver", "collision"}
 
 
+def test_a_flight_only_simulator_flies_the_same_flight_without_lidar_or_reward():
+    """``flight_only`` (what evaluation flies): the same poses, distances, times and contacts step by step, on a
+    flight that ends at a real contact; the Lidars are NaN and the reward 0. TorchRL's spec check holds."""
+    cfg = {"map": "map_c", "terminate_on_lidar": False, "max_steps": 400, "start_noise": {"xy": 0.3, "z": 0.1,
+                                                                                          "yaw_deg": 5.0}}
+    full, fast = NavSimulator(cfg), NavSimulator({**cfg, "flight_only": True})
+    actions = np.random.default_rng(3).choice([0, 0, 0, 1, 2, 3, 6, 7], size=400)
+    for sim in (full, fast):
+        sim.seed(11)
+    a, b = full.reset(2), fast.reset(2)
+    ended = False
+    for act in actions:
+        a, b = full.step(int(act)), fast.step(int(act))
+        for key in ("pose", "velocity", "depth"):
+            np.testing.assert_array_equal(a[key], b[key])
+        for key in ("travel_distance", "flight_time", "contact", "terminated", "truncated"):
+            assert a[key] == b[key], key
+        assert np.isnan(b["lidar"]).all() and np.isfinite(a["lidar"][:1]).all()
+        assert b["reward"] == 0.0 and set(b["terms"].values()) == {0.0} and b["zone"] == -1
+        if a["terminated"]:
+            ended = True
+            break
+    assert ended and a["contact"], "the flight should end at a real contact within 400 steps"
+    check_env_specs(DroneNavEnv({**cfg, "flight_only": True, **SMALL_CAM}), seed=0)
+
+
+def test_a_flight_only_simulator_cannot_end_episodes_on_the_lidar():
+    from vertinav.envs.config import ConfigError
+
+    with pytest.raises(ConfigError, match="flight_only reads no Lidar.*terminate_on_lidar"):
+        NavSimulator({"flight_only": True})  # terminate_on_lidar defaults to true
+    with pytest.raises(ConfigError, match="flight_only must be"):
+        NavSimulator({"flight_only": "yes", "terminate_on_lidar": False})
+
+
 def test_check_env_specs_make_env():
     env = make_env()
     check_env_specs(env, seed=0)

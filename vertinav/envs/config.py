@@ -46,6 +46,9 @@ DEFAULT_ENV_CONFIG: dict[str, Any] = {
     # {name: params}; None: the reward's defaults (rewards.DEFAULT_READINGS); []: the paper literally
     "reward_readings": None,
     "terminate_on_lidar": True,  # training episodes end on the Lidar collision thresholds
+    # True: a flight only (evaluation): the Lidars are not read and no reward is computed (obs "lidar" NaN,
+    # reward 0). The policy sees depth alone and a trial ends at real contact, so the flight is the same
+    "flight_only": False,
     "start_indices": None,  # subset of the map's start poses (None: all)
     "start_noise": {"xy": 0.15, "z": 0.1, "yaw_deg": 8.0},
     "velocity_source": "command",  # rewards from commanded ("command") or measured velocities
@@ -268,6 +271,10 @@ def validate_env_config(cfg: dict) -> dict:
         raise ConfigError(f"{w}.reward_readings must be null, a list of reading names or a mapping "
                           f"name -> params, got {_short(readings)}")
     check_bool(f"{w}.terminate_on_lidar", cfg["terminate_on_lidar"])
+    check_bool(f"{w}.flight_only", cfg["flight_only"])
+    if cfg["flight_only"] and cfg["terminate_on_lidar"]:
+        raise ConfigError(f"{w}.flight_only reads no Lidar, so episodes cannot end on it: set terminate_on_lidar "
+                          "false (evaluation ends a trial at real contact)")
     idx = cfg["start_indices"]
     if idx is not None:
         if not is_list(idx) or not idx or len(idx) > 10_000:

@@ -23,6 +23,10 @@ from vertinav.envs.sensors import DepthCamera, LidarConfig, Lidars
 from vertinav.envs.world import build_world
 
 
+_NO_LIDAR = np.full(5, np.nan, dtype=np.float32)  # the obs "lidar" of a flight-only simulator: not read
+_NO_LIDAR.setflags(write=False)
+
+
 @dataclass(frozen=True)
 class Action:
     name: str
@@ -154,6 +158,11 @@ class NavSimulator:
         self.steps += 1
         self.flight_time += self.step_time
         obs = self._observe()
+        if self.cfg["flight_only"]:  # no Lidar, no reward: the flight alone (evaluation)
+            self._needs_reset = contact or self.steps >= self.cfg["max_steps"]
+            obs.update(self._no_reward(obs), contact=contact, terminated=bool(contact),
+                       truncated=bool(not contact and self._needs_reset), action_index=int(action_index))
+            return obs
         if self.cfg["velocity_source"] == "command":
             vx, wz, vz = act.vx, act.wz, act.vz
         else:
@@ -218,9 +227,11 @@ class NavSimulator:
     def _observe(self) -> dict:
         pose = self.pose()
         origin = self.data.qpos[:3].copy()
-        self._lidar = self.lidars.read(self.model, self.data, origin, pose[3], self.drone_body)
+        self._lidar = None if self.cfg["flight_only"] else self.lidars.read(self.model, self.data, origin, pose[3],
+                                                                            self.drone_body)
         cam_origin = origin + self.camera_offset * np.array([math.cos(pose[3]), math.sin(pose[3]), 0.0])
         depth = self.camera.render(self.model, self.data, cam_origin, pose[3], self.drone_body)
-        return {"depth": depth, "lidar": self._lidar.as_array(), "pose": pose.astype(np.float32),
+        lidar = _NO_LIDAR if self._lidar is None else self._lidar.as_array()
+        return {"depth": depth, "lidar": lidar, "pose": pose.astype(np.float32),
                 "velocity": self.velocity().astype(np.float32),
                 "travel_distance": self.travel_distance, "flight_time": self.flight_time}

@@ -22,16 +22,18 @@ from vertinav.policy import load_q_network
 
 
 def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None,
-              camera=None):
+              camera=None, flight_only: bool = False):
     """A batched env with one drone per trial; the network-facing pipeline of training.
 
     ``disturbance``: the simulator's in-flight air disturbance (None: a deterministic flight).
     ``camera``: the depth camera the agent was trained with (``load_q_network``'s
     ``info["camera"]``); None keeps the simulator's default.
+    ``flight_only``: read no Lidar and compute no reward (the simulator's ``flight_only``): the same
+    flights, faster; the trial recorder, which writes the Lidars and zones, needs it False.
     """
     step_time = 1.0 / DEFAULT_ENV_CONFIG["control_hz"]
     sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
-           "start_noise": start_noise, "disturbance": disturbance}
+           "start_noise": start_noise, "disturbance": disturbance, "flight_only": bool(flight_only)}
     if camera is not None:
         sim["camera"] = dict(camera)
     env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
@@ -145,8 +147,9 @@ def evaluate_job(job):
     map_name, method, trials, cfg, image, frames, *rest = job
     camera = rest[0] if rest else None
     torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
+    recording = cfg["methods"][method] is not None and int((cfg.get("record") or {}).get("trials", 0)) > 0
     env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
-                    cfg.get("depth_noise"), cfg.get("disturbance"), camera)
+                    cfg.get("depth_noise"), cfg.get("disturbance"), camera, flight_only=not recording)
     path = cfg["methods"][method]
     if path is None:
         policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
