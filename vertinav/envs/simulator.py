@@ -159,17 +159,16 @@ class NavSimulator:
         self.flight_time += self.step_time
         obs = self._observe()
         if self.cfg["flight_only"]:  # no Lidar, no reward: the flight alone (evaluation)
-            self._needs_reset = contact or self.steps >= self.cfg["max_steps"]
-            obs.update(self._no_reward(obs), contact=contact, terminated=bool(contact),
-                       truncated=bool(not contact and self._needs_reset), action_index=int(action_index))
-            return obs
-        if self.cfg["velocity_source"] == "command":
-            vx, wz, vz = act.vx, act.wz, act.vz
+            reward, terms, zone = 0.0, dict.fromkeys(self.reward_fn.TERMS, 0.0), -1
         else:
-            v = obs["velocity"]
-            vx, wz, vz = float(v[0]), float(v[3]), float(v[2])
-        reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw,
-                                             altitude=float(obs["pose"][2]))
+            if self.cfg["velocity_source"] == "command":
+                vx, wz, vz = act.vx, act.wz, act.vz
+            else:
+                v = obs["velocity"]
+                vx, wz, vz = float(v[0]), float(v[3]), float(v[2])
+            reward, terms, zone = self.reward_fn(vx, wz, vz, self._lidar, contact, self.n_yaw,
+                                                 altitude=float(obs["pose"][2]))
+        # flight_only implies terminate_on_lidar false (env_config): the Lidar is never asked for
         terminated = contact or (self.cfg["terminate_on_lidar"] and self.reward_fn.lidar_collision(self._lidar))
         truncated = (not terminated) and self.steps >= self.cfg["max_steps"]
         self._needs_reset = terminated or truncated
