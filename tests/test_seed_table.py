@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, plot_seed_spread, read_trials,
-                                      render_seed_table, seed_table, split_method, write_trials)
+                                      render_seed_table, seed_table, split_method, spread_figure,
+                                      write_trials)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,7 +49,7 @@ def test_the_table_has_the_paper_layout_seed_means_and_the_ratio_of_means():
     assert (lo, hi) == bootstrap_ratio_ci(np.array([60.0, 90.0]), np.array([20.0, 40.0]), 2000, 3)
     # two seeds: the resamples are (s0,s0), (s1,s1) and the mixes, so the interval spans 90/40 .. 60/20
     assert lo == pytest.approx(90 / 40) and hi == pytest.approx(60 / 20)
-    assert a["td_ratio"]["proposed_higher"] == 2
+    assert a["td_ratio"]["seeds_higher"] == 2
     assert a["paper"]["td_ratio"] == pytest.approx(178.21 / 102.02)
     assert t["protocol"]["bootstrap"] == {"samples": 2000, "seed": 3, "resampled": "seeds, with replacement"}
     md = render_seed_table(t)
@@ -65,7 +66,7 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
     assert a["literal_td_ratio"]["value"] == pytest.approx(40.0 / 30.0)
     assert a["literal_td_ratio"]["ci95"] == list(bootstrap_ratio_ci(np.array([20.0, 60.0]), np.array([20.0, 40.0]),
                                                                     2000, 3))
-    assert a["literal_td_ratio"]["proposed_higher"] == 1  # seed 1: 60 > 40; seed 0: 20 = 20
+    assert a["literal_td_ratio"]["seeds_higher"] == 1  # seed 1: 60 > 40; seed 0: 20 = 20
     # the proposed row's keys are those of a two-row table
     two = seed_table(rows_of(VALUES), {"baseline": "base", "proposed": "prop"}, samples=2000, boot_seed=3)["A"]
     assert {k: a[k] for k in two} == two and set(a) - set(two) == {"literal", "literal_td_ratio", "literal_t_ratio",
@@ -73,8 +74,23 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
     md = render_seed_table(t)
     assert "| A | literal | 2 | 40.0 | 20.0-60.0 |" in md
     assert "| Map | literal / baseline TD [95 % seed-bootstrap] |" in md and "| A | 1.33 [" in md
+    fig = spread_figure(t)
+    (ax,) = fig.axes  # one map, one panel
+    assert [x.get_text() for x in ax.get_xticklabels()] == ["baseline", "proposed", "literal"]
+    dots = {round(float(np.mean(line.get_xdata()))): list(line.get_ydata()) for line in ax.lines
+            if line.get_marker() == "o"}
+    assert dots == {0: [20.0, 40.0], 1: [60.0, 90.0], 2: [20.0, 60.0]}  # one dot per seed, at its row
+    bars = sorted(float(c.get_segments()[0][0][1]) for c in ax.collections)
+    assert bars == [30.0, 40.0, 75.0]  # each row's mean of seed means
+    dashed = [line for line in ax.lines if line.get_linestyle() == "--"]
+    assert len(dashed) == 1 and list(dashed[0].get_ydata()) == [6.0, 6.0]  # the random policy's mean
+    crosses = [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.lines
+               if line.get_marker() == "x"]
+    assert crosses == [(0.38, 102.02), (1.38, 178.21)]  # the paper's map A, baseline and proposed
+    assert "proposed / baseline TD 2.50 [2.25, 3.00]" in ax.get_title()
+    assert "literal / baseline TD 1.33 [" in ax.get_title()
     plot_seed_spread(t, tmp_path / "spread.png")
-    assert (tmp_path / "spread.png").stat().st_size > 10_000
+    assert (tmp_path / "spread.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.parametrize("groups, match", [
@@ -104,7 +120,7 @@ def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():
     same = {("map_b", "baseline_s0"): [(10.0, 1.0, 1.0)], ("map_b", "baseline_s1"): [(30.0, 1.0, 1.0)],
             ("map_b", "proposed_s0"): [(10.0, 1.0, 1.0)], ("map_b", "proposed_s1"): [(30.0, 1.0, 1.0)]}
     r = seed_table(rows_of(same), samples=500)["B"]["td_ratio"]
-    assert r["value"] == 1.0 and r["ci95"] == [1.0, 1.0] and r["proposed_higher"] == 0
+    assert r["value"] == 1.0 and r["ci95"] == [1.0, 1.0] and r["seeds_higher"] == 0
 
 
 def test_bad_trials_are_refused_naming_what():

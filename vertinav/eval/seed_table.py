@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
-           "split_method", "group_trials", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread"]
+           "split_method", "group_trials", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread",
+           "spread_figure"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -180,7 +181,9 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     with its own ratios to the baseline under ``<row>_td_ratio``, ``<row>_t_ratio``, ``<row>_np_ratio``. Each trained row holds
     ``seeds``, ``trials`` (per seed), ``seed_td_means``, ``seed_t_means``, ``seed_np_means`` and their
     means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
-    mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval.
+    mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval,
+    ``seeds`` those shared seeds and ``seeds_higher`` how many of them the row's seed mean is above the
+    baseline's.
     A map is keyed ``A``/``B``/``C`` for the test maps, by its name otherwise. A ValueError names a
     row with no seeds on a map, rows :func:`check_rows` refuses, or two rows for one trial. A row that
     shares no seed with the baseline has a ratio of NaN.
@@ -218,7 +221,7 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
                 value = (math.nan if not len(common) else float(a.mean() / b.mean()) if b.mean() > 0 else math.inf)
                 lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
                 entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
-                                               "proposed_higher": int((a > b).sum())}
+                                               "seeds_higher": int((a > b).sum())}
         paper = PAPER_TABLE1.get(m)
         if paper:
             entry["paper"] = {row: {"td": v[0], "t": v[1]} for row, v in paper.items()}
@@ -262,7 +265,7 @@ def render_seed_table(table: Mapping) -> str:
         paper = e.get("paper", {})
         lines.append(f"| {m} | {_ci(e['td_ratio'])} | {paper.get('td_ratio', math.nan):.2f} | {_ci(e['t_ratio'])} "
                      f"| {paper.get('t_ratio', math.nan):.2f} | {_ci(e['np_ratio'])} "
-                     f"| {e['td_ratio']['proposed_higher']}/{len(e['td_ratio']['seeds'])} |")
+                     f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} |")
     for row in extra_rows(table):
         lines += ["", f"| Map | {row} / baseline TD [95 % seed-bootstrap] | T ratio [95 %] | net-progress ratio [95 %] "
                   f"| seeds where {row} flies farther |", "|---|---|---|---|---|"]
@@ -271,7 +274,7 @@ def render_seed_table(table: Mapping) -> str:
             if f"{row}_td_ratio" in e:
                 r = e[f"{row}_td_ratio"]
                 lines.append(f"| {m} | {_ci(r)} | {_ci(e[f'{row}_t_ratio'])} | {_ci(e[f'{row}_np_ratio'])} "
-                             f"| {r['proposed_higher']}/{len(r['seeds'])} |")
+                             f"| {r['seeds_higher']}/{len(r['seeds'])} |")
     b = table["protocol"]["bootstrap"]
     lines += ["", f"Ratios: mean of a row's seed means over mean of the baseline seed means; interval: "
               f"{b['samples']} resamples of the seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
@@ -279,8 +282,18 @@ def render_seed_table(table: Mapping) -> str:
 
 
 def plot_seed_spread(table: Mapping, path) -> None:
-    """TD per seed, every row (both rewards and any further reading), each map: one dot per seed, a bar at the mean of seed means, the random
-    policy's mean dashed and the paper's figures as crosses."""
+    """Save :func:`spread_figure` of ``table`` at ``path`` (PNG, 100 dpi)."""
+    import matplotlib.pyplot as plt
+
+    fig = spread_figure(table)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def spread_figure(table: Mapping):
+    """TD per seed, every row (both rewards and any further reading), each map: one dot per seed, a bar at the
+    mean of seed means, the random policy's mean dashed and the paper's figures as crosses; one panel per map,
+    titled with its ratios. Returns the matplotlib Figure (Agg backend)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -319,5 +332,4 @@ def plot_seed_spread(table: Mapping, path) -> None:
         ax.set_ylabel("TD per seed: mean over trials (m)")
     fig.legend(loc="center right", fontsize=7)
     fig.tight_layout(rect=(0, 0, 0.84, 1))
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
