@@ -81,7 +81,11 @@ def check_config(cfg: dict):
         check_number("epsilon", cfg.get("epsilon") or 0.0, low=0.0, high=1.0)
         check_number("threads", cfg["threads"], low=1, high=256, integer=True)
         check_number("jobs", cfg["jobs"], low=1, high=256, integer=True)
-        check_number("record.trials", (cfg.get("record") or {}).get("trials", 0), low=0, high=100_000, integer=True)
+        rec = cfg.get("record") or {}
+        check_number("record.trials", rec.get("trials", 0), low=0, high=100_000, integer=True)
+        if rec.get("trials", 0) and not (isinstance(rec.get("dir"), str) and rec["dir"].strip()):
+            raise ConfigError(f"record.dir={rec.get('dir')!r}: record.trials={rec['trials']} needs the folder the "
+                              "recordings go to (a non-empty path)")
         gen = cfg.get("generalisation")
         if gen:
             check_number("generalisation.trials", gen["trials"], low=1, high=100_000, integer=True)
@@ -276,8 +280,9 @@ def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
                          ("_generalisation", [r for r in rows if r["map"] not in cfg["maps"]])):
         if not part:
             continue
-        table = seed_table(part, groups, protocol={**protocol, **({"maps": sorted({r["map"] for r in part})}
-                                                                  if suffix else {})})
+        gen = {"maps": sorted({r["map"] for r in part}), "trials": (cfg.get("generalisation") or {}).get(
+            "trials", cfg["trials"])} if suffix else {}
+        table = seed_table(part, groups, protocol={**protocol, **gen})
         (out / f"{name}{suffix}.json").write_text(json.dumps(table, indent=1))
         (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
         plot_seed_spread(table, out / f"{name}{suffix}.png")

@@ -48,6 +48,11 @@ def main(argv=None) -> int:
         raise SystemExit(f"seed_table: {err}") from None
     if args.maps:
         keep = {m.strip() for m in args.maps.split(",")}
+        missing = sorted(keep - {r["map"] for r in rows})
+        if missing:
+            raise SystemExit(f"seed_table: --maps {', '.join(missing)}: no trials on "
+                             f"{'this map' if len(missing) == 1 else 'these maps'} in the files (their maps: "
+                             f"{', '.join(sorted({r['map'] for r in rows}))})")
         rows = [r for r in rows if r["map"] in keep]
     try:
         table = seed_table(rows, groups,

@@ -626,6 +626,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (["~methods", "+methods={baseline_s0: null, proposed_s0: null}", "+seed_table={groups: {baseline: baseline, "
       "proposed: proposed, literal: litral}}"], "seed_table row literal: no method is named litral_s<seed>"),
     (["+seed_table={name: t}"], "seed_table row baseline: no method is named baseline_s<seed>"),
+    (["record.trials=1", "record.dir=null"], r"record.dir=None: record.trials=1 needs the folder"),
+    (["record.trials=2", "record.dir=' '"], r"record.dir=' ': record.trials=2 needs the folder"),
 ])
 def test_evaluate_arguments_refused_before_flying(argv, match, tmp_path):
     evaluate = _script("recipes/evaluate.py")

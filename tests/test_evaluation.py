@@ -147,7 +147,37 @@ def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
     rec = read_flight(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
     assert rec["depth"].shape[1:] == (36, 48) and len(rec["depth"]) == len(rec["action"]) == len(rec["reward"]) > 0
     assert rec["lidar"].shape == (len(rec["depth"]), 5) and rec["metadata"]["method"] == "proposed"
+    # a recorded trial flies the full simulator: its Lidars are read (inf: nothing in range), never NaN as a
+    # flight-only simulator's are
+    assert not np.isnan(rec["lidar"]).any() and np.isfinite(rec["lidar"]).any()
     assert (tmp_path / "rec" / "proposed_map_a_trial0.mp4").exists()
+
+
+@pytest.mark.parametrize("record_trials, method, flight_only", [(0, "agent", True), (1, "agent", False),
+                                                                 (1, "random", True)])
+def test_a_trial_flies_the_flight_only_simulator_unless_it_is_recorded(record_trials, method, flight_only,
+                                                                        tmp_path, tiny_checkpoint, monkeypatch):
+    """evaluate_job: nothing in a trial reads the Lidars or the reward, so it flies ``flight_only``; a recorded
+    trial (an agent's, ``record.trials`` > 0) keeps the Lidars its recording holds."""
+    from vertinav.eval import protocol
+
+    built = []
+    real = protocol.trial_env
+
+    def spy(*args, **kwargs):
+        env = real(*args, **kwargs)
+        built.append(kwargs["flight_only"])
+        assert all(sim.cfg["flight_only"] == kwargs["flight_only"] for sim in env.base_env.sims)
+        return env
+
+    monkeypatch.setattr(protocol, "trial_env", spy)
+    cfg = {"jobs": 1, "threads": 1, "seed": 1234, "flight_time_cap": 1.0, "start_noise": {"xy": 0.3, "z": 0.15,
+           "yaw_deg": 15.0}, "methods": {"agent": str(tiny_checkpoint), "random": None}, "epsilon": 0.0,
+           "record": {"trials": record_trials, "dir": str(tmp_path / "rec")}}
+    image = {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}  # the tiny checkpoint's
+    _, _, results, _, _ = protocol.evaluate_job(("map_a", method, 1, cfg, image, 6))
+    assert built == [flight_only] and len(results) == 1
+    assert (tmp_path / "rec").exists() == (not flight_only)
 
 
 def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):

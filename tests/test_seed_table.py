@@ -107,12 +107,26 @@ def test_rows_that_would_clash_in_the_table_are_refused(groups, match):
         seed_table(rows_of(VALUES), groups)
 
 
+def test_a_ratio_is_taken_over_the_shared_seeds_and_the_table_shows_their_means():
+    """Proposed seeds 0-2 against baseline seeds 0-1: the proposed row's mean is over its three seeds, the
+    ratio over seeds 0 and 1 only, and the table prints the two means the ratio divides."""
+    extra = {("map_a", "prop_s2"): [(300.0, 100.0, 1.0)]}
+    t = seed_table(rows_of({**VALUES, **extra}), {"baseline": "base", "proposed": "prop"}, samples=200)
+    a = t["A"]
+    assert a["proposed"]["td_mean"] == pytest.approx(150.0)  # (60 + 90 + 300) / 3
+    r = a["td_ratio"]
+    assert r["seeds"] == [0, 1] and r["row_mean"] == 75.0 and r["baseline_mean"] == 30.0
+    assert r["value"] == pytest.approx(2.5)
+    assert "| 2/2 | 2 seeds: 75.0 / 30.0 |" in render_seed_table(t)
+
+
 def test_a_row_that_shares_no_seed_with_the_baseline_has_no_ratio():
     only_s5 = {("map_a", "lit_s5"): [(20.0, 200.0, 5.0)]}
     t = seed_table(rows_of({**VALUES, **only_s5}), {"baseline": "base", "proposed": "prop", "literal": "lit"},
                    samples=100)
     r = t["A"]["literal_td_ratio"]
     assert r["seeds"] == [] and np.isnan(r["value"]) and all(np.isnan(r["ci95"]))
+    assert np.isnan(r["row_mean"]) and np.isnan(r["baseline_mean"])
     assert t["A"]["td_ratio"]["value"] == pytest.approx(2.5)
 
 
@@ -165,6 +179,30 @@ def test_the_command_writes_json_markdown_and_picture(tmp_path, write_trials_csv
                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [
         f"seed_table: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
+    typo = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
+                           "--baseline", "base", "--maps", "map_a,mapb", "--out", str(tmp_path / "typo")],
+                          capture_output=True, text=True, timeout=60)
+    assert typo.returncode != 0 and typo.stderr.strip().splitlines() == [
+        "seed_table: --maps mapb: no trials on this map in the files (their maps: map_a)"]
+    assert not (tmp_path / "typo").exists()  # nothing written
+
+
+def test_evaluate_labels_each_seed_table_with_its_own_maps_and_trials(tmp_path):
+    """Table I's maps and the generalisation maps are two tables; each names the maps and trials it holds."""
+    from script_loader import load_script
+
+    evaluate = load_script("recipes/evaluate.py")
+    gen = {("procedural:95001", m): [(v, 1.0, 1.0)] * 3 for m, v in
+           (("base_s0", 10.0), ("base_s1", 20.0), ("prop_s0", 30.0), ("prop_s1", 40.0))}
+    cfg = {"maps": ["map_a"], "trials": 2, "flight_time_cap": 1000.0, "seed": 1234, "start_noise": {},
+           "epsilon": 0.0, "generalisation": {"seeds": [95001], "trials": 3},
+           "seed_table": {"name": "t", "groups": {"baseline": "base", "proposed": "prop"}}}
+    evaluate.write_seed_tables(tmp_path, cfg, rows_of({**VALUES, **gen}))
+    test = json.loads((tmp_path / "t.json").read_text())["protocol"]
+    other = json.loads((tmp_path / "t_generalisation.json").read_text())
+    assert (test["maps"], test["trials"]) == (["map_a"], 2)
+    assert (other["protocol"]["maps"], other["protocol"]["trials"]) == (["procedural:95001"], 3)
+    assert other["procedural:95001"]["td_ratio"]["value"] == pytest.approx(35.0 / 15.0)
 
 
 def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path):

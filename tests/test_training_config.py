@@ -75,6 +75,8 @@ def test_the_studies_recipes_compose_on_the_schema(name):
     ("seed=-1", "seed=-1: must be in [0, 2^31)"),
     ("name=../elsewhere", "name='../elsewhere': must be a non-empty name without '..'"),
     ("buffer.size=100000000000", "does not fit in this machine's"),
+    ("+env.env.flight_only=true", "env.env.flight_only=True: evaluation's simulator (no Lidar read, every reward 0) "
+                                  "cannot train"),
 ])
 def test_a_value_out_of_range_names_the_key_and_the_rule(override, message):
     cfg = compose_recipe("smoke", [override])

@@ -182,8 +182,9 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     ``seeds``, ``trials`` (per seed), ``seed_td_means``, ``seed_t_means``, ``seed_np_means`` and their
     means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
     mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval,
-    ``seeds`` those shared seeds and ``seeds_higher`` how many of them the row's seed mean is above the
-    baseline's.
+    ``seeds`` those shared seeds, ``row_mean`` and ``baseline_mean`` the two means over them (equal to the
+    rows' ``td_mean`` when both have the same seeds) and ``seeds_higher`` how many of them the row's seed
+    mean is above the baseline's.
     A map is keyed ``A``/``B``/``C`` for the test maps, by its name otherwise. A ValueError names a
     row with no seeds on a map, rows :func:`check_rows` refuses, or two rows for one trial. A row that
     shares no seed with the baseline has a ratio of NaN.
@@ -221,6 +222,8 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
                 value = (math.nan if not len(common) else float(a.mean() / b.mean()) if b.mean() > 0 else math.inf)
                 lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
                 entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
+                                               "row_mean": float(a.mean()) if len(common) else math.nan,
+                                               "baseline_mean": float(b.mean()) if len(common) else math.nan,
                                                "seeds_higher": int((a > b).sum())}
         paper = PAPER_TABLE1.get(m)
         if paper:
@@ -232,6 +235,10 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
                                      "resampled": "seeds, with replacement"}, "groups": groups,
                        **dict(protocol or {})}
     return out
+
+
+def _shared(r: Mapping) -> str:
+    return f"{len(r['seeds'])} seeds: {r['row_mean']:.1f} / {r['baseline_mean']:.1f}"
 
 
 def _ci(r: Mapping) -> str:
@@ -257,7 +264,8 @@ def render_seed_table(table: Mapping) -> str:
             lines.append(f"| {m} | {row} | {len(r['seeds']) if 'seeds' in r else '-'} | {r['td_mean']:.1f} | {spread} "
                          f"| {r['t_mean']:.1f} | {r['np_mean']:.1f} | {p['td'] if p else '-'} | {p['t'] if p else '-'} |")
     lines += ["", "| Map | proposed / baseline TD [95 % seed-bootstrap] | paper | T ratio [95 %] | paper "
-              "| net-progress ratio [95 %] | seeds where proposed flies farther |", "|---|---|---|---|---|---|---|"]
+              "| net-progress ratio [95 %] | seeds where proposed flies farther | TD over the shared seeds |",
+              "|---|---|---|---|---|---|---|---|"]
     for m in maps:
         e = table[m]
         if "td_ratio" not in e:
@@ -265,43 +273,38 @@ def render_seed_table(table: Mapping) -> str:
         paper = e.get("paper", {})
         lines.append(f"| {m} | {_ci(e['td_ratio'])} | {paper.get('td_ratio', math.nan):.2f} | {_ci(e['t_ratio'])} "
                      f"| {paper.get('t_ratio', math.nan):.2f} | {_ci(e['np_ratio'])} "
-                     f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} |")
+                     f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} | {_shared(e['td_ratio'])} |")
     for row in extra_rows(table):
         lines += ["", f"| Map | {row} / baseline TD [95 % seed-bootstrap] | T ratio [95 %] | net-progress ratio [95 %] "
-                  f"| seeds where {row} flies farther |", "|---|---|---|---|---|"]
+                  f"| seeds where {row} flies farther | TD over the shared seeds |", "|---|---|---|---|---|---|"]
         for m in maps:
             e = table[m]
             if f"{row}_td_ratio" in e:
                 r = e[f"{row}_td_ratio"]
                 lines.append(f"| {m} | {_ci(r)} | {_ci(e[f'{row}_t_ratio'])} | {_ci(e[f'{row}_np_ratio'])} "
-                             f"| {r['seeds_higher']}/{len(r['seeds'])} |")
+                             f"| {r['seeds_higher']}/{len(r['seeds'])} | {_shared(r)} |")
     b = table["protocol"]["bootstrap"]
-    lines += ["", f"Ratios: mean of a row's seed means over mean of the baseline seed means; interval: "
-              f"{b['samples']} resamples of the seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
+    lines += ["", f"Ratios: over the seeds a row shares with the baseline (last column: how many, and the two "
+              f"means of seed means over them), the row's mean of seed means over the baseline's; interval: "
+              f"{b['samples']} resamples of those seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
     return "\n".join(lines) + "\n"
 
 
 def plot_seed_spread(table: Mapping, path) -> None:
     """Save :func:`spread_figure` of ``table`` at ``path`` (PNG, 100 dpi)."""
-    import matplotlib.pyplot as plt
-
-    fig = spread_figure(table)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    spread_figure(table).savefig(path, dpi=100)
 
 
 def spread_figure(table: Mapping):
     """TD per seed, every row (both rewards and any further reading), each map: one dot per seed, a bar at the
     mean of seed means, the random policy's mean dashed and the paper's figures as crosses; one panel per map,
-    titled with its ratios. Returns the matplotlib Figure (Agg backend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    titled with its ratios. Returns a matplotlib ``Figure`` of its own (no pyplot: the caller's backend and
+    figures are left alone)."""
+    from matplotlib.figure import Figure
 
     maps = [k for k in table if k != "protocol"]
-    fig, axes = plt.subplots(1, len(maps), figsize=((1.0 + len(table["protocol"]["groups"])) * len(maps) + 1.2, 3.6),
-                             squeeze=False)
+    fig = Figure(figsize=((1.0 + len(table["protocol"]["groups"])) * len(maps) + 1.2, 3.6))
+    axes = fig.subplots(1, len(maps), squeeze=False)
     rows = ["baseline", "proposed", *extra_rows(table)]
     palette = iter(["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"])
     colors = {"baseline": "tab:orange", "proposed": "tab:blue", **{r: next(palette, "tab:gray") for r in rows[2:]}}
