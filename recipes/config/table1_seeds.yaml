@@ -25,12 +25,14 @@ methods:
   d3qn_s5: checkpoints/table1_seeds/d3qn_s5.pt
   d3qn_s6: checkpoints/table1_seeds/d3qn_s6.pt
   d3qn_s7: checkpoints/table1_seeds/d3qn_s7.pt
+  d3qn_s8: checkpoints/table1_seeds/d3qn_s8.pt
   baseline_s0: checkpoints/table1_seeds/baseline_s0.pt
   baseline_s1: checkpoints/table1_seeds/baseline_s1.pt
   baseline_s2: checkpoints/table1_seeds/baseline_s2.pt
   baseline_s3: checkpoints/table1_seeds/baseline_s3.pt
   baseline_s4: checkpoints/table1_seeds/baseline_s4.pt
   baseline_s5: checkpoints/table1_seeds/baseline_s5.pt
+  baseline_s6: checkpoints/table1_seeds/baseline_s6.pt
   literal_s0: checkpoints/table1_seeds/literal_s0.pt
   literal_s1: checkpoints/table1_seeds/literal_s1.pt
   literal_s2: checkpoints/table1_seeds/literal_s2.pt
