@@ -26,6 +26,7 @@ methods:
   d3qn_s6: checkpoints/table1_seeds/d3qn_s6.pt
   d3qn_s7: checkpoints/table1_seeds/d3qn_s7.pt
   d3qn_s8: checkpoints/table1_seeds/d3qn_s8.pt
+  d3qn_s9: checkpoints/table1_seeds/d3qn_s9.pt
   baseline_s0: checkpoints/table1_seeds/baseline_s0.pt
   baseline_s1: checkpoints/table1_seeds/baseline_s1.pt
   baseline_s2: checkpoints/table1_seeds/baseline_s2.pt
@@ -33,6 +34,7 @@ methods:
   baseline_s4: checkpoints/table1_seeds/baseline_s4.pt
   baseline_s5: checkpoints/table1_seeds/baseline_s5.pt
   baseline_s6: checkpoints/table1_seeds/baseline_s6.pt
+  baseline_s7: checkpoints/table1_seeds/baseline_s7.pt
   literal_s0: checkpoints/table1_seeds/literal_s0.pt
   literal_s1: checkpoints/table1_seeds/literal_s1.pt
   literal_s2: checkpoints/table1_seeds/literal_s2.pt

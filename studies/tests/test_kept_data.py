@@ -294,13 +294,14 @@ ABLATIONS = {
                                 "| all maps | 1.39 | 5 and 6 seeds | 1.01-1.92 |"],
             "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2, s2 102.0, s3 59.8, s4 55.8 | 72.7 |",
                                  "| all maps | 2.13 | 5 and 6 seeds | 1.37-3.52 |"]}),
-    "the ten-seed check of the recipe, seeds 0-8, against six seeds of clearance_cruise": (
+    "the ten-seed check of the recipe, seeds 0-9, against six seeds of clearance_cruise": (
         ["in24x32.csv", "in24x32_s4-5.csv", "combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv",
-         "combined_s7.csv", "combined_s8.csv"], [], ("combined", "in24x32"), {
+         "combined_s7.csv", "combined_s8.csv", "combined_s9.csv"], [], ("combined", "in24x32"), {
             "travel_distance": ["| all maps | combined | s0 92.0, s1 46.9, s2 99.9, s3 55.0, s4 70.5, s5 58.0, s6 52.3, "
-                                "s7 59.0, s8 79.6 | 68.1 |", "| all maps | 1.30 | 9 and 6 seeds | 1.02-1.72 |"],
+                                "s7 59.0, s8 79.6, s9 92.8 | 70.6 |", "| all maps | 1.35 | 10 and 6 seeds | 1.06-1.77 |"],
             "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2, s2 102.0, s3 59.8, s4 55.8, s5 61.6, "
-                                 "s6 47.4, s7 52.7, s8 83.0 | 67.6 |", "| all maps | 1.98 | 9 and 6 seeds | 1.34-3.18 |"]}),
+                                 "s6 47.4, s7 52.7, s8 83.0, s9 99.0 | 70.7 |",
+                                 "| all maps | 2.07 | 10 and 6 seeds | 1.38-3.31 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -308,7 +309,8 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "layer.csv": (4 * 3 * 12, 10), "combined.csv": (3 * 3 * 12, 20),
                     "literal.csv": (3 * 3 * 12, 2), "combined_s3-4.csv": (2 * 3 * 12, 14),
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
-                    "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1)}
+                    "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
+                    "combined_s9.csv": (3 * 12, 0)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
