@@ -35,6 +35,8 @@ methods:
   baseline_s5: checkpoints/table1_seeds/baseline_s5.pt
   baseline_s6: checkpoints/table1_seeds/baseline_s6.pt
   baseline_s7: checkpoints/table1_seeds/baseline_s7.pt
+  baseline_s8: checkpoints/table1_seeds/baseline_s8.pt
+  baseline_s9: checkpoints/table1_seeds/baseline_s9.pt
   literal_s0: checkpoints/table1_seeds/literal_s0.pt
   literal_s1: checkpoints/table1_seeds/literal_s1.pt
   literal_s2: checkpoints/table1_seeds/literal_s2.pt
