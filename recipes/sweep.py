@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import sys
 from pathlib import Path
 
@@ -195,6 +196,9 @@ def main(argv=None) -> int:
     from vertinav.training.sweep import run_sweep
 
     runs, settings = prepare(sys.argv[1:] if argv is None else argv)
+    if argv is None:  # a command: Ctrl-C stops the sweep even if its parent ignored or blocked SIGINT
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     done, table = run_sweep(runs, settings)
     if table is None:  # stopped by Ctrl-C
         print(f"seeds_done={done}", flush=True)
