@@ -418,10 +418,9 @@ def validate(cfg) -> None:
     if _num(image["min_depth"]) and _num(image["max_depth"]):
         check(image["max_depth"] > image["min_depth"] and math.isfinite(image["max_depth"]),
               f"env.image.max_depth={image['max_depth']}: must be > env.image.min_depth ({image['min_depth']})")
-    sim = env.get("env") or {}
-    check(not (isinstance(sim, dict) and sim.get("flight_only")),
-          f"env.env.flight_only={sim.get('flight_only') if isinstance(sim, dict) else None!r}: evaluation's simulator "
-          "(no Lidar read, every reward 0) cannot train; leave it false")
+    flight_only = (env.get("env") or {}).get("flight_only") if isinstance(env.get("env"), dict) else None
+    check(not flight_only, f"env.env.flight_only={flight_only!r}: evaluation's simulator "
+                           "(no Lidar read, every reward 0) cannot train; leave it false")
     net = plain["network"]
     check(not (net["arch"] == "stacked" and net["shift"] != "none"),
           f"network.shift={net['shift']!r}: must be 'none' with network.arch='stacked' (no temporal shift)")
