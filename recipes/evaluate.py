@@ -42,7 +42,8 @@ from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, check_rows, plot_seed_spread, render_seed_table,
-                                      seed_table, split_method, write_trials)
+                                      seed_table, split_method, table_rows,
+                                      write_trials)
 from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
@@ -263,7 +264,8 @@ def main(argv=None):
 
 def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
     """With ``seed_table`` set: Table I over seeds (vertinav/eval/seed_table.py) from the methods named
-    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``; the generalisation maps as ``<name>_generalisation``.
+    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``, with the trial rows it read as ``<name>_trials.csv``;
+    the generalisation maps as ``<name>_generalisation``.
 
     They go to ``seed_table.out_dir`` when it is set (``recipes/config/table1_seeds.yaml``: docs/results, while
     the trials and per-method tables stay in the run's ``out_dir``), else beside the other outputs."""
@@ -286,6 +288,7 @@ def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
         (out / f"{name}{suffix}.json").write_text(json.dumps(table, indent=1))
         (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
         plot_seed_spread(table, out / f"{name}{suffix}.png")
+        write_trials(out / f"{name}{suffix}_trials.csv", table_rows(part, groups))
 
 
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):

@@ -7,7 +7,9 @@ Reads the ``trials.csv`` of a sweep or of ``recipes/evaluate.py`` (several files
 the methods named ``<group>_s<seed>`` of the two groups (and of any ``--row``) and the ``random`` method, and writes
 ``NAME.json`` (per map: every seed mean of TD, T and net progress, their means, the proposed /
 baseline ratios with seed-bootstrap intervals, the paper's figures), ``NAME.md`` and ``NAME.png``
-(TD per seed). Maps other than A, B, C keep their names (``--maps`` picks some).
+(TD per seed), and ``NAME_trials.csv``: the trial rows the table was made from (the named groups' seeds and
+the random policy on the kept maps), so that the table can be rebuilt and its flights re-flown from the
+committed checkpoints (``vertinav.eval.reflight``). Maps other than A, B, C keep their names (``--maps`` picks some).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-from vertinav.eval.seed_table import plot_seed_spread, read_trials, render_seed_table, seed_table
+from vertinav.eval.seed_table import (plot_seed_spread, read_trials, render_seed_table, seed_table, table_rows,
+                                      write_trials)
 
 
 def main(argv=None) -> int:
@@ -67,8 +70,9 @@ def main(argv=None) -> int:
     (out / f"{args.name}.json").write_text(json.dumps(table, indent=1))
     (out / f"{args.name}.md").write_text(render_seed_table(table))
     plot_seed_spread(table, out / f"{args.name}.png")
+    write_trials(out / f"{args.name}_trials.csv", table_rows(rows, groups))
     print(render_seed_table(table))
-    print(f"written: {out / args.name}.json, .md, .png")
+    print(f"written: {out / args.name}.json, .md, .png, _trials.csv")
     return 0
 
 

@@ -152,7 +152,7 @@ def test_method_names_carry_the_group_and_seed(name, parts):
     assert split_method(name) == parts
 
 
-def test_the_command_writes_json_markdown_and_picture(tmp_path, write_trials_csv):
+def test_the_command_writes_json_markdown_picture_and_the_trials_it_used(tmp_path, write_trials_csv):
     rows = rows_of(VALUES)
     path = write_trials_csv(rows)
     out = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
@@ -163,6 +163,8 @@ def test_the_command_writes_json_markdown_and_picture(tmp_path, write_trials_csv
     assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(90 / 40), pytest.approx(60 / 20)]
     assert (tmp_path / "out" / "table1_seeds.md").read_text() in out.stdout
     assert (tmp_path / "out" / "table1_seeds.png").stat().st_size > 10_000
+    kept = read_trials([tmp_path / "out" / "table1_seeds_trials.csv"])  # the rows the table was made of
+    assert kept == [r for r in rows if r["method"] != "other_s0"] and len(kept) == len(rows) - 1
     lit = rows_of({("map_a", "lit_s0"): [(20.0, 200.0, 5.0)], ("map_a", "lit_s1"): [(60.0, 400.0, 30.0)]})
     with_row = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path),
                                str(write_trials_csv(lit, "lit.csv")), "--proposed", "prop", "--baseline", "base",
@@ -229,6 +231,7 @@ def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path)
     assert table["A"]["literal"]["seed_td_means"] == table["A"]["proposed"]["seed_td_means"][:1]  # the same agent
     assert table["A"]["literal_td_ratio"]["seeds"] == [0]
     assert (tmp_path / "tables" / "seeds.md").exists() and (tmp_path / "tables" / "seeds.png").exists()
+    assert read_trials([tmp_path / "tables" / "seeds_trials.csv"]) == trials  # every method is a row or random
 
 
 def test_write_trials_round_trips_appends_under_one_header_and_refuses_rows_it_could_not_read(tmp_path):

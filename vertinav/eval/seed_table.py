@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
-           "split_method", "group_trials", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread",
+           "split_method", "group_trials", "table_rows", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread",
            "spread_figure"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
@@ -135,6 +135,18 @@ def group_trials(rows: Iterable[Mapping], groups: Mapping[str, str] | None = Non
             raise ValueError(f"{r['map']}: {r['method']} has trial {t} twice")
         per[t] = r
     return trials
+
+
+def table_rows(rows: Iterable[Mapping], groups: Mapping[str, str], random: str | None = "random") -> list[Mapping]:
+    """The trial rows a table of ``groups`` reads (:func:`group_trials`'s), in their order: the methods
+    ``<group>_s<seed>`` of the named groups and the random policy's; the ones to keep beside the table."""
+    named = set(groups.values())
+    out = []
+    for r in rows:
+        group, seed = split_method(str(r["method"]))
+        if (random is not None and str(r["method"]) == random) or (seed is not None and group in named):
+            out.append(r)
+    return out
 
 
 def check_rows(groups: Mapping[str, str]) -> None:
