@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, plot_seed_spread, read_trials,
+from vertinav.eval.seed_table import (TRIAL_COLUMNS, bootstrap_ratio_ci, bootstrap_ratio_ci_unpaired, plot_seed_spread,
+                                      read_trials,
                                       render_seed_table, seed_table, split_method, spread_figure,
                                       write_trials)
 
@@ -135,6 +136,22 @@ def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():
             ("map_b", "proposed_s0"): [(10.0, 1.0, 1.0)], ("map_b", "proposed_s1"): [(30.0, 1.0, 1.0)]}
     r = seed_table(rows_of(same), samples=500)["B"]["td_ratio"]
     assert r["value"] == 1.0 and r["ci95"] == [1.0, 1.0] and r["seeds_higher"] == 0
+
+
+def test_the_interval_is_scipys_percentile_bootstrap_and_takes_one_seed_or_an_undefined_ratio():
+    from scipy import stats
+
+    a, b = np.array([60.0, 90.0, 75.0, 20.0]), np.array([20.0, 40.0, 50.0, 30.0])
+    ci = stats.bootstrap((a, b), lambda x, y, axis: x.mean(axis) / y.mean(axis), paired=True, vectorized=True,
+                         n_resamples=3000, method="percentile",
+                         random_state=np.random.default_rng(7)).confidence_interval
+    assert bootstrap_ratio_ci(a, b, 3000, 7) == pytest.approx((ci.low, ci.high), rel=1e-12)
+    assert bootstrap_ratio_ci(np.array([6.0]), np.array([3.0])) == (2.0, 2.0)  # one seed: its ratio
+    lo, hi = bootstrap_ratio_ci_unpaired(np.array([6.0]), np.array([2.0, 4.0]), 2000, 0)
+    assert lo == pytest.approx(1.5) and hi == pytest.approx(3.0)  # 6/4 .. 6/2: only the baseline's seeds vary
+    assert np.isnan(bootstrap_ratio_ci(np.zeros(3), np.zeros(3), 200)).all()  # 0 / 0 everywhere: no interval
+    with pytest.raises(ValueError, match="as many seeds a side"):
+        bootstrap_ratio_ci(a, b[:3])
 
 
 def test_bad_trials_are_refused_naming_what():

@@ -4,8 +4,8 @@ A run's agent flies ``n`` trials per map; its *seed mean* is the mean of those t
 row (the baseline, the proposed reward and any further one, such as another reading of it) the table
 gives every seed mean of TD and T, their mean, and each row's ratio to the baseline of the means of
 seed means, over the seeds the two share, with a 95 % percentile interval from resampling seeds with replacement
-(the two rewards' seed lists resampled together, index by index, as
-:func:`vertinav.training.sweep.bootstrap_ratio_ci` does). A ratio whose interval holds 1 is not a
+(the two rewards' seed lists resampled together, index by index: :func:`bootstrap_ratio_ci`,
+``scipy.stats.bootstrap`` with ``paired=True``). A ratio whose interval holds 1 is not a
 difference. Beside TD it reports the net progress along the circuit, since TD also counts a drone
 that shuttles between two bars.
 
@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
            "split_method", "group_trials", "table_rows", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread",
@@ -39,27 +41,42 @@ RESERVED_ROWS = ("random", "paper", "protocol")  # keys of a map's entry or of t
 _SEEDED = re.compile(r"^(?P<group>.+)_s(?P<seed>[0-9]+)$")
 
 
-def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement."""
-    idx = np.random.default_rng(seed).integers(0, len(a), size=(int(samples), len(a)))
+def _ratio_of_means(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = a[idx].mean(1) / b[idx].mean(1)
-    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
+        return np.mean(a, axis=axis) / np.mean(b, axis=axis)
+
+
+def _percentile_ci(a, b, paired: bool, samples: int, seed: int) -> tuple[float, float]:
+    """``scipy.stats.bootstrap``'s 95 % percentile interval of mean(a) / mean(b); a resampled ratio that is
+    undefined (0 / 0) is left out, and none defined gives (nan, nan)."""
+    # scipy takes two observations a sample or more; a one-seed side resamples to itself, as [x, x] does
+    a, b = (np.repeat(np.asarray(v, float), 2) if len(v) == 1 else np.asarray(v, float) for v in (a, b))
+    with warnings.catch_warnings(), np.errstate(divide="ignore", invalid="ignore"):
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)  # a constant or undefined ratio: handled below
+        res = stats.bootstrap((a, b), _ratio_of_means, paired=paired, vectorized=True, n_resamples=int(samples),
+                              confidence_level=0.95, method="percentile", random_state=np.random.default_rng(seed))
+    ratios = res.bootstrap_distribution
+    if not np.isfinite(ratios).any():
+        return math.nan, math.nan
+    with np.errstate(invalid="ignore"):
+        lo, hi = np.nanpercentile(ratios, [2.5, 97.5])  # scipy's own percentile takes no undefined ratio
     return float(lo), float(hi)
+
+
+def bootstrap_ratio_ci(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of mean(a) / mean(b) over seed pairs resampled with replacement
+    (``scipy.stats.bootstrap``, ``paired=True``: seed ``i`` of ``a`` and of ``b`` are drawn together)."""
+    if len(a) != len(b):
+        raise ValueError(f"a paired interval needs as many seeds a side ({len(a)} and {len(b)})")
+    return _percentile_ci(a, b, True, samples, seed)
 
 
 def bootstrap_ratio_ci_unpaired(a: np.ndarray, b: np.ndarray, samples: int = 10000, seed: int = 0
                                 ) -> tuple[float, float]:
     """95 % percentile interval of mean(a) / mean(b), the seeds of ``a`` and of ``b`` resampled with replacement
-    each on their own: for two recipes whose runs share no pairing (another config, other seeds)."""
-    rng = np.random.default_rng(seed)
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    ia = rng.integers(0, len(a), size=(int(samples), len(a)))
-    ib = rng.integers(0, len(b), size=(int(samples), len(b)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = a[ia].mean(1) / b[ib].mean(1)
-    lo, hi = np.nanpercentile(ratios, [2.5, 97.5]) if np.isfinite(ratios).any() else (math.nan, math.nan)
-    return float(lo), float(hi)
+    each on their own (``scipy.stats.bootstrap``, ``paired=False``): for two recipes whose runs share no pairing
+    (another config, other seeds)."""
+    return _percentile_ci(a, b, False, samples, seed)
 
 
 TRIAL_COLUMNS = ("map", "method", "trial", "travel_distance", "flight_time", "end", "net_progress")
