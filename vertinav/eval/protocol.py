@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import tqdm
-from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from vertinav.envs import make_env
 from vertinav.envs.config import DEFAULT_ENV_CONFIG
@@ -79,7 +79,8 @@ def fly_trials(env, policy, trials, seed, desc, recorder=None, progress: bool = 
         td = policy(td)
         a = td["action"].float().argmax(-1).numpy()
         counts[active, a[active]] += 1
-        td = env.step(td)
+        # TorchRL's step, step_mdp and reset of the drones whose trial ended; those no longer count
+        td, nxt_root = env.step_and_maybe_reset(td)
         nxt = td["next"]
         done = nxt["done"].squeeze(-1).numpy()
         pose = nxt["pose"].numpy()
@@ -96,12 +97,7 @@ def fly_trials(env, policy, trials, seed, desc, recorder=None, progress: bool = 
                 }
         bar.update(1)
         bar.set_postfix(flying=int(active.sum()))
-        # finished drones are reset by step_and_maybe_reset's logic; they no longer count
-        td = step_mdp(td)
-        if done.any():
-            reset = td.empty()
-            reset["_reset"] = torch.from_numpy(done).unsqueeze(-1)
-            td.update(env.reset(td.clone().update(reset)))
+        td = nxt_root
     bar.close()
     return results, [np.array(p) for p in paths]
 
