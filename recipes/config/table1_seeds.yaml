@@ -40,6 +40,8 @@ methods:
   literal_s0: checkpoints/table1_seeds/literal_s0.pt
   literal_s1: checkpoints/table1_seeds/literal_s1.pt
   literal_s2: checkpoints/table1_seeds/literal_s2.pt
+  literal_s3: checkpoints/table1_seeds/literal_s3.pt
+  literal_s4: checkpoints/table1_seeds/literal_s4.pt
 generalisation:
   seeds: [95001, 95002, 95003]
   trials: 12
