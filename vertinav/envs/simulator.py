@@ -142,8 +142,13 @@ class NavSimulator:
         obs.update(self._no_reward(obs))
         return obs
 
+    def _zero_reward(self) -> tuple[float, dict, int]:
+        """``(reward, terms, zone)`` of a reset and of a flight-only step: no reward, every term 0, no zone."""
+        return 0.0, dict.fromkeys(self.reward_fn.TERMS, 0.0), -1
+
     def _no_reward(self, obs):
-        return {"reward": 0.0, "terms": dict.fromkeys(self.reward_fn.TERMS, 0.0), "zone": -1,
+        reward, terms, zone = self._zero_reward()
+        return {"reward": reward, "terms": terms, "zone": zone,
                 "contact": False, "terminated": False, "truncated": False, "action_index": -1}
 
     def step(self, action_index: int) -> dict:
@@ -159,7 +164,7 @@ class NavSimulator:
         self.flight_time += self.step_time
         obs = self._observe()
         if self.cfg["flight_only"]:  # no Lidar, no reward: the flight alone (evaluation)
-            reward, terms, zone = 0.0, dict.fromkeys(self.reward_fn.TERMS, 0.0), -1
+            reward, terms, zone = self._zero_reward()
         else:
             if self.cfg["velocity_source"] == "command":
                 vx, wz, vz = act.vx, act.wz, act.vz
