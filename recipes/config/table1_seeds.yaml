@@ -42,6 +42,8 @@ methods:
   literal_s2: checkpoints/table1_seeds/literal_s2.pt
   literal_s3: checkpoints/table1_seeds/literal_s3.pt
   literal_s4: checkpoints/table1_seeds/literal_s4.pt
+  literal_s5: checkpoints/table1_seeds/literal_s5.pt
+  literal_s6: checkpoints/table1_seeds/literal_s6.pt
 generalisation:
   seeds: [95001, 95002, 95003]
   trials: 12
