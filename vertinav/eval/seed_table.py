@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import csv
 import math
-import warnings
 import re
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -139,12 +139,8 @@ def group_trials(rows: Iterable[Mapping], groups: Mapping[str, str] | None = Non
     by_name = None if groups is None else {g: row for row, g in groups.items()}
     trials: dict = {}
     for r in rows:
-        group, seed = split_method(str(r["method"]))
-        if random is not None and str(r["method"]) == random:
-            key = (r["map"], "random", None)
-        elif seed is not None and (by_name is None or group in by_name):
-            key = (r["map"], group if by_name is None else by_name[group], seed)
-        else:
+        key = _run_key(r, by_name, random)
+        if key is None:
             continue
         per = trials.setdefault(key, {})
         t = int(r["trial"])
@@ -154,16 +150,22 @@ def group_trials(rows: Iterable[Mapping], groups: Mapping[str, str] | None = Non
     return trials
 
 
+def _run_key(r: Mapping, by_name: Mapping[str, str] | None, random: str | None):
+    """:func:`group_trials`'s key ``(map, row, seed)`` of one trial row, or None for a row no table of ``by_name``
+    (group -> row; None: every group) reads."""
+    group, seed = split_method(str(r["method"]))
+    if random is not None and str(r["method"]) == random:
+        return (r["map"], "random", None)
+    if seed is not None and (by_name is None or group in by_name):
+        return (r["map"], group if by_name is None else by_name[group], seed)
+    return None
+
+
 def table_rows(rows: Iterable[Mapping], groups: Mapping[str, str], random: str | None = "random") -> list[Mapping]:
     """The trial rows a table of ``groups`` reads (:func:`group_trials`'s), in their order: the methods
     ``<group>_s<seed>`` of the named groups and the random policy's; the ones to keep beside the table."""
-    named = set(groups.values())
-    out = []
-    for r in rows:
-        group, seed = split_method(str(r["method"]))
-        if (random is not None and str(r["method"]) == random) or (seed is not None and group in named):
-            out.append(r)
-    return out
+    by_name = {g: row for row, g in groups.items()}
+    return [r for r in rows if _run_key(r, by_name, random) is not None]
 
 
 def check_rows(groups: Mapping[str, str]) -> None:
