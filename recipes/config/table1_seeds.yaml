@@ -44,6 +44,7 @@ methods:
   literal_s4: checkpoints/table1_seeds/literal_s4.pt
   literal_s5: checkpoints/table1_seeds/literal_s5.pt
   literal_s6: checkpoints/table1_seeds/literal_s6.pt
+  literal_s7: checkpoints/table1_seeds/literal_s7.pt
 generalisation:
   seeds: [95001, 95002, 95003]
   trials: 12
