@@ -62,3 +62,36 @@ def test_foreign_csv_and_empty_selection_are_clear_errors(tmp_path):
     good = write(tmp_path / "trials.csv", [["map_a", "proposed", 0, 1.0, 1.0, "time cap", 1, 1, 1, 1, 0.0, 0]])
     with pytest.raises(SystemExit, match="no trials left"):
         DETAIL.main([str(good), "--maps", "map_z"])
+
+
+def test_seed_behaviour_names_what_each_run_does(tmp_path, capsys):
+    import seed_behaviour as BEHAVIOUR
+
+    # forward, turn, climb, descend counts per trial
+    p = write(tmp_path / "trials.csv", [
+        ["map_a", "baseline_s0", 0, 12.0, 1000.0, "time cap", 2, 0, 49, 49, 1.0, 0],   # bobs in place
+        ["map_a", "baseline_s0", 1, 14.0, 1000.0, "time cap", 2, 0, 49, 49, -1.0, 0],
+        ["map_a", "baseline_s1", 0, 300.0, 500.0, "collision", 80, 10, 5, 5, 250.0, 4],  # fast, then hits
+        ["map_a", "baseline_s1", 1, 200.0, 300.0, "time cap", 80, 10, 5, 5, 150.0, 3],
+        ["map_a", "d3qn_s0", 0, 400.0, 1000.0, "time cap", 70, 20, 5, 5, -390.0, 12],   # laps the other way
+        ["map_a", "d3qn_s0", 1, 380.0, 1000.0, "time cap", 70, 20, 5, 5, 300.0, 10],
+        ["map_a", "d3qn_s1", 0, 300.0, 1000.0, "time cap", 60, 40, 0, 0, 20.0, 8],      # back and forth
+        ["map_a", "d3qn_s1", 1, 100.0, 1000.0, "time cap", 60, 40, 0, 0, 10.0, 2],
+        ["map_b", "d3qn_s1", 0, 5.0, 10.0, "collision", 1, 0, 0, 0, 5.0, 0],           # another map: left out
+        ["map_a", "random", 0, 4.0, 30.0, "collision", 25, 25, 25, 25, 4.0, 0],
+    ])
+    lines = BEHAVIOUR.per_run(read := DETAIL.read_trials([p], maps=["map_a"]))
+    assert len(read) == 9
+    got = {d["run"]: d for d in lines}
+    assert {k: d["behaviour"] for k, d in got.items() if k != "random"} == {
+        "baseline_s0": "stays", "baseline_s1": "crashes", "d3qn_s0": "laps", "d3qn_s1": "shuttles"}
+    assert got["baseline_s0"]["vertical"] == pytest.approx(0.98) and got["baseline_s0"]["forward"] == pytest.approx(0.02)
+    assert got["d3qn_s0"]["net"] == pytest.approx(345.0) and got["d3qn_s1"]["trials"] == 2
+    assert BEHAVIOUR.counts(lines)["d3qn"] == {"laps": 1, "shuttles": 1}
+    BEHAVIOUR.main([str(p), "--maps", "map_a", "--counts"])
+    out = capsys.readouterr().out
+    assert "| baseline_s0 | 2 | 13.0 | 1000 | 1.0 | 0.0 | 0/2 | 2% | 98% | stays |" in out
+    assert "random" not in out  # the random policy has no seed to diagnose
+    assert "baseline: 1 crashes, 1 stays, 0 laps, 0 shuttles (of 2 seeds)" in out
+    with pytest.raises(SystemExit, match="no trials of a trained run"):
+        BEHAVIOUR.main([str(p), "--maps", "map_z"])

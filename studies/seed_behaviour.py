@@ -1,0 +1,97 @@
+"""What each seed's agent does on a set of maps: the diagnosis behind a seed-level table.
+
+    python studies/seed_behaviour.py docs/results/table1_seeds_trials.csv [--maps map_a,map_b,map_c]
+
+One line per run (``method`` of the trials, e.g. ``baseline_s3``), over all its trials on the
+chosen maps: mean TD, mean flight time T, mean |net progress| along the circuit, mean bars
+crossed, collisions, the share of its actions that fly forward and that climb or descend, and a
+behaviour read off those figures by one fixed rule, in this order:
+
+- ``crashes``: at least half of its trials end in a collision;
+- ``stays``: mean TD under 30 m (it hovers or bobs near its start pose to the time cap; the
+  paper's random policy flies 6-11 m and its baseline 102-140 m);
+- ``laps``: mean |net progress| at least half its mean TD (its distance is progress along the circuit);
+- ``shuttles``: the rest (it travels, but back and forth or in circles).
+
+The thresholds are ours (30 m, one half, one half), not the paper's; they only name what the
+columns already show. Prints a Markdown table, and with ``--counts`` one more line per group
+(``<group>_s<seed>`` runs) with how many of its seeds fall in each behaviour.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+
+import numpy as np
+
+from trial_detail import read_trials
+
+BEHAVIOURS = ("crashes", "stays", "laps", "shuttles")
+
+
+def behaviour(td: float, net: float, collisions: int, trials: int) -> str:
+    """The fixed rule of the module docstring."""
+    if collisions >= trials / 2:
+        return "crashes"
+    if td < 30.0:
+        return "stays"
+    return "laps" if net >= 0.5 * td else "shuttles"
+
+
+def per_run(rows: list[dict]) -> list[dict]:
+    """One line per run (``method``) in first-seen order, over all its rows."""
+    runs = collections.defaultdict(list)
+    for r in rows:
+        runs[r["method"]].append(r)
+    out = []
+    for method, rs in runs.items():
+        col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
+        actions = col("n_forward") + col("n_turn") + col("n_climb") + col("n_descend")
+        total = max(actions.sum(), 1.0)
+        td, net = col("travel_distance").mean(), np.abs(col("net_progress")).mean()
+        collisions = sum(r["end"] == "collision" for r in rs)
+        out.append({"run": method, "trials": len(rs), "td": td, "t": col("flight_time").mean(), "net": net,
+                    "bars": col("bars_crossed").mean(), "collisions": collisions,
+                    "forward": col("n_forward").sum() / total,
+                    "vertical": (col("n_climb").sum() + col("n_descend").sum()) / total,
+                    "behaviour": behaviour(td, net, collisions, len(rs))})
+    return out
+
+
+def counts(lines: list[dict]) -> dict[str, collections.Counter]:
+    """Per group (the run name without ``_s<seed>``), how many runs show each behaviour."""
+    out: dict[str, collections.Counter] = {}
+    for d in lines:
+        group = d["run"].rsplit("_s", 1)[0]
+        out.setdefault(group, collections.Counter())[d["behaviour"]] += 1
+    return out
+
+
+def markdown(lines: list[dict]) -> str:
+    text = ["| run | trials | TD (m) | T (s) | abs net progress (m) | bars crossed | collisions | forward | climb or descend | behaviour |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for d in lines:
+        text.append(f"| {d['run']} | {d['trials']} | {d['td']:.1f} | {d['t']:.0f} | {d['net']:.1f} | {d['bars']:.1f} | "
+                    f"{d['collisions']}/{d['trials']} | {d['forward']:.0%} | {d['vertical']:.0%} | {d['behaviour']} |")
+    return "\n".join(text)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("csv", nargs="+")
+    ap.add_argument("--maps", default=None, help="comma-separated maps (default: all in the CSVs)")
+    ap.add_argument("--counts", action="store_true", help="also print each group's count of seeds per behaviour")
+    args = ap.parse_args(argv)
+    rows = [r for r in read_trials(args.csv, maps=args.maps.split(",") if args.maps else None) if r["method"] != "random"]
+    if not rows:
+        raise SystemExit("no trials of a trained run left after --maps")
+    lines = per_run(rows)
+    print(markdown(lines))
+    if args.counts:
+        for group, c in counts(lines).items():
+            print(f"\n{group}: " + ", ".join(f"{c[b]} {b}" for b in BEHAVIOURS) + f" (of {sum(c.values())} seeds)")
+
+
+if __name__ == "__main__":
+    main()
