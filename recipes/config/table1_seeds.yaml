@@ -46,6 +46,7 @@ methods:
   literal_s6: checkpoints/table1_seeds/literal_s6.pt
   literal_s7: checkpoints/table1_seeds/literal_s7.pt
   literal_s8: checkpoints/table1_seeds/literal_s8.pt
+  literal_s9: checkpoints/table1_seeds/literal_s9.pt
 generalisation:
   seeds: [95001, 95002, 95003]
   trials: 12
