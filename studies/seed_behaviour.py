@@ -10,7 +10,8 @@ behaviour read off those figures by one fixed rule, in this order:
 - ``crashes``: at least half of its trials end in a collision;
 - ``stays``: mean TD under 30 m (it hovers or bobs near its start pose to the time cap; the
   paper's random policy flies 6-11 m and its baseline 102-140 m);
-- ``laps``: mean |net progress| at least half its mean TD (its distance is progress along the circuit);
+- ``advances``: mean |net progress| at least half its mean TD (its distance is progress along the
+  circuit; on a 112 m circuit a lap needs 112 m of it);
 - ``shuttles``: the rest (it travels, but back and forth or in circles).
 
 The thresholds are ours (30 m, one half, one half), not the paper's; they only name what the
@@ -27,7 +28,7 @@ import numpy as np
 
 from trial_detail import read_trials
 
-BEHAVIOURS = ("crashes", "stays", "laps", "shuttles")
+BEHAVIOURS = ("crashes", "stays", "advances", "shuttles")
 
 
 def behaviour(td: float, net: float, collisions: int, trials: int) -> str:
@@ -36,7 +37,7 @@ def behaviour(td: float, net: float, collisions: int, trials: int) -> str:
         return "crashes"
     if td < 30.0:
         return "stays"
-    return "laps" if net >= 0.5 * td else "shuttles"
+    return "advances" if net >= 0.5 * td else "shuttles"
 
 
 def per_run(rows: list[dict]) -> list[dict]:

@@ -222,6 +222,11 @@ def test_evaluate_labels_each_seed_table_with_its_own_maps_and_trials(tmp_path):
     assert (test["maps"], test["trials"]) == (["map_a"], 2)
     assert (other["protocol"]["maps"], other["protocol"]["trials"]) == (["procedural:95001"], 3)
     assert other["procedural:95001"]["td_ratio"]["value"] == pytest.approx(35.0 / 15.0)
+    # the paper has no figures for a procedural map: its column reads "-", not nan
+    ratio_line = [x for x in (tmp_path / "t_generalisation.md").read_text().splitlines()
+                  if x.startswith("| procedural:95001 | 2.33 [")]
+    assert len(ratio_line) == 1 and ratio_line[0].split(" | ")[2] == "-" and "nan" not in ratio_line[0]
+    assert " | 1.75 | " in (tmp_path / "t.md").read_text()  # map A keeps the paper's ratio beside ours
 
 
 def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path):

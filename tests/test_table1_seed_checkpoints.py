@@ -77,3 +77,41 @@ def test_a_committed_seed_flies_its_kept_validation_trials_again():
     assert len(kept) == 12
     results = refly(KEPT / "d3qn_s3.pt", "combined_s3", "procedural:80001", 4, 60.0)
     assert reflight_mismatches(results, kept, 60.0) == ([], 2)
+
+
+def test_a_committed_seed_flies_its_table1_trials_again():
+    """Table I's flights of the recipe's seed 1 (docs/results/table1_seeds_trials.csv, the rows the seed-level
+    table was made from) from the committed slim file: the first 4 trials on map C to 80 s, two of which end in a
+    collision before it (at 21.2 and 72.8 s), the same end, time and distance; the other two still fly at 80 s."""
+    kept = kept_trials(ROOT / "docs" / "results" / "table1_seeds_trials.csv", "d3qn_s1", "map_c")
+    assert len(kept) == 12
+    results = refly(KEPT / "d3qn_s1.pt", "d3qn_s1", "map_c", 4, 80.0)
+    assert reflight_mismatches(results, kept, 80.0) == ([], 2)
+
+
+@pytest.mark.parametrize("name", ["table1_seeds", "table1_seeds_generalisation"])
+def test_the_committed_seed_tables_are_rebuilt_from_their_kept_trials(name):
+    """docs/results/<name>.json is what vertinav.eval.seed_table makes of the trial rows kept beside it: ten seeds
+    of each reward per map, and each ratio the mean of one row's seed means over the baseline's."""
+    import json
+    import math
+
+    from vertinav.eval.seed_table import read_trials, seed_table
+
+    results = ROOT / "docs" / "results"
+    table = json.loads((results / f"{name}.json").read_text())
+    proto = table["protocol"]
+    again = seed_table(read_trials([results / f"{name}_trials.csv"]), proto["groups"],
+                       samples=proto["bootstrap"]["samples"], boot_seed=proto["bootstrap"]["seed"])
+    maps = [m for m in table if m != "protocol"]
+    assert maps == ([m for m in again if m != "protocol"]) and len(maps) == 3
+    for m in maps:
+        for row in ("baseline", "proposed", "literal"):
+            assert table[m][row]["seeds"] == list(range(10))
+            assert table[m][row]["seed_td_means"] == pytest.approx(again[m][row]["seed_td_means"], rel=1e-9)
+        for key in ("td_ratio", "t_ratio", "np_ratio", "literal_td_ratio"):
+            assert table[m][key]["value"] == pytest.approx(again[m][key]["value"], rel=1e-9)
+            assert table[m][key]["ci95"] == pytest.approx(again[m][key]["ci95"], rel=1e-9)
+        p, b = table[m]["proposed"]["seed_td_means"], table[m]["baseline"]["seed_td_means"]
+        assert table[m]["td_ratio"]["value"] == pytest.approx(math.fsum(p) / math.fsum(b), rel=1e-9)
+        assert table[m]["random"]["td_mean"] > 0

@@ -84,14 +84,14 @@ def test_seed_behaviour_names_what_each_run_does(tmp_path, capsys):
     assert len(read) == 9
     got = {d["run"]: d for d in lines}
     assert {k: d["behaviour"] for k, d in got.items() if k != "random"} == {
-        "baseline_s0": "stays", "baseline_s1": "crashes", "d3qn_s0": "laps", "d3qn_s1": "shuttles"}
+        "baseline_s0": "stays", "baseline_s1": "crashes", "d3qn_s0": "advances", "d3qn_s1": "shuttles"}
     assert got["baseline_s0"]["vertical"] == pytest.approx(0.98) and got["baseline_s0"]["forward"] == pytest.approx(0.02)
     assert got["d3qn_s0"]["net"] == pytest.approx(345.0) and got["d3qn_s1"]["trials"] == 2
-    assert BEHAVIOUR.counts(lines)["d3qn"] == {"laps": 1, "shuttles": 1}
+    assert BEHAVIOUR.counts(lines)["d3qn"] == {"advances": 1, "shuttles": 1}
     BEHAVIOUR.main([str(p), "--maps", "map_a", "--counts"])
     out = capsys.readouterr().out
     assert "| baseline_s0 | 2 | 13.0 | 1000 | 1.0 | 0.0 | 0/2 | 2% | 98% | stays |" in out
     assert "random" not in out  # the random policy has no seed to diagnose
-    assert "baseline: 1 crashes, 1 stays, 0 laps, 0 shuttles (of 2 seeds)" in out
+    assert "baseline: 1 crashes, 1 stays, 0 advances, 0 shuttles (of 2 seeds)" in out
     with pytest.raises(SystemExit, match="no trials of a trained run"):
         BEHAVIOUR.main([str(p), "--maps", "map_z"])

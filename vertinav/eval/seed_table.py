@@ -277,6 +277,11 @@ def _ci(r: Mapping) -> str:
     return f"{r['value']:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
+def _paper(paper: Mapping, key: str) -> str:
+    """The paper's figure, or "-" on a map the paper has no figure for (the procedural ones)."""
+    return f"{paper[key]:.2f}" if key in paper else "-"
+
+
 def render_seed_table(table: Mapping) -> str:
     """Markdown laid out like the paper's Table I: per map, TD and T of each row (ours: the mean of seed
     means, the number of seeds and the spread of seed means), the paper's beside, then the ratios."""
@@ -302,8 +307,8 @@ def render_seed_table(table: Mapping) -> str:
         if "td_ratio" not in e:
             continue
         paper = e.get("paper", {})
-        lines.append(f"| {m} | {_ci(e['td_ratio'])} | {paper.get('td_ratio', math.nan):.2f} | {_ci(e['t_ratio'])} "
-                     f"| {paper.get('t_ratio', math.nan):.2f} | {_ci(e['np_ratio'])} "
+        lines.append(f"| {m} | {_ci(e['td_ratio'])} | {_paper(paper, 'td_ratio')} | {_ci(e['t_ratio'])} "
+                     f"| {_paper(paper, 't_ratio')} | {_ci(e['np_ratio'])} "
                      f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} | {_shared(e['td_ratio'])} |")
     for row in extra_rows(table):
         lines += ["", f"| Map | {row} / baseline TD [95 % seed-bootstrap] | T ratio [95 %] | net-progress ratio [95 %] "
@@ -365,5 +370,5 @@ def spread_figure(table: Mapping):
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("TD per seed: mean over trials (m)")
     fig.legend(loc="center right", fontsize=7)
-    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    fig.tight_layout(rect=(0, 0, 0.9, 1))
     return fig
