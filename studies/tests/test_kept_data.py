@@ -302,6 +302,17 @@ ABLATIONS = {
             "abs_net_progress": ["| all maps | combined | s0 96.8, s1 49.2, s2 102.0, s3 59.8, s4 55.8, s5 61.6, "
                                  "s6 47.4, s7 52.7, s8 83.0, s9 99.0 | 70.7 |",
                                  "| all maps | 2.07 | 10 and 6 seeds | 1.38-3.31 |"]}),
+    "shrink-and-perturb resets, seeds 0-2, against the recipe's ten seeds": (
+        ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
+         "combined_s9.csv", "reset.csv"], [], ("reset", "combined"), {
+            "travel_distance": ["| all maps | reset | s0 6.0, s1 50.2, s2 56.9 | 37.7 |",
+                                "| all maps | 0.53 | 3 and 10 seeds | 0.09-0.86 |"],
+            "abs_net_progress": ["| all maps | reset | s0 5.9, s1 53.4, s2 60.3 | 39.9 |",
+                                 "| all maps | 0.56 | 3 and 10 seeds | 0.09-0.92 |"]}),
+    "shrink-and-perturb resets, seeds 0-2, against the recipe's seeds 0-2": (
+        ["combined.csv", "reset.csv"], [], ("reset", "combined"), {
+            "travel_distance": ["| all maps | 0.47 | 3 and 3 seeds | 0.08-0.88 |"],
+            "abs_net_progress": ["| all maps | 0.48 | 3 and 3 seeds | 0.07-0.89 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -310,7 +321,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "literal.csv": (3 * 3 * 12, 2), "combined_s3-4.csv": (2 * 3 * 12, 14),
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
-                    "combined_s9.csv": (3 * 12, 0)}
+                    "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -351,3 +362,13 @@ def test_the_committed_validation_table_is_rebuilt_from_the_kept_trials(tmp_path
     scores = {c: (round(v["score"], 1), round(v["td"], 1), v["collisions"]) for c, v in table["candidates"].items()}
     assert scores == {"default": (35.1, 57.0, 5), "literal": (29.5, 35.3, 2), "combined": (82.7, 79.6, 20)}
     assert table["choice"] == "combined" and table["tied"] == ["combined"]
+
+def test_the_resets_ablations_checkpoint_flies_its_kept_trials():
+    """docs/training.md's resets ablation: seed 1's slim final weights fly its first 6 kept trials on
+    procedural:80001 again to 20 s; trials 0 and 5 collide before it (at 4.0 and 13.0 s), the same way."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = kept_trials(VALIDATION / "reset.csv", "reset_s1", "procedural:80001")
+    assert len(kept) == 12
+    results = refly(ROOT / "checkpoints" / "validation" / "reset_s1.pt", "reset_s1", "procedural:80001", 6, 20.0)
+    assert reflight_mismatches(results, kept, 20.0) == ([], 2)
