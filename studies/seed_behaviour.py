@@ -27,6 +27,7 @@ import collections
 import numpy as np
 
 from trial_detail import read_trials
+from vertinav.eval.seed_table import split_method
 
 BEHAVIOURS = ("crashes", "stays", "advances", "shuttles")
 
@@ -64,8 +65,7 @@ def counts(lines: list[dict]) -> dict[str, collections.Counter]:
     """Per group (the run name without ``_s<seed>``), how many runs show each behaviour."""
     out: dict[str, collections.Counter] = {}
     for d in lines:
-        group = d["run"].rsplit("_s", 1)[0]
-        out.setdefault(group, collections.Counter())[d["behaviour"]] += 1
+        out.setdefault(split_method(d["run"])[0], collections.Counter())[d["behaviour"]] += 1
     return out
 
 

@@ -363,6 +363,7 @@ def test_the_committed_validation_table_is_rebuilt_from_the_kept_trials(tmp_path
     assert scores == {"default": (35.1, 57.0, 5), "literal": (29.5, 35.3, 2), "combined": (82.7, 79.6, 20)}
     assert table["choice"] == "combined" and table["tied"] == ["combined"]
 
+
 def test_the_resets_ablations_checkpoint_flies_its_kept_trials():
     """docs/training.md's resets ablation: seed 1's slim final weights fly its first 6 kept trials on
     procedural:80001 again to 20 s; trials 0 and 5 collide before it (at 4.0 and 13.0 s), the same way."""
