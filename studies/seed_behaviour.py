@@ -26,7 +26,7 @@ import collections
 
 import numpy as np
 
-from trial_detail import read_trials
+from trial_detail import read_trials, summary
 from vertinav.eval.seed_table import split_method
 
 BEHAVIOURS = ("crashes", "stays", "advances", "shuttles")
@@ -48,16 +48,9 @@ def per_run(rows: list[dict]) -> list[dict]:
         runs[r["method"]].append(r)
     out = []
     for method, rs in runs.items():
-        col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
-        actions = col("n_forward") + col("n_turn") + col("n_climb") + col("n_descend")
-        total = max(actions.sum(), 1.0)
-        td, net = col("travel_distance").mean(), np.abs(col("net_progress")).mean()
-        collisions = sum(r["end"] == "collision" for r in rs)
-        out.append({"run": method, "trials": len(rs), "td": td, "t": col("flight_time").mean(), "net": net,
-                    "bars": col("bars_crossed").mean(), "collisions": collisions,
-                    "forward": col("n_forward").sum() / total,
-                    "vertical": (col("n_climb").sum() + col("n_descend").sum()) / total,
-                    "behaviour": behaviour(td, net, collisions, len(rs))})
+        line = {"run": method, **summary(rs)}
+        line["behaviour"] = behaviour(line["td"], line["net"], line["collisions"], line["trials"])
+        out.append(line)
     return out
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("travel_distance", "flight_time", "net_progress", "bars_crossed")
+COLUMNS = ("travel_distance", "flight_time", "net_progress", "bars_crossed", "n_forward", "n_turn", "n_climb", "n_descend")
 
 
 def read_trials(paths, trials: int | None = None, maps=None) -> list[dict]:
@@ -40,13 +40,20 @@ def detail(rows: list[dict]) -> list[dict]:
     groups = collections.defaultdict(list)
     for r in rows:
         groups[(r.get("source", ""), r["map"], r["method"])].append(r)
-    out = []
-    for (source, map_name, method), rs in groups.items():
-        col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
-        out.append({"source": source, "map": map_name, "method": method, "trials": len(rs), "td": col("travel_distance").mean(),
-                    "t": col("flight_time").mean(), "net": np.abs(col("net_progress")).mean(),
-                    "bars": col("bars_crossed").mean(), "collisions": sum(r["end"] == "collision" for r in rs)})
-    return out
+    return [{"source": source, "map": map_name, "method": method, **summary(rs)}
+            for (source, map_name, method), rs in groups.items()]
+
+
+def summary(rs: list[dict]) -> dict:
+    """Trials, mean TD, T, |net progress| and bars crossed, the collision count and the action shares of ``rs``."""
+    col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
+    actions = col("n_forward") + col("n_turn") + col("n_climb") + col("n_descend")
+    total = max(actions.sum(), 1.0)
+    return {"trials": len(rs), "td": col("travel_distance").mean(), "t": col("flight_time").mean(),
+            "net": np.abs(col("net_progress")).mean(), "bars": col("bars_crossed").mean(),
+            "collisions": sum(r["end"] == "collision" for r in rs),
+            "forward": col("n_forward").sum() / total,
+            "vertical": (col("n_climb").sum() + col("n_descend").sum()) / total}
 
 
 def markdown(lines: list[dict]) -> str:
