@@ -3,13 +3,15 @@
     python benchmarks/train_throughput.py [--frames 3000] [--config-name d3qn] [key=value ...]
     python benchmarks/train_throughput.py --against fbf9df7 [--rounds 2]   # side by side with a git revision
     python benchmarks/train_throughput.py --against fbf9df7 --here network.geometry=patch4   # a key REV lacks
+    python benchmarks/train_throughput.py --against fbf9df7 --here optim.updates_per_batch=8   # at REV's UTD 0.5
 
 Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short
 stretch and times env stepping, policy inference, replay sampling and learning
 separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``. With ``--against REV`` the
 same measurement runs on the code of ``REV`` (a temporary ``git worktree``) and on this
 checkout in alternating subprocesses, and the last line adds ``ratio=<this / REV>`` (median
-frames/s of the rounds): a shared, noisy machine slows both alike. ``--here KEY=VALUE`` overrides
+frames/s of the rounds): a shared, noisy machine slows both alike. The two sides must take as many
+gradient steps a frame (the update-to-data ratio), or it stops before printing a ratio. ``--here KEY=VALUE`` overrides
 (repeatable) apply to this checkout's runs only: a setting the older revision does not have.
 """
 
@@ -40,15 +42,26 @@ STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _frames_per_s(code_root: Path, argv: list[str]) -> float:
-    """Run this benchmark (the copy in ``code_root``) in a subprocess on the package in ``code_root``."""
+def _frames_per_s(code_root: Path, argv: list[str]) -> tuple[float, float]:
+    """Run this benchmark (the copy in ``code_root``) in a subprocess on the package in ``code_root``.
+
+    Returns its frames/s and its gradient steps per frame (from the ``frames=`` and ``updates=`` it prints)."""
     env = dict(os.environ, PYTHONPATH=str(code_root))
     out = subprocess.run([sys.executable, str(code_root / "benchmarks" / "train_throughput.py"), *argv],
                          cwd=code_root, env=env, capture_output=True, text=True, timeout=3600)
     if out.returncode != 0:
         raise SystemExit(f"benchmark in {code_root} failed:\n{out.stderr[-2000:]}")
     print(out.stdout.strip().splitlines()[-1], f"({code_root.name})", flush=True)
-    return float(re.search(r"frames_per_s=([0-9.]+)", out.stdout.strip().splitlines()[-1]).group(1))
+    frames, updates = (int(re.search(rf" {k}=([0-9]+)", out.stdout).group(1)) for k in ("frames", "updates"))
+    return float(re.search(r"frames_per_s=([0-9.]+)", out.stdout.strip().splitlines()[-1]).group(1)), updates / frames
+
+
+def same_ratio(ours: float, theirs: float, rev: str) -> None:
+    """Frames/s compare only at one update-to-data ratio: refuse a ratio of two different ones."""
+    if abs(ours - theirs) > 1e-9:
+        raise SystemExit(f"this checkout took {ours:.4f} gradient steps a frame and {rev} {theirs:.4f}: frames/s "
+                         f"compare only at one update-to-data ratio; set optim.updates_per_batch (for both) or "
+                         f"--here optim.updates_per_batch=N (for this checkout)")
 
 
 def against(rev: str, rounds: int, argv: list[str], here: list[str] = ()):
@@ -59,8 +72,11 @@ def against(rev: str, rounds: int, argv: list[str], here: list[str] = ()):
         try:
             ours, theirs = [], []
             for _ in range(rounds):
-                theirs.append(_frames_per_s(tree, argv))
-                ours.append(_frames_per_s(ROOT, [*argv, *here]))
+                rate, theirs_utd = _frames_per_s(tree, argv)
+                theirs.append(rate)
+                rate, ours_utd = _frames_per_s(ROOT, [*argv, *here])
+                ours.append(rate)
+                same_ratio(ours_utd, theirs_utd, rev)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
     a, b = statistics.median(ours), statistics.median(theirs)

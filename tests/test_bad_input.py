@@ -695,3 +695,22 @@ def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
         assert __import__("re").search(match, str(code)), code
     else:
         assert code == 2 and "error:" in capsys.readouterr().err
+
+
+def test_the_training_benchmark_refuses_a_ratio_of_two_update_to_data_ratios(monkeypatch, capsys):
+    """``--against REV``: frames/s of two revisions compare at one update-to-data ratio only; a REV that takes
+    8 gradient steps per 16 frames against a checkout that takes 4 stops before any ratio is printed."""
+    bench = _script("benchmarks/train_throughput.py")
+    bench.same_ratio(0.5, 0.5, "fbf9df7")  # the same ratio passes
+    with pytest.raises(SystemExit, match=r"0\.2500 gradient steps a frame and fbf9df7 0\.5000.*--here "
+                                         r"optim\.updates_per_batch=N"):
+        bench.same_ratio(0.25, 0.5, "fbf9df7")
+    printed = "config=d3qn overrides=['optim.updates_per_batch=4'] envs=4 frames=1008 updates=248 net_params=1\n" \
+              "frames_per_s=105.0 updates_per_s=26.2\n"
+
+    class Done:
+        returncode, stdout, stderr = 0, printed, ""
+
+    monkeypatch.setattr(bench.subprocess, "run", lambda *a, **k: Done())
+    assert bench._frames_per_s(ROOT, []) == (105.0, 248 / 1008)
+    assert "frames_per_s=105.0" in capsys.readouterr().out
