@@ -22,9 +22,13 @@ STUDIES = ROOT / "studies" / "config"
 FILES = sorted(KEPT.glob("*.pt"))
 
 
+# the protocol's sweep trains every row at UTD 0.5, the recipe's ratio when the runs were made (docs/table1_protocol.md)
+PROTOCOL_OVERRIDES = ["optim.updates_per_batch=8"]
+
+
 def row_recipe(row: str, seed: int) -> dict:
     """The row's training config at ``seed``, composed by the protocol's sweep (``--config-dir studies/config``)."""
-    cfg = load_script("recipes/sweep.py").compose(STUDIES, row, [f"seed={seed}"], str(STUDIES))
+    cfg = load_script("recipes/sweep.py").compose(STUDIES, row, [f"seed={seed}", *PROTOCOL_OVERRIDES], str(STUDIES))
     return OmegaConf.to_container(cfg, resolve=True)
 
 

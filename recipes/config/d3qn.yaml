@@ -56,7 +56,8 @@ optim:
   lr: 2.5e-4
   max_grad_norm: 10.0
   batch_size: 32           # lineage: 16-32
-  updates_per_batch: 8     # gradient steps per 16-frame batch: update-to-data ratio 0.5
+  updates_per_batch: 4     # gradient steps per 16-frame batch: update-to-data ratio 0.25 (DQN's one step per
+                           # 4 frames); chosen on the validation maps over ten seeds (docs/training.md)
   reset_interval: 0        # gradient steps between shrink-and-perturb resets (BBF); 0: none
   reset_shrink: 0.5        # theta <- 0.5 theta + 0.5 fresh init at each reset
 

@@ -20,3 +20,5 @@ env:
       - swept_path: {half_width: 0.5}
       - face_toward_cruise: {min_span_deg: 36}
     terminate_on_lidar: false
+optim:
+  updates_per_batch: 8    # update-to-data ratio 0.5, as its kept results were trained (the recipe's 0.25 came after)

@@ -10,3 +10,5 @@ env:
   env:
     reward_readings: []    # a list replaces d3qn.yaml's whole
     terminate_on_lidar: true
+optim:
+  updates_per_batch: 8    # update-to-data ratio 0.5, as its kept results were trained (the recipe's 0.25 came after)

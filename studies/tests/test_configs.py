@@ -24,12 +24,14 @@ COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_pa
 CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
 # they flew the camera's own size: the recipes' default image was null (the camera's size) then, 24 x 32 now
 NATIVE = ["env.image.size=null"]
-NAMED = [("combined", "d3qn", NATIVE + COMBINED), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64),
-         ("baseline_cam64", "baseline", NATIVE + CAM64),
+# and they took 8 gradient steps per 16 frames (UTD 0.5), the recipes' 4 (UTD 0.25) came after
+UTD05 = ["optim.updates_per_batch=8"]
+NAMED = [("combined", "d3qn", NATIVE + COMBINED + UTD05), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64 + UTD05),
+         ("baseline_cam64", "baseline", NATIVE + CAM64 + UTD05),
          # the protocol's readings 1 and 2 (docs/table1_protocol.md); 3, the chosen, is d3qn.yaml's
-         ("literal", "d3qn", ["env.env.reward_readings=[]", "env.env.terminate_on_lidar=true"]),
+         ("literal", "d3qn", ["env.env.reward_readings=[]", "env.env.terminate_on_lidar=true", *UTD05]),
          ("clearance_cruise", "d3qn", ["env.env.reward_readings=[clearance_gating,cruise_altitude]",
-                                       "env.env.terminate_on_lidar=true"])]
+                                       "env.env.terminate_on_lidar=true", *UTD05])]
 
 
 def compose_study(name: str):

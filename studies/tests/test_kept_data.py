@@ -313,6 +313,13 @@ ABLATIONS = {
         ["combined.csv", "reset.csv"], [], ("reset", "combined"), {
             "travel_distance": ["| all maps | 0.47 | 3 and 3 seeds | 0.08-0.88 |"],
             "abs_net_progress": ["| all maps | 0.48 | 3 and 3 seeds | 0.07-0.89 |"]}),
+    "the update-to-data ratio 0.25 (the recipe's), seeds 0-8, against the recipe's ten seeds at 0.5": (
+        ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
+         "combined_s9.csv", "utd4.csv"], [], ("utd4", "combined"), {
+            "travel_distance": ["| all maps | utd4 | s0 84.1, s1 72.2, s2 84.1, s3 51.6, s4 53.0, s5 85.0, s6 94.2, "
+                                "s7 61.6, s8 54.0 | 71.1 |", "| all maps | 1.01 | 9 and 10 seeds | 0.81-1.25 |"],
+            "abs_net_progress": ["| all maps | utd4 | s0 73.2, s1 76.3, s2 91.2, s3 46.4, s4 52.4, s5 86.7, s6 97.3, "
+                                 "s7 67.1, s8 57.9 | 72.1 |", "| all maps | 1.02 | 9 and 10 seeds | 0.80-1.29 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -321,7 +328,8 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "literal.csv": (3 * 3 * 12, 2), "combined_s3-4.csv": (2 * 3 * 12, 14),
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
-                    "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20)}
+                    "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
+                    "utd4.csv": (9 * 3 * 12, 65)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -373,3 +381,14 @@ def test_the_resets_ablations_checkpoint_flies_its_kept_trials():
     assert len(kept) == 12
     results = refly(ROOT / "checkpoints" / "validation" / "reset_s1.pt", "reset_s1", "procedural:80001", 6, 20.0)
     assert reflight_mismatches(results, kept, 20.0) == ([], 2)
+
+
+def test_the_update_to_data_ablations_checkpoint_flies_its_kept_trials():
+    """docs/training.md's update-to-data ratio ablation (the recipe's 0.25): seed 4's slim final weights fly its
+    first 3 kept trials on procedural:80001 again to 50 s; trials 0 and 2 collide before it (at 48.8 and 32.6 s)."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = kept_trials(VALIDATION / "utd4.csv", "utd4_s4", "procedural:80001")
+    assert len(kept) == 12
+    results = refly(ROOT / "checkpoints" / "validation" / "utd4_s4.pt", "utd4_s4", "procedural:80001", 3, 50.0)
+    assert reflight_mismatches(results, kept, 50.0) == ([], 2)
