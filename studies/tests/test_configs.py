@@ -93,12 +93,15 @@ def test_the_simulator_flies_the_named_readings(config_name, readings):
 
 def test_the_recipe_trains_the_reading_the_validation_table_chose():
     """recipes/config/d3qn.yaml flies the reading docs/results/validation.json chose: the combined one at 24 x 32,
-    which is what the validation stage trained (studies/config/combined.yaml with env.image.size=[24,32])."""
+    which is what the validation stage trained (studies/config/combined.yaml with env.image.size=[24,32]), at the
+    update-to-data ratio chosen since (0.25: 4 gradient steps per 16 frames; the stage trained at 0.5)."""
     import json
 
     chosen = json.loads((ROOT / "docs" / "results" / "validation.json").read_text())["choice"]
     assert chosen == "combined"
     recipe, stage = compose_recipe("d3qn", []), compose_study("combined")
+    assert (recipe.optim.updates_per_batch, stage.optim.updates_per_batch) == (4, 8)
     stage.env.image.size = [24, 32]
+    stage.optim.updates_per_batch = 4
     stage.name = recipe.name
     assert recipe == stage and recipe.env.env.terminate_on_lidar is False
