@@ -313,13 +313,14 @@ ABLATIONS = {
         ["combined.csv", "reset.csv"], [], ("reset", "combined"), {
             "travel_distance": ["| all maps | 0.47 | 3 and 3 seeds | 0.08-0.88 |"],
             "abs_net_progress": ["| all maps | 0.48 | 3 and 3 seeds | 0.07-0.89 |"]}),
-    "the update-to-data ratio 0.25 (the recipe's), seeds 0-8, against the recipe's ten seeds at 0.5": (
+    "the update-to-data ratio 0.25 (the recipe's), seeds 0-9, against the recipe's ten seeds at 0.5": (
         ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
          "combined_s9.csv", "utd4.csv"], [], ("utd4", "combined"), {
             "travel_distance": ["| all maps | utd4 | s0 84.1, s1 72.2, s2 84.1, s3 51.6, s4 53.0, s5 85.0, s6 94.2, "
-                                "s7 61.6, s8 54.0 | 71.1 |", "| all maps | 1.01 | 9 and 10 seeds | 0.81-1.25 |"],
+                                "s7 61.6, s8 54.0, s9 100.1 | 74.0 |", "| all maps | 1.05 | 10 and 10 seeds | 0.84-1.30 |"],
             "abs_net_progress": ["| all maps | utd4 | s0 73.2, s1 76.3, s2 91.2, s3 46.4, s4 52.4, s5 86.7, s6 97.3, "
-                                 "s7 67.1, s8 57.9 | 72.1 |", "| all maps | 1.02 | 9 and 10 seeds | 0.80-1.29 |"]}),
+                                 "s7 67.1, s8 57.9, s9 108.8 | 75.7 |",
+                                 "| all maps | 1.07 | 10 and 10 seeds | 0.84-1.36 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -329,7 +330,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
-                    "utd4.csv": (9 * 3 * 12, 65)}
+                    "utd4.csv": (10 * 3 * 12, 65)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
