@@ -24,8 +24,6 @@ from __future__ import annotations
 import argparse
 import collections
 
-import numpy as np
-
 from trial_detail import read_trials, summary
 from vertinav.eval.seed_table import split_method
 
