@@ -321,6 +321,12 @@ ABLATIONS = {
             "abs_net_progress": ["| all maps | utd4 | s0 73.2, s1 76.3, s2 91.2, s3 46.4, s4 52.4, s5 86.7, s6 97.3, "
                                  "s7 67.1, s8 57.9, s9 108.8 | 75.7 |",
                                  "| all maps | 1.07 | 10 and 10 seeds | 0.84-1.36 |"]}),
+    "the update-to-data ratio 0.25, seeds 0-9, against 0.5 at equal training time (seeds 1-3 at 90k frames)": (
+        ["utd4.csv", "utd8_equal_time.csv"], [], ("utd4", "utd8t"), {
+            "travel_distance": ["| all maps | utd8t | s1 45.7, s2 70.5, s3 26.0 | 47.4 |",
+                                "| all maps | 1.56 | 10 and 3 seeds | 1.04-2.75 |"],
+            "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0 | 44.6 |",
+                                 "| all maps | 1.70 | 10 and 3 seeds | 1.06-3.07 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -330,7 +336,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
-                    "utd4.csv": (10 * 3 * 12, 65)}
+                    "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (3 * 3 * 12, 9)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -393,3 +399,26 @@ def test_the_update_to_data_ablations_checkpoint_flies_its_kept_trials():
     assert len(kept) == 12
     results = refly(ROOT / "checkpoints" / "validation" / "utd4_s4.pt", "utd4_s4", "procedural:80001", 3, 50.0)
     assert reflight_mismatches(results, kept, 50.0) == ([], 2)
+
+
+@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.46 | 3/3 | 1.19-1.98 |"),
+                                          ("abs_net_progress", "| all maps | 1.60 | 3/3 | 1.27-2.02 |")])
+def test_the_equal_time_pairs_of_the_update_to_data_ratio_give_their_figures(metric, line):
+    """docs/training.md: seeds 1-3 trained side by side at 0.25 and 0.5; 0.25 at 150k frames against 0.5 at
+    the 90k frames it had reached in the same training time, seed paired with seed."""
+    import compare_seeds
+
+    text = compare_seeds.main([str(VALIDATION / "utd4.csv"), str(VALIDATION / "utd8_equal_time.csv"),
+                               "--pair", "utd4", "utd8t", "--all-maps", "--metric", metric])
+    assert line in text
+
+
+def test_the_equal_time_snapshot_flies_its_kept_trials():
+    """docs/training.md's equal-time row: seed 2's UTD 0.5 snapshot at 90k frames flies its first 5 kept trials on
+    procedural:80003 again to 35 s; trials 0 and 4 collide before it (at 33.4 and 19.2 s)."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = kept_trials(VALIDATION / "utd8_equal_time.csv", "utd8t_s2", "procedural:80003")
+    assert len(kept) == 12
+    results = refly(ROOT / "checkpoints" / "validation" / "utd8t_s2.pt", "utd8t_s2", "procedural:80003", 5, 35.0)
+    assert reflight_mismatches(results, kept, 35.0) == ([], 2)
