@@ -321,12 +321,12 @@ ABLATIONS = {
             "abs_net_progress": ["| all maps | utd4 | s0 73.2, s1 76.3, s2 91.2, s3 46.4, s4 52.4, s5 86.7, s6 97.3, "
                                  "s7 67.1, s8 57.9, s9 108.8 | 75.7 |",
                                  "| all maps | 1.07 | 10 and 10 seeds | 0.84-1.36 |"]}),
-    "the update-to-data ratio 0.25, seeds 0-9, against 0.5 at equal training time (seeds 1-3 at 90k frames)": (
+    "the update-to-data ratio 0.25, seeds 0-9, against 0.5 at equal training time (seeds 1-4 at 90k frames)": (
         ["utd4.csv", "utd8_equal_time.csv"], [], ("utd4", "utd8t"), {
-            "travel_distance": ["| all maps | utd8t | s1 45.7, s2 70.5, s3 26.0 | 47.4 |",
-                                "| all maps | 1.56 | 10 and 3 seeds | 1.04-2.75 |"],
-            "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0 | 44.6 |",
-                                 "| all maps | 1.70 | 10 and 3 seeds | 1.06-3.07 |"]}),
+            "travel_distance": ["| all maps | utd8t | s1 45.7, s2 70.5, s3 26.0, s4 14.9 | 39.3 |",
+                                "| all maps | 1.88 | 10 and 4 seeds | 1.18-3.77 |"],
+            "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0, s4 14.1 | 36.9 |",
+                                 "| all maps | 2.05 | 10 and 4 seeds | 1.23-4.18 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -336,7 +336,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
-                    "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (3 * 3 * 12, 9)}
+                    "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (4 * 3 * 12, 9)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -401,10 +401,10 @@ def test_the_update_to_data_ablations_checkpoint_flies_its_kept_trials():
     assert reflight_mismatches(results, kept, 50.0) == ([], 2)
 
 
-@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.46 | 3/3 | 1.19-1.98 |"),
-                                          ("abs_net_progress", "| all maps | 1.60 | 3/3 | 1.27-2.02 |")])
+@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.66 | 4/4 | 1.28-2.56 |"),
+                                          ("abs_net_progress", "| all maps | 1.80 | 4/4 | 1.38-2.92 |")])
 def test_the_equal_time_pairs_of_the_update_to_data_ratio_give_their_figures(metric, line):
-    """docs/training.md: seeds 1-3 trained side by side at 0.25 and 0.5; 0.25 at 150k frames against 0.5 at
+    """docs/training.md: seeds 1-4 trained side by side at 0.25 and 0.5; 0.25 at 150k frames against 0.5 at
     the 90k frames it had reached in the same training time, seed paired with seed."""
     import compare_seeds
 
