@@ -32,7 +32,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torchrl.envs import RewardSum
 
-from vertinav.training.builders import make_learner, make_replay, make_train_env
+from vertinav.training.builders import make_learner, make_loss_fn, make_replay, make_train_env
 from vertinav.training.config import validate
 from vertinav.training.learner import gradient_step
 
@@ -118,6 +118,7 @@ def main():
     device = torch.device(cfg.device)  # device=cuda: learner and inference on the GPU, env on the CPU (as the recipe)
     on_cpu = device.type == "cpu"
     net, actor, policy, loss_module, updater, opt = make_learner(cfg, env, device)  # the recipe's learner
+    loss_fn = make_loss_fn(cfg.loss, loss_module, net)  # DQNLoss, or the same loss from its tensors (loss.impl)
     policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
     # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
     rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
@@ -147,7 +148,7 @@ def main():
             a = time.perf_counter()
             sample = rb.sample() if on_cpu else rb.sample().to(device)
             b = time.perf_counter()
-            gradient_step(loss_module, opt, updater, sample, cfg.optim.max_grad_norm)
+            gradient_step(loss_fn, opt, updater, sample, cfg.optim.max_grad_norm)
             c = time.perf_counter()
             t["sample"] += b - a
             t["learn"] += c - b

@@ -21,8 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import RewardSum
 
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
-from vertinav.training.builders import (make_eval_env, make_learner, make_logger, make_model, make_replay,
-                                        make_train_env)
+from vertinav.training.builders import (make_eval_env, make_learner, make_logger, make_loss_fn, make_model,
+                                        make_replay, make_train_env)
 from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state, to_cpu)
@@ -116,6 +116,7 @@ def train(cfg: DictConfig, stop: StopRequest):
             load_buffer(buffer, run.path, ckpt["buffer"])
         else:  # refill the empty buffer (with the current policy) before learning again
             learn_from = counters["frames"] + int(cfg.collector.init_random_frames)
+    loss_fn = make_loss_fn(cfg.loss, loss_module, net)  # DQNLoss, or the same loss from its tensors (loss.impl)
     # a resume without the drones' states re-seeds the env from its progress (still a function of the seed)
     env.set_seed(seed if ckpt is None or ckpt.get("env") else seed + counters["frames"])
 
@@ -190,7 +191,7 @@ def train(cfg: DictConfig, stop: StopRequest):
             for _ in range(int(cfg.optim.updates_per_batch)):
                 batch = buffer.sample()
                 batch = batch if device.type == "cpu" else batch.to(device, non_blocking=True)
-                loss = gradient_step(loss_module, optimizer, target_updater, batch, cfg.optim.max_grad_norm)
+                loss = gradient_step(loss_fn, optimizer, target_updater, batch, cfg.optim.max_grad_norm)
                 counters["updates"] += 1
                 if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
                     shrink_and_perturb(net, float(cfg.optim.reset_shrink))

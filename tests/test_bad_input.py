@@ -679,6 +679,11 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/train_throughput.py", ["--here", "network.geometry=patch4"], "--here applies with --against only"),
     ("benchmarks/recipe_throughput.py", ["--frames", "100"], None),
     ("benchmarks/recipe_throughput.py", ["--variant", "no name"], None),
+    ("benchmarks/recipe_throughput.py", ["--against-overrides", "threads=1"], None),
+    ("benchmarks/recipe_throughput.py", ["--against", "no-such-revision-xyz", "--frames", "400", "--rounds", "1"],
+     "--against no-such-revision-xyz"),
+    ("benchmarks/recipe_throughput.py", ["--against", "HEAD", "--variant", "HEAD=threads=1"],
+     None),
     ("benchmarks/train_throughput.py", ["network.geometry=patch8"], r"network.geometry='patch8': must be"),
 ])
 def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
@@ -695,6 +700,25 @@ def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
         assert __import__("re").search(match, str(code)), code
     else:
         assert code == 2 and "error:" in capsys.readouterr().err
+
+
+def test_the_recipe_benchmark_reads_the_whole_run_s_logged_rate_and_refuses_two_ratios(monkeypatch, tmp_path):
+    """A recipe run's rate is the frames/s it logged for the whole run (unrounded; a revision's closing line
+    rounds its seconds), the closing line's otherwise; variants of two update-to-data ratios give no ratio."""
+    bench = _script("benchmarks/recipe_throughput.py")
+
+    class Done:
+        returncode, stderr = 0, ""
+        stdout = "done: 400 frames, 104 updates, 3 episodes; collect 1s, learn 3s; checkpoint x\n"
+
+    monkeypatch.setattr(bench.subprocess, "run", lambda *a, **k: Done())
+    assert bench.run([], 400, tmp_path) == (100.0, 104 / 400)  # no log: 400 frames over 1 + 3 s
+    (tmp_path / "logs" / "scalars").mkdir(parents=True)
+    (tmp_path / "logs" / "scalars" / "frames_per_s.csv").write_text("200,90.5\n400,97.25\n")
+    assert bench.run([], 400, tmp_path) == (97.25, 104 / 400)
+    bench.same_ratio({"fbf9df7": 0.5, "fast": 0.5})
+    with pytest.raises(SystemExit, match=r"fast took 0\.2500 gradient steps a frame and fbf9df7 0\.5000"):
+        bench.same_ratio({"fbf9df7": 0.5, "fast": 0.25})
 
 
 def test_the_training_benchmark_refuses_a_ratio_of_two_update_to_data_ratios(monkeypatch, capsys):

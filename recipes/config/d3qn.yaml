@@ -51,6 +51,7 @@ loss:
   hard_update_period: 1000
   loss_function: smooth_l1 # Huber
   n_steps: 3               # n-step returns (1 = the paper's one-step target, Eq. 5)
+  impl: torchrl            # torchrl (DQNLoss) | direct: the same loss from the tensors (docs/training.md)
 
 optim:
   lr: 2.5e-4

@@ -17,6 +17,7 @@ from torchrl.record.loggers import get_logger
 from vertinav.envs import make_env
 from vertinav.modules import make_egreedy, make_q_network, make_qvalue_actor
 from vertinav.objectives import make_d3qn_loss
+from vertinav.objectives.direct import LOSS_IMPLS, DirectDQNLoss
 from vertinav.training.augment import RandomShift
 from vertinav.training.config import ConfigError
 
@@ -92,6 +93,19 @@ def make_loss(actor, loss_cfg):
     c = to_dict(loss_cfg)
     return make_d3qn_loss(actor, gamma=c["gamma"], tau=c["tau"], target_update=c["target_update"],
                           hard_update_period=c["hard_update_period"], loss_function=c["loss_function"])
+
+
+def make_loss_fn(loss_cfg, loss_module, net):
+    """What the learner calls for the loss: ``loss_module`` itself (``loss.impl=torchrl``, TorchRL's
+    ``DQNLoss``) or :class:`~vertinav.objectives.direct.DirectDQNLoss` over its parameters
+    (``loss.impl=direct``: the same loss to float rounding, fewer calls). Either way the parameters, the
+    target updater, the optimiser and the checkpoints are ``loss_module``'s."""
+    impl = str(to_dict(loss_cfg).get("impl", "torchrl"))
+    if impl == "torchrl":
+        return loss_module
+    if impl == "direct":
+        return DirectDQNLoss(loss_module, net)
+    raise ValueError(f"loss.impl={impl!r}: must be one of {', '.join(LOSS_IMPLS)}")
 
 
 def make_optimizer(loss_module, optim_cfg) -> torch.optim.Adam:

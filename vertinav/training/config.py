@@ -88,6 +88,8 @@ class LossConfig:
     hard_update_period: int = _key("gradient steps between hard target copies", ">= 1")
     loss_function: str = _key("TD loss: 'smooth_l1' (Huber), 'l2' or 'l1'", "'smooth_l1', 'l2' or 'l1'")
     n_steps: int = _key("n-step returns (1: the paper's one-step target, Eq. 5)", ">= 1")
+    impl: str = _opt("torchrl", "what computes the loss: 'torchrl' (TorchRL's DQNLoss) or 'direct' (the same loss "
+                                "from the tensors, vertinav.objectives.direct; equal to 1e-6)", "'torchrl' or 'direct'")
 
 
 @dataclass
@@ -187,9 +189,11 @@ def register() -> None:
     ConfigStore.instance().store(group=SCHEMA_GROUP, name=SCHEMA_NAME, node=TrainConfig, package="_global_")
 
 
-# Keys a resumed run may change: they steer logging, the run's length, checkpointing and the CPU
-# threads, not what is learned from a given frame. A resume that changes any other key is refused.
-RESUMABLE_KEYS = ("name", "run_dir", "threads", "device", "logger", "collector.total_frames", "checkpoint")
+# Keys a resumed run may change: they steer logging, the run's length, checkpointing, the CPU
+# threads and what computes the loss (loss.impl: the same loss to float rounding), not what is learned
+# from a given frame. A resume that changes any other key is refused.
+RESUMABLE_KEYS = ("name", "run_dir", "threads", "device", "logger", "collector.total_frames", "checkpoint",
+                  "loss.impl")
 
 
 # ------------------------------------------------------------------------------------- the schema's keys
@@ -335,6 +339,7 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "loss.hard_update_period": _ge(1),
     "loss.loss_function": _one_of("smooth_l1", "l2", "l1"),
     "loss.n_steps": _ge(1),
+    "loss.impl": _one_of("torchrl", "direct"),
     "optim.lr": lambda v: _num(v) and math.isfinite(v) and v > 0,
     "optim.max_grad_norm": _gt(0),
     "optim.batch_size": _ge(1),
