@@ -39,6 +39,9 @@ from vertinav.training.rundir import RunDir
 
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
                ("next", "truncated")]
+# what the loop reads of a batch: the stored keys and the logged episode ends and reward terms (a remote
+# collector sends back only these: the raw depth, Lidar and pose would cost their deserialisation every batch)
+READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance"), ("next", "reward_terms")]
 
 
 def load_weights(module: torch.nn.Module, state: dict, what: str, path):
@@ -127,7 +130,7 @@ def train(cfg: DictConfig, stop: StopRequest):
     remote = cfg.collector.backend == "ray"  # remote collectors, each with envs of its own (docs/scale-out.md)
     collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
                                frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
-                               policy_device=device)
+                               policy_device=device, keys=READ_KEYS)
     if not remote and ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks, n-step window
         load_env_state(env, ckpt["env"])
         load_collector_state(collector, ckpt["collector"])
@@ -162,6 +165,10 @@ def train(cfg: DictConfig, stop: StopRequest):
         prune_dumps(run.path, keep=dump and dump["dir"])  # the dumps older checkpoints named
 
     timers = {"collect": 0.0, "learn": 0.0}
+    # the loop's settings read once: an OmegaConf lookup costs more than a Python attribute, every batch
+    updates_per_batch, max_grad_norm = int(cfg.optim.updates_per_batch), float(cfg.optim.max_grad_norm)
+    log_every, eval_every = int(cfg.logger.log_interval), int(cfg.logger.eval_interval)
+    save_every, save_seconds = int(cfg.checkpoint.interval), 60.0 * float(cfg.checkpoint.interval_minutes)
     progress = Progress(total, counters["frames"], counters["updates"], learn_from)
     for note in run.notes:
         progress.write(note)
@@ -188,10 +195,10 @@ def train(cfg: DictConfig, stop: StopRequest):
             window[f"term_{k}"].append(float(data["next", "reward_terms", k].mean()))
 
         if counters["frames"] >= learn_from and len(buffer):
-            for _ in range(int(cfg.optim.updates_per_batch)):
+            for _ in range(updates_per_batch):
                 batch = buffer.sample()
                 batch = batch if device.type == "cpu" else batch.to(device, non_blocking=True)
-                loss = gradient_step(loss_fn, optimizer, target_updater, batch, cfg.optim.max_grad_norm)
+                loss = gradient_step(loss_fn, optimizer, target_updater, batch, max_grad_norm)
                 counters["updates"] += 1
                 if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
                     shrink_and_perturb(net, float(cfg.optim.reset_shrink))
@@ -208,7 +215,7 @@ def train(cfg: DictConfig, stop: StopRequest):
         timers["learn"] += t_last - t0
 
         frames = counters["frames"]
-        if crossed(before, frames, int(cfg.logger.log_interval)):
+        if crossed(before, frames, log_every):
             elapsed = sum(timers.values())
             metrics = {"eps": float(policy[-1].eps), "episodes": counters["episodes"],
                        "updates": counters["updates"],
@@ -224,7 +231,7 @@ def train(cfg: DictConfig, stop: StopRequest):
             if "episode_return" in metrics:  # episodes ended in this window
                 progress.set(ret=f"{metrics['episode_return']:.1f}", td=f"{metrics['episode_travel_distance']:.1f} m")
             window = {k: [] for k in window}
-        if eval_env is not None and crossed(before, frames, int(cfg.logger.eval_interval)):
+        if eval_env is not None and crossed(before, frames, eval_every):
             if eval_net is not net:
                 eval_net.load_state_dict(net.state_dict())
             trials = fly_greedy(eval_env, eval_actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
@@ -234,8 +241,8 @@ def train(cfg: DictConfig, stop: StopRequest):
             progress.set(eval=f"{cfg.logger.eval_map} {eval_td:.1f} m @ {frames}")
         progress.update(frames, counters["updates"])
 
-        by_frames = crossed(before, frames, int(cfg.checkpoint.interval)) or frames >= total
-        by_time = time.perf_counter() - last_save >= 60.0 * float(cfg.checkpoint.interval_minutes)
+        by_frames = crossed(before, frames, save_every) or frames >= total
+        by_time = time.perf_counter() - last_save >= save_seconds
         if by_frames or by_time or stop.requested:
             save(frames)
             last_save = time.perf_counter()

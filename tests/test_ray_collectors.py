@@ -161,6 +161,29 @@ def test_prefetch_needs_synchronous_ray_collectors(collector, rule):
         collector_settings(cfg.collector)
 
 
+def test_remote_collectors_send_back_only_the_keys_asked_for(local_ray):
+    """make_collector(keys=...): a remote batch holds those entries (a nested key with its sub-tree), equal to the
+    whole batch's; the recipe asks for what its loop reads."""
+    cfg = smoke_cfg(backend="ray", num_collectors=1, init_random_frames=0, total_frames=32, prefetch=True)
+    recipe = load_script("recipes/d3qn.py")
+    batches = {}
+    for name, keys in (("all", None), ("read", recipe.READ_KEYS)):
+        torch.manual_seed(0)
+        make_env, _, _, policy = build(cfg)
+        collector = make_collector(cfg, make_env, policy, seed=7, keys=keys)
+        batches[name] = [data for data in collector]  # (no len(): RayCollector has none)
+        collector.shutdown()
+    whole, read = batches["all"], batches["read"]
+    assert ("next", "depth") in whole[0].keys(True, True) and ("next", "lidar") in whole[0].keys(True, True)
+    terms = {k for k in whole[0].keys(True, True) if isinstance(k, tuple) and k[:2] == ("next", "reward_terms")}
+    want = {*(k if isinstance(k, str) else tuple(k) for k in recipe.STORED_KEYS), ("next", "episode_reward"),
+            ("next", "travel_distance"), *terms}
+    assert len(terms) >= 5 and set(read[0].keys(True, True)) == want
+    for a, b in zip(whole, read):
+        bad = [key for key in sorted(want, key=str) if not torch.equal(a[key], b[key])]
+        assert not bad, bad
+
+
 def test_ray_collection_is_a_function_of_the_seed(local_ray):
     cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=32)
     runs = []
@@ -168,9 +191,13 @@ def test_ray_collection_is_a_function_of_the_seed(local_ray):
         torch.manual_seed(0)  # the same initial weights
         make_env, _, _, policy = build(cfg)
         collector = make_collector(cfg, make_env, policy, seed=7)
-        runs.append(torch.cat([actions(d) for d in collector]))
+        runs.append([d for d in collector])
         collector.shutdown()
-    assert torch.equal(runs[0], runs[1])
+    assert len(runs[0]) == len(runs[1]) == 2
+    for a, b in zip(*runs):  # every entry: the actions, and the drones' poses, depth and rewards they lead to
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        bad = [k for k in a.keys(True, True) if not torch.equal(a[k], b[k])]
+        assert not bad, bad
 
 
 def _evaluate_module():

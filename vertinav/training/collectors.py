@@ -106,7 +106,8 @@ def train_env_fn(env_cfg) -> Callable:
 
 
 def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done: int = 0, seed: int | None = None,
-                   ray_init_config: dict | None = None, policy_device: str | torch.device = "cpu"):
+                   ray_init_config: dict | None = None, policy_device: str | torch.device = "cpu",
+                   keys: list | None = None):
     """The collector of a training run that has ``frames_done`` frames behind it.
 
     ``cfg``: the training config (reads ``cfg.collector`` and ``cfg.loss.n_steps``).
@@ -117,7 +118,9 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     ``seed + 1000003 * (i + 1)``; None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
     Ray is not running yet (TorchRL starts it then). ``policy_device``: where ``policy`` lives (the recipe's
     ``device``); the local collector steps the env on the CPU, moves each observation there for the policy
-    and stores the batch on the CPU. The Ray collectors act on CPU policies only.
+    and stores the batch on the CPU. The Ray collectors act on CPU policies only. ``keys``: the entries a remote
+    collector sends back (``TensorDict.select``; a nested key brings its whole sub-tree), None: every entry; the
+    local collector's batches stay whole (nothing is serialised).
     """
     c = collector_settings(cfg.collector)
     total = int(c["total_frames"]) - int(frames_done)
@@ -133,13 +136,14 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
                               frames_per_batch=int(c["frames_per_batch"]), total_frames=total,
                               init_random_frames=init_random, auto_register_policy_transforms=False, **where)
     else:
-        collector = _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed)
+        collector = _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed, keys)
     if seed is not None:
         collector.set_seed(int(seed))
     return collector
 
 
-def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed):
+def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed,
+                   keys: list | None = None):
     try:
         import ray  # noqa: F401
     except ImportError as err:
@@ -167,12 +171,16 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     placeholder = RayWeightUpdater(policy_weights=TensorDict(), remote_collectors=[])
     k = int(c["num_collectors"])
     env_fns = [make_env_fn if seed is None else
-               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1)) for i in range(k)]
+               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1), int(seed) + i)
+               for i in range(k)]
     options = {
         "frames_per_batch": int(c["frames_per_batch"]), "total_frames": total, "init_random_frames": init_random,
         "device": "cpu",
         # a batch leaves its actor as one buffer: pickling 41 tensors one by one costs ten times more
-        "collector_kwargs": {"auto_register_policy_transforms": False, "postproc": _consolidate},
+        "collector_kwargs": {"auto_register_policy_transforms": False,
+                             "postproc": _consolidate if keys is None else
+                             functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k
+                                                                     for k in keys])},
         "remote_configs": remote,
         "ray_init_config": dict(ray_init_config or {}),
         "weight_updater": placeholder,
@@ -189,15 +197,27 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     return collector
 
 
-def _seeded_env(make_env_fn, torch_seed: int):
-    """Runs in the remote collector: seed its torch generator, then build its env."""
+def _seeded_env(make_env_fn, torch_seed: int, env_seed: int):
+    """Runs in the remote collector: seed its torch generator, build its env and seed it.
+
+    The env is seeded here, before the collector's first reset: ``RayCollector.set_seed`` reaches the
+    remote collectors only after they have reset their envs, so without it the drones' first start
+    poses would come from an unseeded generator (the actions and everything after would still differ
+    from run to run)."""
     torch.manual_seed(torch_seed)
-    return make_env_fn()
+    env = make_env_fn()
+    env.set_seed(env_seed)
+    return env
 
 
 def _consolidate(td):
     """Runs in the remote collector: the batch's tensors packed into one storage (``TensorDict.consolidate``)."""
     return td.consolidate()
+
+
+def _select_consolidate(keys, td):
+    """Runs in the remote collector: only ``keys`` of the batch, packed into one storage."""
+    return td.select(*keys).consolidate()
 
 
 def _flatten_collectors(td):
