@@ -327,6 +327,14 @@ ABLATIONS = {
                                 "| all maps | 1.88 | 10 and 4 seeds | 1.18-3.77 |"],
             "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0, s4 14.1 | 36.9 |",
                                  "| all maps | 2.05 | 10 and 4 seeds | 1.23-4.18 |"]}),
+    "the fast learner (12 x 16, hidden 64, direct loss, collection beside learning), seeds 0-4, against the recipe's "
+    "ten seeds at 0.5": (
+        ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
+         "combined_s9.csv", "in12.csv"], [], ("in12", "combined"), {
+            "travel_distance": ["| all maps | in12 | s0 43.1, s1 100.5, s2 67.6, s3 75.3, s4 62.3 | 69.7 |",
+                                "| all maps | 0.99 | 5 and 10 seeds | 0.73-1.29 |"],
+            "abs_net_progress": ["| all maps | in12 | s0 45.2, s1 109.2, s2 53.9, s3 27.5, s4 65.6 | 60.3 |",
+                                 "| all maps | 0.85 | 5 and 10 seeds | 0.53-1.27 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -336,7 +344,8 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s5.csv": (3 * 12, 1), "combined_s6.csv": (3 * 12, 0),
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
-                    "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (4 * 3 * 12, 9)}
+                    "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (4 * 3 * 12, 9),
+                    "in12.csv": (5 * 3 * 12, 22)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -422,3 +431,26 @@ def test_the_equal_time_snapshot_flies_its_kept_trials():
     assert len(kept) == 12
     results = refly(ROOT / "checkpoints" / "validation" / "utd8t_s2.pt", "utd8t_s2", "procedural:80003", 5, 35.0)
     assert reflight_mismatches(results, kept, 35.0) == ([], 2)
+
+
+@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 0.96 | 2/5 | 0.62-1.51 |"),
+                                          ("abs_net_progress", "| all maps | 0.83 | 2/5 | 0.48-1.46 |")])
+def test_the_fast_learner_s_seed_pairs_give_their_figures(metric, line):
+    """docs/training.md, "The fast learner": seeds 0-4 at 12 x 16 against the recipe's seeds 0-4 at 0.5, paired."""
+    import compare_seeds
+
+    files = ["combined.csv", "combined_s3-4.csv", "in12.csv"]
+    text = compare_seeds.main([*(str(VALIDATION / f) for f in files), "--pair", "in12", "combined", "--all-maps",
+                               "--metric", metric])
+    assert line in text
+
+
+def test_the_fast_learner_flies_its_kept_trials():
+    """docs/training.md's fast learner: seed 2's slim weights fly their first 4 kept trials on procedural:80002 again
+    to 55 s; trials 2 and 3 collide before it (at 12.4 and 52.0 s)."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = kept_trials(VALIDATION / "in12.csv", "in12_s2", "procedural:80002")
+    assert len(kept) == 12
+    results = refly(ROOT / "checkpoints" / "validation" / "in12_s2.pt", "in12_s2", "procedural:80002", 4, 55.0)
+    assert reflight_mismatches(results, kept, 55.0) == ([], 2)
