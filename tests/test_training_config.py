@@ -17,7 +17,7 @@ from vertinav.training.config import (ConfigError, OptimConfig, TrainConfig, che
 
 ROOT = Path(__file__).resolve().parent.parent
 RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
-RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update"]
+RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update", "fast"]
 
 
 def compose_recipe(name="smoke", overrides=()):
@@ -33,6 +33,14 @@ def test_every_recipe_is_composed_on_the_schema_and_valid(name):
     for key in schema_keys():
         assert any(k == key or k.startswith(key + ".") for k in keys), key
     validate(cfg)
+
+
+def test_the_fast_recipe_is_the_trained_command():
+    """recipes/config/fast.yaml is the command its five seeds trained with (docs/training.md, "The fast learner")."""
+    trained = compose_recipe("d3qn", ["optim.updates_per_batch=8", "env.image.size=[12,16]", "network.hidden=64",
+                                      "loss.impl=direct", "collector.backend=ray", "collector.num_collectors=1",
+                                      "collector.prefetch=true", "threads=1", "name=d3qn_fast"])
+    assert OmegaConf.to_container(compose_recipe("fast")) == OmegaConf.to_container(trained)
 
 
 @pytest.mark.parametrize("name", ["combined", "combined_cam64", "baseline_cam64"])

@@ -1,0 +1,21 @@
+# The fast learner at update-to-data ratio 0.5: 3.37x fbf9df7's frames/s (docs/training.md, "The fast learner").
+# The recipe with 12 x 16 frames, a 64-unit head, the loss from the tensors and one Ray collector a batch ahead
+# of the learner; five seeds fly TD 0.99 (0.73-1.29) and net progress 0.85 (0.53-1.27) times the recipe's ten
+# at 0.5 on the validation maps. Not the default. Needs Ray: pip install -e ".[ray]".
+defaults:
+  - d3qn
+  - _self_
+name: d3qn_fast
+threads: 1                 # the learner keeps one core; the remote collector's drones step on the other
+env:
+  image: {size: [12, 16]}  # the 24 x 32 frames area-averaged once more
+network:
+  hidden: 64
+loss:
+  impl: direct             # DirectDQNLoss: DQNLoss's loss to 1e-6 (vertinav/objectives/direct.py)
+optim:
+  updates_per_batch: 8     # update-to-data ratio 0.5
+collector:
+  backend: ray
+  num_collectors: 1
+  prefetch: true           # batch k+1 collected while the learner learns from batch k
