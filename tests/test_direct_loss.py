@@ -4,7 +4,6 @@ exact)."""
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import pytest
@@ -90,7 +89,7 @@ def test_the_direct_loss_and_gradients_are_dqnloss_s_to_1e_6(n_step):
     assert target == {}  # the target's tensors are the DQNLoss's buffers, not trainable parameters
     diff = (net.conv1.weight - direct.target_net.conv1.weight).abs().max()
     assert diff > 1e-4, "the drift must make the target network differ from the online one"
-    assert set(online) == {n for n, _ in copy.deepcopy(net).named_parameters()}
+    assert len(online) == len(list(loss_module.value_network_params.values(True, True))) == 12
     _assert_equal_losses(net, loss_module, direct, _batch(n_step=n_step))
 
 
@@ -141,6 +140,25 @@ def test_a_network_that_is_not_the_loss_s_is_refused():
         DirectDQNLoss(single, net)
 
 
+def test_a_loss_it_does_not_compute_is_refused_a_converted_one_followed_a_replaced_one_caught():
+    from torchrl.objectives.utils import ValueEstimators
+
+    net, loss_module, _ = _learner()
+    loss_module.make_value_estimator(ValueEstimators.TD1, gamma=0.99)
+    with pytest.raises(ValueError, match="TD\\(0\\) target"):
+        DirectDQNLoss(loss_module, net)
+    net, loss_module, updater = _learner()
+    _drift(net, loss_module, updater, steps=2)
+    direct = DirectDQNLoss(loss_module, net)
+    loss_module.double()  # converted in place: the direct loss still reads the DQNLoss's tensors
+    assert direct.target_net.conv1.weight.dtype == torch.float64
+    _assert_equal_losses(net, loss_module, direct, _batch(seed=4))
+    key = next(iter(loss_module.target_value_network_params.keys(True, True)))
+    loss_module.target_value_network_params[key] = loss_module.target_value_network_params[key].clone()
+    with pytest.raises(RuntimeError, match="target tensors were replaced"):  # a replaced tensor: refused
+        direct(_batch())
+
+
 def test_make_loss_fn_picks_by_loss_impl():
     net, loss_module, _ = _learner()
     assert make_loss_fn({"impl": "torchrl"}, loss_module, net) is loss_module
@@ -185,6 +203,6 @@ def test_the_recipe_trains_with_the_direct_loss_reproducibly_and_resumes_exactly
     torchrl_run = tmp_path / "t"
     _train(torchrl_run)
     wt = _weights(torchrl_run)
-    # the same algorithm: after 32 gradient steps the weights agree closely (the rounding differs)
+    # the same algorithm: after 36 gradient steps the weights agree closely (the rounding differs)
     for k in wa:
         torch.testing.assert_close(wa[k], wt[k], rtol=1e-3, atol=1e-4)

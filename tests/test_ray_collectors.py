@@ -184,6 +184,24 @@ def test_remote_collectors_send_back_only_the_keys_asked_for(local_ray):
         assert not bad, bad
 
 
+def test_every_remote_drone_and_episode_starts_from_a_pose_of_its_own(local_ray):
+    """Seeded remote envs: no two drones of two collectors share a seed, and a drone's next episode does not
+    repeat its first start pose (its generator is not restarted after the first reset)."""
+    cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=64, frames_per_batch=64)
+    cfg.env.env.max_steps = 4  # episodes of 4 steps: each drone starts 4 times in its 16 steps
+    make_env, _, _, policy = build(cfg)
+    collector = make_collector(cfg, make_env, policy, seed=7)
+    data = next(iter(collector))
+    collector.shutdown()
+    assert data.batch_size == torch.Size([4, 16])  # 2 collectors x 2 drones
+    done = data["next", "done"].squeeze(-1)
+    starts = [data["pose"][row, t] for row in range(4) for t in range(16) if t == 0 or done[row, t - 1]]
+    assert len(starts) == 4 * 4
+    for i in range(len(starts)):
+        for j in range(i):
+            assert not torch.allclose(starts[i], starts[j]), (i, j)
+
+
 def test_ray_collection_is_a_function_of_the_seed(local_ray):
     cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=32)
     runs = []

@@ -23,7 +23,10 @@ The target is TorchRL's own ``td0_return_estimate`` and the distance its ``dista
 with ``k = steps_to_next_obs`` (n-step returns; 1 without). The ``argmax`` breaks ties towards the
 lowest index, as the recipe's ``QValueActor`` does (``vertinav.modules.q_network``). What it does
 not do: prioritised replay (no ``td_error`` is written, no importance weights are read) and
-``DQNLoss``'s loss masks; ``make_learner`` refuses neither because the recipe uses none.
+``DQNLoss``'s loss masks, which the recipe does not use. What it refuses when built: a DQNLoss that
+is not double DQN with one-hot actions, a value estimator other than TD(0) without reward
+standardisation, other keys than the recipe's, or a network that is not the loss's. A DQNLoss
+moved after it was built (new target tensors) is refused at the next call.
 """
 
 from __future__ import annotations
@@ -83,14 +86,30 @@ class DirectDQNLoss(nn.Module):
             del module._parameters[leaf]
             setattr(module, leaf, tensor)  # a plain attribute: no gradient, not in parameters()
         self.target = [target]  # not a sub-module either: its tensors belong to the DQNLoss
+        self._targets = targets
         self.loss_function = str(loss_module.loss_function)
-        self.gamma = loss_module.value_estimator.gamma
+        from torchrl.objectives.value import TD0Estimator
+
+        estimator = loss_module.value_estimator
+        if not isinstance(estimator, TD0Estimator) or getattr(estimator, "average_rewards", False):
+            raise ValueError(f"DirectDQNLoss computes the TD(0) target without reward standardisation; the DQNLoss "
+                             f"has {type(estimator).__name__}(average_rewards="
+                             f"{getattr(estimator, 'average_rewards', None)})")
+        keys = loss_module.tensor_keys
+        if (keys.action, keys.reward, keys.done, keys.terminated) != ("action", "reward", "done", "terminated") or \
+                list(loss_module.value_network.in_keys) != ["pixels"]:
+            raise ValueError("DirectDQNLoss reads 'pixels', 'action', ('next', 'reward' | 'done' | 'terminated'): the "
+                             "DQNLoss was set to other keys")
 
     @property
     def target_net(self) -> nn.Module:
         return self.target[0]
 
     def forward(self, batch: TensorDictBase) -> TensorDict:
+        loss_module = self.loss_module[0]
+        if next(iter(loss_module.target_value_network_params.values(True, True))) is not self._targets[0]:
+            raise RuntimeError("DirectDQNLoss: the DQNLoss's target tensors were replaced (moved to another device or "
+                               "dtype?) after it was built; build it again with make_loss_fn")
         q = self.net(batch["pixels"])
         pred = (q * batch["action"]).sum(-1)  # Q(s, a) of the taken one-hot action
         nxt = batch["next", "pixels"]
@@ -98,7 +117,7 @@ class DirectDQNLoss(nn.Module):
         with torch.no_grad():
             next_action = _first_argmax_one_hot(self.net(nxt))  # the online network picks ...
             next_value = (self.target_net(nxt) * next_action).sum(-1, keepdim=True)  # ... the target rates
-            gamma = self.gamma.to(reward.device)
+            gamma = loss_module.value_estimator.gamma.to(reward.device)  # read each time, as DQNLoss does
             steps = batch.get("steps_to_next_obs", None)
             if steps is not None:
                 gamma = gamma ** steps.view_as(reward)

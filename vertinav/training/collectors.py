@@ -135,11 +135,12 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
         collector = Collector(env if env is not None else make_env_fn(), policy,
                               frames_per_batch=int(c["frames_per_batch"]), total_frames=total,
                               init_random_frames=init_random, auto_register_policy_transforms=False, **where)
-    else:
-        collector = _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed, keys)
-    if seed is not None:
-        collector.set_seed(int(seed))
-    return collector
+        if seed is not None:
+            collector.set_seed(int(seed))
+        return collector
+    # remote envs are seeded as they are built (_seeded_env): seeding them again after their first reset would
+    # restart each drone's generator, and its second start pose would repeat its first
+    return _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed, keys)
 
 
 def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed,
@@ -170,8 +171,11 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     # a placeholder keeps TorchRL from setting up its gloo scheme; the real updater needs the actors
     placeholder = RayWeightUpdater(policy_weights=TensorDict(), remote_collectors=[])
     k = int(c["num_collectors"])
+    # consecutive env seeds, as TorchRL's chained set_seed gives them: collector i's drone j gets
+    # seed + i * drones + j (a batched env seeds drone j with its seed + j), no two drones alike
+    drones = _drones_per_env(cfg)
     env_fns = [make_env_fn if seed is None else
-               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1), int(seed) + i)
+               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1), int(seed) + i * drones)
                for i in range(k)]
     options = {
         "frames_per_batch": int(c["frames_per_batch"]), "total_frames": total, "init_random_frames": init_random,
@@ -195,6 +199,13 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
                                                 remote_collectors=collector.remote_collectors,
                                                 max_interval=int(c["weight_update_interval"]) - 1)
     return collector
+
+
+def _drones_per_env(cfg) -> int:
+    """The drones one training env flies: ``env.num_envs`` (each of ``env.num_workers`` processes)."""
+    select = (lambda key: OmegaConf.select(cfg, key)) if isinstance(cfg, DictConfig) else \
+        (lambda key: cfg.get("env", {}).get(key.split(".")[1]))
+    return max(1, int(select("env.num_envs") or 1)) * max(1, int(select("env.num_workers") or 1))
 
 
 def _seeded_env(make_env_fn, torch_seed: int, env_seed: int):
