@@ -1,6 +1,6 @@
 # The fast learner at update-to-data ratio 0.5: 3.37x fbf9df7's frames/s (docs/training.md, "The fast learner").
 # The recipe with 12 x 16 frames, a 64-unit head, the loss from the tensors and one Ray collector a batch ahead
-# of the learner; five seeds fly TD 0.99 (0.73-1.29) and net progress 0.85 (0.53-1.27) times the recipe's ten
+# of the learner; seven seeds fly TD 1.08 (0.83-1.37) and net progress 1.00 (0.67-1.38) times the recipe's ten
 # at 0.5 on the validation maps. Not the default. Needs Ray: pip install -e ".[ray]".
 defaults:
   - d3qn
