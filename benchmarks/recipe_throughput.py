@@ -26,7 +26,11 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from contextlib import ExitStack
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ (also when a test loads this file)
+from revision import revision_tree  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_VARIANTS = {
@@ -66,15 +70,6 @@ def same_ratio(utd: dict) -> None:
                              "(set optim.updates_per_batch)")
 
 
-def worktree(rev: str, tmp: Path) -> Path:
-    tree = tmp / f"rev-{rev}"
-    made = subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, capture_output=True,
-                          text=True)
-    if made.returncode != 0:
-        raise SystemExit(f"recipe_throughput: --against {rev}: {made.stderr.strip()}")
-    return tree
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=3200)
@@ -100,25 +95,20 @@ def main():
     roots = {name: ROOT for name in variants}
     rates = {name: [] for name in variants}
     utd = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, ExitStack() as trees:
         if args.against:
             name = re.sub(r"[^A-Za-z0-9_]", "_", args.against)
             if name in variants:
                 ap.error(f"--against {args.against}: a variant is named {name!r} already")
-            roots = {name: worktree(args.against, Path(tmp)), **roots}
+            roots = {name: trees.enter_context(revision_tree(args.against, "recipe_throughput")), **roots}
             variants = {name: args.against_overrides, **variants}
             rates = {name: [], **rates}
-        try:
-            for r in range(args.rounds):
-                for name, overrides in variants.items():
-                    rate, utd[name] = run(shlex.split(overrides), args.frames, Path(tmp) / f"{name}_{r}", roots[name])
-                    rates[name].append(rate)
-                    print(f"round {r}: {name} ({overrides or 'its defaults'}) {rate:.1f} frames/s, "
-                          f"{utd[name]:.4f} gradient steps a frame", flush=True)
-        finally:
-            if args.against:
-                subprocess.run(["git", "worktree", "remove", "--force", str(roots[next(iter(roots))])], cwd=ROOT,
-                               capture_output=True)
+        for r in range(args.rounds):
+            for name, overrides in variants.items():
+                rate, utd[name] = run(shlex.split(overrides), args.frames, Path(tmp) / f"{name}_{r}", roots[name])
+                rates[name].append(rate)
+                print(f"round {r}: {name} ({overrides or 'its defaults'}) {rate:.1f} frames/s, "
+                      f"{utd[name]:.4f} gradient steps a frame", flush=True)
     same_ratio(utd)
     med = {name: statistics.median(v) for name, v in rates.items()}
     first = next(iter(med.values()))

@@ -13,6 +13,18 @@ checkout in alternating subprocesses, and the last line adds ``ratio=<this / REV
 frames/s of the rounds): a shared, noisy machine slows both alike. The two sides must take as many
 gradient steps a frame (the update-to-data ratio), or it stops before printing a ratio. ``--here KEY=VALUE`` overrides
 (repeatable) apply to this checkout's runs only: a setting the older revision does not have.
+
+With ``collector.backend=ray`` the drones step in the recipe's remote collectors (``make_collector``,
+the recipe's own): with ``collector.prefetch=true`` they collect batch k+1 on the other core while this
+process learns from batch k, as ``--config-name fast`` trains. The clock then starts when the first
+batch has arrived (Ray's start-up and the actors' env builds are left out, as the serial loop leaves out
+its env build); it counts the frames of every later batch and the gradient steps from every batch but
+the last, so frames and updates keep the recipe's ratio. ``wait`` is the time the learner stood
+waiting for a batch, ``push`` the weight pushes to the collectors (once a batch, as the recipe does).
+
+    python benchmarks/train_throughput.py --against fbf9df7 --rounds 3 --frames 1500 optim.updates_per_batch=8 \
+        --here 'env.image.size=[12,16]' --here network.hidden=64 --here loss.impl=direct \
+        --here collector.backend=ray --here collector.num_collectors=1 --here collector.prefetch=true --here threads=1
 """
 
 from __future__ import annotations
@@ -23,7 +35,6 @@ import re
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -35,6 +46,9 @@ from torchrl.envs import RewardSum
 from vertinav.training.builders import make_learner, make_loss_fn, make_replay, make_train_env
 from vertinav.training.config import validate
 from vertinav.training.learner import gradient_step
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ (also when a test loads this file)
+from revision import revision_tree  # noqa: E402
 
 STORED = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated")]
 
@@ -65,20 +79,14 @@ def same_ratio(ours: float, theirs: float, rev: str) -> None:
 
 
 def against(rev: str, rounds: int, argv: list[str], here: list[str] = ()):
-    with tempfile.TemporaryDirectory() as tmp:
-        tree = Path(tmp) / f"rev-{rev}"
-        subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True,
-                       capture_output=True)
-        try:
-            ours, theirs = [], []
-            for _ in range(rounds):
-                rate, theirs_utd = _frames_per_s(tree, argv)
-                theirs.append(rate)
-                rate, ours_utd = _frames_per_s(ROOT, [*argv, *here])
-                ours.append(rate)
-                same_ratio(ours_utd, theirs_utd, rev)
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+    with revision_tree(rev, "train_throughput") as tree:
+        ours, theirs = [], []
+        for _ in range(rounds):
+            rate, theirs_utd = _frames_per_s(tree, argv)
+            theirs.append(rate)
+            rate, ours_utd = _frames_per_s(ROOT, [*argv, *here])
+            ours.append(rate)
+            same_ratio(ours_utd, theirs_utd, rev)
     a, b = statistics.median(ours), statistics.median(theirs)
     print(f"frames_per_s={a:.1f} {rev}_frames_per_s={b:.1f} ratio={a / b:.2f}")
 
@@ -116,21 +124,94 @@ def main():
     env.append_transform(RewardSum())
     env.set_seed(0)
     device = torch.device(cfg.device)  # device=cuda: learner and inference on the GPU, env on the CPU (as the recipe)
-    on_cpu = device.type == "cpu"
     net, actor, policy, loss_module, updater, opt = make_learner(cfg, env, device)  # the recipe's learner
     loss_fn = make_loss_fn(cfg.loss, loss_module, net)  # DQNLoss, or the same loss from its tensors (loss.impl)
     policy[-1].eps.fill_(0.3)  # held at 0.3, greedy and random flight mixed as mid-run, in every revision measured
     # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
     rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
-    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
     n_env = max(1, int(cfg.env.num_envs or 1)) * max(1, int(cfg.env.num_workers))
+    if cfg.collector.backend == "ray":
+        frames, updates, t, wall = remote(cfg, policy, rb, loss_fn, opt, updater, args.frames)
+    else:
+        frames, updates, t, wall = serial(cfg, env, policy, rb, loss_fn, opt, updater, args.frames, n_env, device)
+    params = sum(p.numel() for p in net.parameters())
+    print(f"config={args.config_name} overrides={overrides} envs={n_env} frames={frames} updates={updates} "
+          f"net_params={params} pixels={tuple(env.observation_spec['pixels'].shape)} "
+          f"collector={cfg.collector.backend}{'+prefetch' if cfg.collector.get('prefetch') else ''}")
+    for k, v in t.items():
+        print(f"  {k:7s} {v:7.2f} s  {100 * v / wall:5.1f} %")
+    per_frame = ", ".join(f"{k} {1e3 * t[k] / frames:.2f} ms" for k in ("env", "policy", "wait", "push") if k in t)
+    print(f"  per frame: {per_frame}; "
+          f"per update: sample {1e3 * t['sample'] / max(updates, 1):.2f} ms, learn {1e3 * t['learn'] / max(updates, 1):.2f} ms")
+    print(f"frames_per_s={frames / wall:.1f} updates_per_s={updates / wall:.1f}")
+
+
+def learn(rb, loss_fn, opt, updater, max_grad_norm, upb: int, t: dict, device) -> None:
+    """``upb`` gradient steps from the buffer, timed as sampling and learning."""
+    on_cpu = device.type == "cpu"
+    for _ in range(upb):
+        a = time.perf_counter()
+        sample = rb.sample() if on_cpu else rb.sample().to(device)
+        b = time.perf_counter()
+        gradient_step(loss_fn, opt, updater, sample, max_grad_norm)
+        c = time.perf_counter()
+        t["sample"] += b - a
+        t["learn"] += c - b
+
+
+def remote(cfg, policy, rb, loss_fn, opt, updater, n_frames: int):
+    """The recipe's Ray collectors (``make_collector``) feed the learner: ``(frames, updates, times, wall)``."""
+    from vertinav.training.collectors import make_collector, train_env_fn
+
+    if torch.device(cfg.device).type != "cpu":
+        raise SystemExit("train_throughput: collector.backend=ray acts with a CPU policy; time device=cuda with the "
+                         "local collector")
+    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
+    run_cfg = OmegaConf.merge(cfg, {"collector": {"total_frames": n_frames + fpb, "init_random_frames": 0}})
+    collector = make_collector(run_cfg, train_env_fn(cfg.env), policy, seed=0, keys=STORED)
+    t = {"wait": 0.0, "sample": 0.0, "learn": 0.0, "push": 0.0}
+    frames = updates = 0
+    max_grad_norm = float(cfg.optim.max_grad_norm)
+    try:
+        batches = iter(collector)
+        rb.extend(next(batches).select(*STORED).reshape(-1))  # start-up and the first batch: not timed
+        t_start = t_last = time.perf_counter()
+        learn(rb, loss_fn, opt, updater, max_grad_norm, upb, t, torch.device("cpu"))
+        updates += upb
+        a = time.perf_counter()
+        collector.update_policy_weights_()
+        t_last = time.perf_counter()
+        t["push"] += t_last - a
+        for data in batches:
+            a = time.perf_counter()
+            t["wait"] += a - t_last
+            rb.extend(data.select(*STORED).reshape(-1))
+            frames += data.numel()
+            if frames >= n_frames:  # the last batch: its frames count, learning from it would not
+                t_last = time.perf_counter()
+                break
+            learn(rb, loss_fn, opt, updater, max_grad_norm, upb, t, torch.device("cpu"))
+            updates += upb
+            a = time.perf_counter()
+            collector.update_policy_weights_()
+            t_last = time.perf_counter()
+            t["push"] += t_last - a
+        wall = t_last - t_start
+    finally:
+        collector.shutdown()
+    return frames, updates, t, wall
+
+
+def serial(cfg, env, policy, rb, loss_fn, opt, updater, n_frames: int, n_env: int, device):
+    """Env steps and gradient steps one after the other in this process: ``(frames, updates, times, wall)``."""
+    on_cpu = device.type == "cpu"
+    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
     t = {"env": 0.0, "policy": 0.0, "sample": 0.0, "learn": 0.0}
     td = env.reset()
     frames = updates = 0
     steps_per_batch = max(1, fpb // n_env)
-    # warm-up fill so sampling has data
     t_start = time.perf_counter()
-    while frames < args.frames:
+    while frames < n_frames:
         batch = []
         for _ in range(steps_per_batch):
             a = time.perf_counter()
@@ -144,26 +225,11 @@ def main():
             batch.append(td_out.select(*STORED))
             frames += n_env
         rb.extend(torch.stack(batch).reshape(-1))
-        for _ in range(upb):
-            a = time.perf_counter()
-            sample = rb.sample() if on_cpu else rb.sample().to(device)
-            b = time.perf_counter()
-            gradient_step(loss_fn, opt, updater, sample, cfg.optim.max_grad_norm)
-            c = time.perf_counter()
-            t["sample"] += b - a
-            t["learn"] += c - b
-            updates += 1
+        learn(rb, loss_fn, opt, updater, cfg.optim.max_grad_norm, upb, t, device)
+        updates += upb
     if device.type == "cuda":
         torch.cuda.synchronize()
-    wall = time.perf_counter() - t_start
-    params = sum(p.numel() for p in net.parameters())
-    print(f"config={args.config_name} overrides={overrides} envs={n_env} frames={frames} updates={updates} "
-          f"net_params={params} pixels={tuple(env.observation_spec['pixels'].shape)}")
-    for k, v in t.items():
-        print(f"  {k:7s} {v:7.2f} s  {100 * v / wall:5.1f} %")
-    print(f"  per frame: env {1e3 * t['env'] / frames:.2f} ms, policy {1e3 * t['policy'] / frames:.2f} ms; "
-          f"per update: sample {1e3 * t['sample'] / max(updates, 1):.2f} ms, learn {1e3 * t['learn'] / max(updates, 1):.2f} ms")
-    print(f"frames_per_s={frames / wall:.1f} updates_per_s={updates / wall:.1f}")
+    return frames, updates, t, time.perf_counter() - t_start
 
 
 if __name__ == "__main__":

@@ -687,6 +687,8 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/recipe_throughput.py", ["--against", "HEAD", "--variant", "HEAD=threads=1"],
      None),
     ("benchmarks/train_throughput.py", ["network.geometry=patch8"], r"network.geometry='patch8': must be"),
+    ("benchmarks/train_throughput.py", ["--against", "no-such-revision-xyz", "--frames", "16", "--rounds", "1"],
+     "train_throughput: --against no-such-revision-xyz"),
 ])
 def test_benchmark_arguments(path, argv, match, monkeypatch, capsys):
     """A bad argument ends in one message and a non-zero exit (argparse's usage error: code 2)."""
@@ -740,3 +742,19 @@ def test_the_training_benchmark_refuses_a_ratio_of_two_update_to_data_ratios(mon
     monkeypatch.setattr(bench.subprocess, "run", lambda *a, **k: Done())
     assert bench._frames_per_s(ROOT, []) == (105.0, 248 / 1008)
     assert "frames_per_s=105.0" in capsys.readouterr().out
+
+
+def test_a_revision_tree_is_removed_after_an_error_in_it():
+    """``benchmarks/revision.py``: the benchmarks' ``--against REV`` tree holds REV's files and is gone (from disk
+    and from ``git worktree list``) once the ``with`` is left, also when an error leaves it."""
+    import subprocess
+
+    revision = _script("benchmarks/revision.py")
+    with pytest.raises(RuntimeError, match="inside"):
+        with revision.revision_tree("HEAD", "test") as tree:
+            assert (tree / "pyproject.toml").read_text() == subprocess.run(
+                ["git", "show", "HEAD:pyproject.toml"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+            raise RuntimeError("inside")
+    assert not tree.exists()
+    listed = subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert str(tree) not in listed

@@ -38,3 +38,22 @@ def test_the_fast_recipe_trains_and_its_policy_file_is_the_12_x_16_network(tmp_p
     assert ckpt["counters"]["frames"] == 128 and ckpt["counters"]["updates"] == 8 * 5  # batches at 64..128 frames
     net, _ = load_q_network(tmp_path / "checkpoint.pt")
     assert (net.height, net.width) == (12, 16) and net.head.fc.out_features == 64
+
+
+def test_the_training_benchmark_times_the_learner_beside_a_prefetching_ray_collector():
+    """``benchmarks/train_throughput.py collector.backend=ray collector.prefetch=true``: the recipe's remote
+    collector steps the drones while the learner learns; the frames and gradient steps it counts keep the
+    recipe's update-to-data ratio (4 per 16 frames here), and it reports the learner's waits and pushes."""
+    import re
+
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "train_throughput.py"), "--config-name", "smoke",
+                          "--frames", "64", "optim.updates_per_batch=4", "collector.backend=ray",
+                          "collector.num_collectors=1", "collector.prefetch=true", "threads=1"],
+                         capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    head = next(line for line in out.stdout.splitlines() if line.startswith("config=smoke"))
+    frames, updates = (int(re.search(rf" {k}=(\d+)", head)[1]) for k in ("frames", "updates"))
+    assert (frames, updates) == (64, 16) and "collector=ray+prefetch" in head
+    assert re.search(r"^  wait .* s .* %$", out.stdout, re.M) and re.search(r"^  push .* s .* %$", out.stdout, re.M)
+    last = out.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(r"frames_per_s=[0-9.]+ updates_per_s=[0-9.]+", last) and float(last.split("=")[1].split()[0]) > 0
