@@ -5,22 +5,23 @@
     python benchmarks/train_throughput.py --against fbf9df7 --here network.geometry=patch4   # a key REV lacks
     python benchmarks/train_throughput.py --against fbf9df7 --here optim.updates_per_batch=8   # at REV's UTD 0.5
 
-Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short
-stretch and times env stepping, policy inference, replay sampling and learning
-separately. Last line: ``frames_per_s=<n> updates_per_s=<n>``. With ``--against REV`` the
-same measurement runs on the code of ``REV`` (a temporary ``git worktree``) and on this
-checkout in alternating subprocesses, and the last line adds ``ratio=<this / REV>`` (median
-frames/s of the rounds): a shared, noisy machine slows both alike. The two sides must take as many
-gradient steps a frame (the update-to-data ratio), or it stops before printing a ratio. ``--here KEY=VALUE`` overrides
+Runs the recipe's own pieces (env, model, exploration, loss, buffer) for a short stretch and times
+env stepping, policy inference, replay sampling and learning separately (with the local collector; a
+remote one below). Last line: ``frames_per_s=<n> updates_per_s=<n>``. With ``--against REV`` the same
+measurement runs on the code of ``REV`` (a temporary ``git worktree``) and on this checkout in
+alternating subprocesses, and the last line adds ``ratio=<this / REV>`` (median frames/s of the
+rounds): a shared, noisy machine slows both alike. The two sides must take as many gradient steps a
+frame (the update-to-data ratio), or it stops before printing a ratio. ``--here KEY=VALUE`` overrides
 (repeatable) apply to this checkout's runs only: a setting the older revision does not have.
 
 With ``collector.backend=ray`` the drones step in the recipe's remote collectors (``make_collector``,
-the recipe's own): with ``collector.prefetch=true`` they collect batch k+1 on the other core while this
-process learns from batch k, as ``--config-name fast`` trains. The clock then starts when the first
-batch has arrived (Ray's start-up and the actors' env builds are left out, as the serial loop leaves out
-its env build); it counts the frames of every later batch and the gradient steps from every batch but
-the last, so frames and updates keep the recipe's ratio. ``wait`` is the time the learner stood
-waiting for a batch, ``push`` the weight pushes to the collectors (once a batch, as the recipe does).
+the recipe's own, sending back the entries the recipe reads): with ``collector.prefetch=true`` they
+collect batch k+1 on the other core while this process learns from batch k, as ``--config-name fast``
+trains. The clock starts once the actors are built (their env builds and Ray's start-up are left out,
+as the serial loop leaves out its env build) and, as in the serial loop, it covers every batch, the
+first one cold, and the gradient steps from every batch. Its table has ``wait`` (the learner waiting
+for a batch) and ``push`` (the recipe's ``update_policy_weights_()`` call, once a batch) in place of
+``env`` and ``policy``, which run in the remote process. ``envs`` counts the drones of all collectors.
 
     python benchmarks/train_throughput.py --against fbf9df7 --rounds 3 --frames 1500 optim.updates_per_batch=8 \
         --here 'env.image.size=[12,16]' --here network.hidden=64 --here loss.impl=direct \
@@ -44,6 +45,7 @@ from omegaconf import OmegaConf
 from torchrl.envs import RewardSum
 
 from vertinav.training.builders import make_learner, make_loss_fn, make_replay, make_train_env
+from vertinav.training.collectors import collector_settings
 from vertinav.training.config import validate
 from vertinav.training.learner import gradient_step
 
@@ -130,7 +132,9 @@ def main():
     # the recipe's buffer (with its sample transform, e.g. augment.random_shift), 20k transitions
     rb, _ = make_replay(OmegaConf.create({"size": 20000}), int(cfg.optim.batch_size), cfg.loss, cfg.augment)
     n_env = max(1, int(cfg.env.num_envs or 1)) * max(1, int(cfg.env.num_workers))
-    if cfg.collector.backend == "ray":
+    if cfg.collector.backend == "ray":  # the local env gave the specs; the drones fly in the remote collectors
+        env.close()
+        n_env *= int(collector_settings(cfg.collector)["num_collectors"])
         frames, updates, t, wall = remote(cfg, policy, rb, loss_fn, opt, updater, args.frames)
     else:
         frames, updates, t, wall = serial(cfg, env, policy, rb, loss_fn, opt, updater, args.frames, n_env, device)
@@ -161,42 +165,34 @@ def learn(rb, loss_fn, opt, updater, max_grad_norm, upb: int, t: dict, device) -
 
 def remote(cfg, policy, rb, loss_fn, opt, updater, n_frames: int):
     """The recipe's Ray collectors (``make_collector``) feed the learner: ``(frames, updates, times, wall)``."""
-    from vertinav.training.collectors import make_collector, train_env_fn
+    import ray
+
+    from vertinav.training.collectors import READ_KEYS, make_collector, train_env_fn
 
     if torch.device(cfg.device).type != "cpu":
         raise SystemExit("train_throughput: collector.backend=ray acts with a CPU policy; time device=cuda with the "
                          "local collector")
-    fpb, upb = int(cfg.collector.frames_per_batch), int(cfg.optim.updates_per_batch)
-    run_cfg = OmegaConf.merge(cfg, {"collector": {"total_frames": n_frames + fpb, "init_random_frames": 0}})
-    collector = make_collector(run_cfg, train_env_fn(cfg.env), policy, seed=0, keys=STORED)
+    upb, max_grad_norm = int(cfg.optim.updates_per_batch), float(cfg.optim.max_grad_norm)
+    # as many frames as the serial loop, all of them from the (epsilon 0.3) policy, with what the recipe reads
+    run_cfg = OmegaConf.merge(cfg, {"collector": {"total_frames": n_frames, "init_random_frames": 0}})
+    collector = make_collector(run_cfg, train_env_fn(cfg.env), policy, seed=0, keys=READ_KEYS)
     t = {"wait": 0.0, "sample": 0.0, "learn": 0.0, "push": 0.0}
     frames = updates = 0
-    max_grad_norm = float(cfg.optim.max_grad_norm)
     try:
-        batches = iter(collector)
-        rb.extend(next(batches).select(*STORED).reshape(-1))  # start-up and the first batch: not timed
-        t_start = t_last = time.perf_counter()
-        learn(rb, loss_fn, opt, updater, max_grad_norm, upb, t, torch.device("cpu"))
-        updates += upb
-        a = time.perf_counter()
-        collector.update_policy_weights_()
-        t_last = time.perf_counter()
-        t["push"] += t_last - a
-        for data in batches:
+        ray.get([actor.__ray_ready__.remote() for actor in collector.remote_collectors])  # built, envs and all
+        t_start = t_last = time.perf_counter()  # from the first request on, as the serial loop's first step
+        for data in collector:
             a = time.perf_counter()
             t["wait"] += a - t_last
             rb.extend(data.select(*STORED).reshape(-1))
             frames += data.numel()
-            if frames >= n_frames:  # the last batch: its frames count, learning from it would not
-                t_last = time.perf_counter()
-                break
             learn(rb, loss_fn, opt, updater, max_grad_norm, upb, t, torch.device("cpu"))
             updates += upb
             a = time.perf_counter()
-            collector.update_policy_weights_()
+            collector.update_policy_weights_()  # as the recipe, once a batch
             t_last = time.perf_counter()
             t["push"] += t_last - a
-        wall = t_last - t_start
+        wall = time.perf_counter() - t_start
     finally:
         collector.shutdown()
     return frames, updates, t, wall

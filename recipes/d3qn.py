@@ -27,7 +27,7 @@ from vertinav.training.checkpoint import (TrainingError, check_finite, collector
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state, to_cpu)
 from vertinav.training.cli import check_command_line, one_line_errors, resume_command
-from vertinav.training.collectors import make_collector, train_env_fn
+from vertinav.training.collectors import READ_KEYS, STORED_KEYS, make_collector, train_env_fn
 from vertinav.training.config import validate
 from vertinav.training.evaluation import fly_greedy
 from vertinav.training.interrupt import StopRequest
@@ -37,11 +37,6 @@ from vertinav.training.replay import dump_buffer, load_buffer, prune_dumps
 from vertinav.training.resets import shrink_and_perturb
 from vertinav.training.rundir import RunDir
 
-STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
-               ("next", "truncated")]
-# what the loop reads of a batch: the stored keys and the logged episode ends and reward terms (a remote
-# collector sends back only these: the raw depth, Lidar and pose would cost their deserialisation every batch)
-READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance"), ("next", "reward_terms")]
 
 
 def load_weights(module: torch.nn.Module, state: dict, what: str, path):

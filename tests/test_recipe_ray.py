@@ -57,3 +57,30 @@ def test_the_training_benchmark_times_the_learner_beside_a_prefetching_ray_colle
     assert re.search(r"^  wait .* s .* %$", out.stdout, re.M) and re.search(r"^  push .* s .* %$", out.stdout, re.M)
     last = out.stdout.strip().splitlines()[-1]
     assert re.fullmatch(r"frames_per_s=[0-9.]+ updates_per_s=[0-9.]+", last) and float(last.split("=")[1].split()[0]) > 0
+
+
+def test_the_training_benchmark_s_remote_collector_acts_with_epsilon_0_3_from_its_first_frame(monkeypatch):
+    """What the benchmark hands the recipe's ``make_collector``: the policy at epsilon 0.3 (as the serial loop
+    and every revision measured fly), no random frames (``init_random_frames=0``: random actions would skip the
+    network), the frames asked for and the entries the recipe's loop reads."""
+    from script_loader import load_script
+
+    import vertinav.training.collectors as collectors
+
+    bench = load_script("benchmarks/train_throughput.py")
+    seen = {}
+
+    class Seen(Exception):
+        pass
+
+    def record(cfg, make_env_fn, policy, **kwargs):
+        seen.update(random=int(cfg.collector.init_random_frames), total=int(cfg.collector.total_frames),
+                    eps=float(policy[-1].eps), keys=kwargs["keys"], seed=kwargs["seed"])
+        raise Seen
+
+    monkeypatch.setattr(collectors, "make_collector", record)
+    monkeypatch.setattr(sys, "argv", ["train_throughput.py", "--config-name", "smoke", "--frames", "48",
+                                      "collector.backend=ray", "collector.num_collectors=1"])
+    with pytest.raises(Seen):
+        bench.main()
+    assert seen == {"random": 0, "total": 48, "eps": pytest.approx(0.3), "keys": collectors.READ_KEYS, "seed": 0}

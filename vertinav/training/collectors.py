@@ -47,6 +47,12 @@ from collections.abc import Callable
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+# what the recipe stores of a batch in its replay buffer
+STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
+               ("next", "truncated")]
+# what the recipe's loop reads of a batch: the stored keys and the logged episode ends and reward terms (a remote
+# collector sends back only these: the raw depth, Lidar and pose would cost their deserialisation every batch)
+READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance"), ("next", "reward_terms")]
 BACKENDS = ("local", "ray")
 RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1,
                 "num_gpus": 0, "memory": None}
