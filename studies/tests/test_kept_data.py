@@ -327,14 +327,18 @@ ABLATIONS = {
                                 "| all maps | 1.88 | 10 and 4 seeds | 1.18-3.77 |"],
             "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0, s4 14.1 | 36.9 |",
                                  "| all maps | 2.05 | 10 and 4 seeds | 1.23-4.18 |"]}),
-    "the fast learner (12 x 16, hidden 64, direct loss, collection beside learning), seeds 0-6, against the recipe's "
+    "the fast learner (12 x 16, hidden 64, direct loss, collection beside learning), seeds 0-9, against the recipe's "
     "ten seeds at 0.5": (
         ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
          "combined_s9.csv", "in12.csv"], [], ("in12", "combined"), {
-            "travel_distance": ["| all maps | in12 | s0 43.1, s1 100.5, s2 67.6, s3 75.3, s4 62.3, s5 82.6, s6 100.7 "
-                                "| 76.0 |", "| all maps | 1.08 | 7 and 10 seeds | 0.83-1.37 |"],
-            "abs_net_progress": ["| all maps | in12 | s0 45.2, s1 109.2, s2 53.9, s3 27.5, s4 65.6, s5 89.5, s6 102.4 "
-                                 "| 70.5 |", "| all maps | 1.00 | 7 and 10 seeds | 0.67-1.38 |"]}),
+            "travel_distance": ["| all maps | in12 | s0 43.1, s1 100.5, s2 67.6, s3 75.3, s4 62.3, s5 82.6, s6 100.7, "
+                                "s7 65.1, s8 73.7, s9 58.6 | 72.9 |", "| all maps | 1.03 | 10 and 10 seeds | 0.83-1.28 |"],
+            "abs_net_progress": ["| all maps | in12 | s0 45.2, s1 109.2, s2 53.9, s3 27.5, s4 65.6, s5 89.5, s6 102.4, "
+                                 "s7 69.4, s8 13.7, s9 37.8 | 61.4 |", "| all maps | 0.87 | 10 and 10 seeds | 0.59-1.22 |"]}),
+    "the fast learner's ten seeds against the default recipe's ten (0.25)": (
+        ["utd4.csv", "in12.csv"], [], ("in12", "utd4"), {
+            "travel_distance": ["| all maps | 0.99 | 10 and 10 seeds | 0.81-1.21 |"],
+            "abs_net_progress": ["| all maps | 0.81 | 10 and 10 seeds | 0.56-1.12 |"]}),
 }
 # the kept validation trial files: (rows: seeds x 3 maps x 12 trials, collisions among them)
 VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 43),
@@ -345,7 +349,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
                     "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (4 * 3 * 12, 9),
-                    "in12.csv": (7 * 3 * 12, 38)}
+                    "in12.csv": (10 * 3 * 12, 68)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -433,13 +437,14 @@ def test_the_equal_time_snapshot_flies_its_kept_trials():
     assert reflight_mismatches(results, kept, 35.0) == ([], 2)
 
 
-@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.12 | 4/7 | 0.76-1.62 |"),
-                                          ("abs_net_progress", "| all maps | 1.04 | 4/7 | 0.64-1.64 |")])
+@pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.03 | 5/10 | 0.78-1.38 |"),
+                                          ("abs_net_progress", "| all maps | 0.87 | 5/10 | 0.54-1.33 |")])
 def test_the_fast_learner_s_seed_pairs_give_their_figures(metric, line):
-    """docs/training.md, "The fast learner": seeds 0-6 at 12 x 16 against the recipe's seeds 0-6 at 0.5, paired."""
+    """docs/training.md, "The fast learner": seeds 0-9 at 12 x 16 against the recipe's seeds 0-9 at 0.5, paired."""
     import compare_seeds
 
-    files = ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "in12.csv"]
+    files = ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv",
+             "combined_s8.csv", "combined_s9.csv", "in12.csv"]
     text = compare_seeds.main([*(str(VALIDATION / f) for f in files), "--pair", "in12", "combined", "--all-maps",
                                "--metric", metric])
     assert line in text
