@@ -1,4 +1,5 @@
-# The fast learner at update-to-data ratio 0.5: 3.37x fbf9df7's frames/s (docs/training.md, "The fast learner").
+# The fast learner at update-to-data ratio 0.5: about 3x fbf9df7's frames/s, 2.59-3.37x in whole runs side by side
+# (docs/training.md, "The fast learner" and "Throughput").
 # The recipe with 12 x 16 frames, a 64-unit head, the loss from the tensors and one Ray collector a batch ahead
 # of the learner; ten seeds fly TD 1.03 (0.83-1.28) and net progress 0.87 (0.59-1.22) times the recipe's ten
 # at 0.5 on the validation maps, 7 of 10 seeds over the ten-seed check's mark. Not the default.
