@@ -38,7 +38,6 @@ from vertinav.training.resets import shrink_and_perturb
 from vertinav.training.rundir import RunDir
 
 
-
 def load_weights(module: torch.nn.Module, state: dict, what: str, path):
     try:
         module.load_state_dict(state)
