@@ -26,7 +26,8 @@ def test_smoke_recipe_trains_with_two_ray_collectors(tmp_path):
 
 
 def test_the_fast_recipe_trains_and_its_policy_file_is_the_12_x_16_network(tmp_path):
-    """``--config-name fast`` (the README's line): one Ray collector a batch ahead, the direct loss, 12 x 16 frames."""
+    """``--config-name fast`` (the README's line): one Ray collector a batch ahead, the direct loss, 12 x 16 frames
+    into 4 x 4 patch convolutions of 16 channels."""
     from vertinav.policy import load_checkpoint, load_q_network
 
     out = subprocess.run([sys.executable, str(ROOT / "recipes" / "d3qn.py"), "--config-name", "fast",
@@ -38,6 +39,7 @@ def test_the_fast_recipe_trains_and_its_policy_file_is_the_12_x_16_network(tmp_p
     assert ckpt["counters"]["frames"] == 128 and ckpt["counters"]["updates"] == 8 * 5  # batches at 64..128 frames
     net, _ = load_q_network(tmp_path / "checkpoint.pt")
     assert (net.height, net.width) == (12, 16) and net.head.fc.out_features == 64
+    assert net.geometry == "patch4" and net.channels == (16, 16, 16) and (net.feat_h, net.feat_w) == (2, 2)
 
 
 def test_the_training_benchmark_times_the_learner_beside_a_prefetching_ray_collector():

@@ -36,8 +36,10 @@ def test_every_recipe_is_composed_on_the_schema_and_valid(name):
 
 
 def test_the_fast_recipe_is_the_trained_command():
-    """recipes/config/fast.yaml is the command the fast learner's seeds trained with (docs/training.md, "The fast learner")."""
+    """recipes/config/fast.yaml is the command the fast learner's patch4 seeds trained with (docs/training.md, "The
+    fast learner")."""
     trained = compose_recipe("d3qn", ["optim.updates_per_batch=8", "env.image.size=[12,16]", "network.hidden=64",
+                                      "network.geometry=patch4", "network.channels=[16,16,16]",
                                       "loss.impl=direct", "collector.backend=ray", "collector.num_collectors=1",
                                       "collector.prefetch=true", "threads=1", "name=d3qn_fast"])
     assert OmegaConf.to_container(compose_recipe("fast")) == OmegaConf.to_container(trained)

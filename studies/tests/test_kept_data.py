@@ -327,15 +327,31 @@ ABLATIONS = {
                                 "| all maps | 1.88 | 10 and 4 seeds | 1.18-3.77 |"],
             "abs_net_progress": ["| all maps | utd8t | s1 37.8, s2 71.8, s3 24.0, s4 14.1 | 36.9 |",
                                  "| all maps | 2.05 | 10 and 4 seeds | 1.23-4.18 |"]}),
-    "the fast learner (12 x 16, hidden 64, direct loss, collection beside learning), seeds 0-9, against the recipe's "
-    "ten seeds at 0.5": (
+    "the fast learner with the stride2 convolutions (12 x 16, hidden 64, direct loss, collection beside learning), "
+    "seeds 0-9, against the recipe's ten seeds at 0.5": (
         ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
          "combined_s9.csv", "in12.csv"], [], ("in12", "combined"), {
             "travel_distance": ["| all maps | in12 | s0 43.1, s1 100.5, s2 67.6, s3 75.3, s4 62.3, s5 82.6, s6 100.7, "
                                 "s7 65.1, s8 73.7, s9 58.6 | 72.9 |", "| all maps | 1.03 | 10 and 10 seeds | 0.83-1.28 |"],
             "abs_net_progress": ["| all maps | in12 | s0 45.2, s1 109.2, s2 53.9, s3 27.5, s4 65.6, s5 89.5, s6 102.4, "
                                  "s7 69.4, s8 13.7, s9 37.8 | 61.4 |", "| all maps | 0.87 | 10 and 10 seeds | 0.59-1.22 |"]}),
-    "the fast learner's ten seeds against the default recipe's ten (0.25)": (
+    "the fast learner (12 x 16, patch4 of 16 channels, hidden 64, direct loss, collection beside learning), seeds "
+    "0-6, against the recipe's ten seeds at 0.5": (
+        ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv", "combined_s8.csv",
+         "combined_s9.csv", "in12p4.csv"], [], ("in12p4", "combined"), {
+            "travel_distance": ["| all maps | in12p4 | s0 89.3, s1 77.0, s2 97.7, s3 29.3, s4 121.3, s5 77.4, s6 67.7 "
+                                "| 80.0 |", "| all maps | 1.13 | 7 and 10 seeds | 0.82-1.50 |"],
+            "abs_net_progress": ["| all maps | in12p4 | s0 93.1, s1 81.5, s2 102.4, s3 32.1, s4 130.1, s5 81.9, "
+                                 "s6 70.9 | 84.6 |", "| all maps | 1.20 | 7 and 10 seeds | 0.86-1.61 |"]}),
+    "the fast learner's seven seeds against the default recipe's ten (0.25)": (
+        ["utd4.csv", "in12p4.csv"], [], ("in12p4", "utd4"), {
+            "travel_distance": ["| all maps | 1.08 | 7 and 10 seeds | 0.79-1.41 |"],
+            "abs_net_progress": ["| all maps | 1.12 | 7 and 10 seeds | 0.82-1.47 |"]}),
+    "the fast learner's seven seeds against the same learner's ten with the stride2 convolutions": (
+        ["in12.csv", "in12p4.csv"], [], ("in12p4", "in12"), {
+            "travel_distance": ["| all maps | 1.10 | 7 and 10 seeds | 0.80-1.42 |"],
+            "abs_net_progress": ["| all maps | 1.38 | 7 and 10 seeds | 0.94-2.09 |"]}),
+    "the stride2 fast learner's ten seeds against the default recipe's ten (0.25)": (
         ["utd4.csv", "in12.csv"], [], ("in12", "utd4"), {
             "travel_distance": ["| all maps | 0.99 | 10 and 10 seeds | 0.81-1.21 |"],
             "abs_net_progress": ["| all maps | 0.81 | 10 and 10 seeds | 0.56-1.12 |"]}),
@@ -349,7 +365,7 @@ VALIDATION_FILES = {"patch4.csv": (3 * 3 * 12, 11), "shift1.csv": (4 * 3 * 12, 4
                     "combined_s7.csv": (3 * 12, 7), "combined_s8.csv": (3 * 12, 1),
                     "combined_s9.csv": (3 * 12, 0), "reset.csv": (3 * 3 * 12, 20),
                     "utd4.csv": (10 * 3 * 12, 65), "utd8_equal_time.csv": (4 * 3 * 12, 9),
-                    "in12.csv": (10 * 3 * 12, 68)}
+                    "in12.csv": (10 * 3 * 12, 68), "in12p4.csv": (7 * 3 * 12, 37)}
 
 
 @pytest.mark.parametrize("metric", ["travel_distance", "abs_net_progress"])
@@ -440,7 +456,8 @@ def test_the_equal_time_snapshot_flies_its_kept_trials():
 @pytest.mark.parametrize("metric, line", [("travel_distance", "| all maps | 1.03 | 5/10 | 0.78-1.38 |"),
                                           ("abs_net_progress", "| all maps | 0.87 | 5/10 | 0.54-1.33 |")])
 def test_the_fast_learner_s_seed_pairs_give_their_figures(metric, line):
-    """docs/training.md, "The fast learner": seeds 0-9 at 12 x 16 against the recipe's seeds 0-9 at 0.5, paired."""
+    """docs/training.md, "The fast learner": the stride2 seeds 0-9 at 12 x 16 against the recipe's seeds 0-9 at 0.5,
+    paired."""
     import compare_seeds
 
     files = ["combined.csv", "combined_s3-4.csv", "combined_s5.csv", "combined_s6.csv", "combined_s7.csv",
@@ -451,11 +468,23 @@ def test_the_fast_learner_s_seed_pairs_give_their_figures(metric, line):
 
 
 def test_the_fast_learner_flies_its_kept_trials():
-    """docs/training.md's fast learner: seed 2's slim weights fly their first 4 kept trials on procedural:80002 again
-    to 55 s; trials 2 and 3 collide before it (at 12.4 and 52.0 s)."""
+    """docs/training.md's fast learner with the stride2 convolutions: seed 2's slim weights fly their first 4 kept
+    trials on procedural:80002 again to 55 s; trials 2 and 3 collide before it (at 12.4 and 52.0 s)."""
     from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
 
     kept = kept_trials(VALIDATION / "in12.csv", "in12_s2", "procedural:80002")
     assert len(kept) == 12
     results = refly(ROOT / "checkpoints" / "validation" / "in12_s2.pt", "in12_s2", "procedural:80002", 4, 55.0)
     assert reflight_mismatches(results, kept, 55.0) == ([], 2)
+
+
+def test_the_patch4_fast_learner_flies_its_kept_trials():
+    """docs/training.md's fast learner (``--config-name fast``: 12 x 16, patch4 of 16 channels): seed 0's slim weights
+    fly their first 4 kept trials on procedural:80003 again to 115 s; trials 1 and 3 collide before it (at 39.8 and
+    110.8 s)."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = kept_trials(VALIDATION / "in12p4.csv", "in12p4_s0", "procedural:80003")
+    assert len(kept) == 12
+    results = refly(ROOT / "checkpoints" / "validation" / "in12p4_s0.pt", "in12p4_s0", "procedural:80003", 4, 115.0)
+    assert reflight_mismatches(results, kept, 115.0) == ([], 2)
