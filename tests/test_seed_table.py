@@ -47,14 +47,16 @@ def test_the_table_has_the_paper_layout_seed_means_and_the_ratio_of_means():
     assert a["td_ratio"]["value"] == pytest.approx(75.0 / 30.0)
     assert a["t_ratio"]["value"] == pytest.approx(np.mean([600, 850]) / np.mean([200, 400]))
     lo, hi = a["td_ratio"]["ci95"]
-    assert (lo, hi) == bootstrap_ratio_ci(np.array([60.0, 90.0]), np.array([20.0, 40.0]), 2000, 3)
-    # two seeds: the resamples are (s0,s0), (s1,s1) and the mixes, so the interval spans 90/40 .. 60/20
-    assert lo == pytest.approx(90 / 40) and hi == pytest.approx(60 / 20)
-    assert a["td_ratio"]["seeds_higher"] == 2
+    assert (lo, hi) == bootstrap_ratio_ci_unpaired(np.array([60.0, 90.0]), np.array([20.0, 40.0]), 2000, 3)
+    # unpaired, two seeds a side: each side resamples to 60/75/90 and 20/30/40 on its own, so the interval
+    # reaches the extremes 60/40 .. 90/20 (each drawn with probability 1/16, above the 2.5 % tails)
+    assert lo == pytest.approx(60 / 40) and hi == pytest.approx(90 / 20)
+    assert a["td_ratio"]["seeds_higher"] == 2 and a["td_ratio"]["pairs_higher"] == 1.0
+    assert a["td_ratio"]["baseline_seeds"] == [0, 1]
     assert a["paper"]["td_ratio"] == pytest.approx(178.21 / 102.02)
-    assert t["protocol"]["bootstrap"] == {"samples": 2000, "seed": 3, "resampled": "seeds, with replacement"}
+    assert t["protocol"]["bootstrap"] == {"samples": 2000, "seed": 3, "resampled": "each row's seeds on their own, with replacement (unpaired)"}
     md = render_seed_table(t)
-    assert "| A | proposed | 2 | 75.0 | 60.0-90.0 |" in md and "| A | 2.50 [2.25, 3.00] | 1.75 |" in md
+    assert "| A | proposed | 2 | 75.0 | 60.0-90.0 |" in md and "| A | 2.50 [1.50, 4.50] | 1.75 |" in md
 
 
 def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_baseline(tmp_path):
@@ -65,9 +67,10 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
     a = t["A"]
     assert a["literal"]["seed_td_means"] == [20.0, 60.0] and a["literal"]["np_mean"] == 12.5
     assert a["literal_td_ratio"]["value"] == pytest.approx(40.0 / 30.0)
-    assert a["literal_td_ratio"]["ci95"] == list(bootstrap_ratio_ci(np.array([20.0, 60.0]), np.array([20.0, 40.0]),
-                                                                    2000, 3))
-    assert a["literal_td_ratio"]["seeds_higher"] == 1  # seed 1: 60 > 40; seed 0: 20 = 20
+    assert a["literal_td_ratio"]["ci95"] == list(bootstrap_ratio_ci_unpaired(np.array([20.0, 60.0]),
+                                                                             np.array([20.0, 40.0]), 2000, 3))
+    assert a["literal_td_ratio"]["seeds_higher"] == 1  # 60 is above the baseline's mean 30; 20 is not
+    assert a["literal_td_ratio"]["pairs_higher"] == 0.5  # 60 beats 20 and 40; 20 beats neither
     # the proposed row's keys are those of a two-row table
     two = seed_table(rows_of(VALUES), {"baseline": "base", "proposed": "prop"}, samples=2000, boot_seed=3)["A"]
     assert {k: a[k] for k in two} == two and set(a) - set(two) == {"literal", "literal_td_ratio", "literal_t_ratio",
@@ -88,7 +91,7 @@ def test_a_further_row_is_a_row_of_the_same_table_with_its_own_ratios_to_the_bas
     crosses = [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.lines
                if line.get_marker() == "x"]
     assert crosses == [(0.38, 102.02), (1.38, 178.21)]  # the paper's map A, baseline and proposed
-    assert "proposed / baseline TD 2.50 [2.25, 3.00]" in ax.get_title()
+    assert "proposed / baseline TD 2.50 [1.50, 4.50]" in ax.get_title()
     assert "literal / baseline TD 1.33 [" in ax.get_title()
     plot_seed_spread(t, tmp_path / "spread.png")
     assert (tmp_path / "spread.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -108,26 +111,27 @@ def test_rows_that_would_clash_in_the_table_are_refused(groups, match):
         seed_table(rows_of(VALUES), groups)
 
 
-def test_a_ratio_is_taken_over_the_shared_seeds_and_the_table_shows_their_means():
-    """Proposed seeds 0-2 against baseline seeds 0-1: the proposed row's mean is over its three seeds, the
-    ratio over seeds 0 and 1 only, and the table prints the two means the ratio divides."""
+def test_a_ratio_is_taken_over_each_rows_own_seeds_and_the_table_shows_their_means():
+    """Proposed seeds 0-2 against baseline seeds 0-1: seed k of one reward shares nothing with seed k of
+    another, so the ratio divides the proposed row's mean over its three seeds by the baseline's over its two,
+    and the table prints both means and seed counts."""
     extra = {("map_a", "prop_s2"): [(300.0, 100.0, 1.0)]}
     t = seed_table(rows_of({**VALUES, **extra}), {"baseline": "base", "proposed": "prop"}, samples=200)
     a = t["A"]
     assert a["proposed"]["td_mean"] == pytest.approx(150.0)  # (60 + 90 + 300) / 3
     r = a["td_ratio"]
-    assert r["seeds"] == [0, 1] and r["row_mean"] == 75.0 and r["baseline_mean"] == 30.0
-    assert r["value"] == pytest.approx(2.5)
-    assert "| 2/2 | 2 seeds: 75.0 / 30.0 |" in render_seed_table(t)
+    assert r["seeds"] == [0, 1, 2] and r["baseline_seeds"] == [0, 1]
+    assert r["row_mean"] == 150.0 and r["baseline_mean"] == 30.0 and r["value"] == pytest.approx(5.0)
+    assert "| 3/3 | 100 % | 150.0 / 30.0 (3 / 2 seeds) |" in render_seed_table(t)
 
 
-def test_a_row_that_shares_no_seed_with_the_baseline_has_no_ratio():
+def test_a_row_with_other_seeds_than_the_baseline_still_has_its_ratio():
     only_s5 = {("map_a", "lit_s5"): [(20.0, 200.0, 5.0)]}
     t = seed_table(rows_of({**VALUES, **only_s5}), {"baseline": "base", "proposed": "prop", "literal": "lit"},
                    samples=100)
     r = t["A"]["literal_td_ratio"]
-    assert r["seeds"] == [] and np.isnan(r["value"]) and all(np.isnan(r["ci95"]))
-    assert np.isnan(r["row_mean"]) and np.isnan(r["baseline_mean"])
+    assert r["seeds"] == [5] and r["value"] == pytest.approx(20.0 / 30.0)
+    assert r["ci95"] == pytest.approx([0.5, 1.0])  # one literal seed against 20 / 30 / 40 resampled
     assert t["A"]["td_ratio"]["value"] == pytest.approx(2.5)
 
 
@@ -135,7 +139,8 @@ def test_equal_rewards_give_a_ratio_of_one_with_an_interval_of_one():
     same = {("map_b", "baseline_s0"): [(10.0, 1.0, 1.0)], ("map_b", "baseline_s1"): [(30.0, 1.0, 1.0)],
             ("map_b", "proposed_s0"): [(10.0, 1.0, 1.0)], ("map_b", "proposed_s1"): [(30.0, 1.0, 1.0)]}
     r = seed_table(rows_of(same), samples=500)["B"]["td_ratio"]
-    assert r["value"] == 1.0 and r["ci95"] == [1.0, 1.0] and r["seeds_higher"] == 0
+    assert r["value"] == 1.0 and r["ci95"][0] < 1.0 < r["ci95"][1] and r["seeds_higher"] == 1
+    assert r["pairs_higher"] == 0.25  # of the four pairs only (30, 10) has the proposed seed ahead
 
 
 def test_the_interval_is_scipys_percentile_bootstrap_and_takes_one_seed_or_an_undefined_ratio():
@@ -177,7 +182,7 @@ def test_the_command_writes_json_markdown_picture_and_the_trials_it_used(tmp_pat
                           "--bootstrap-seed", "3"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     table = json.loads((tmp_path / "out" / "table1_seeds.json").read_text())
-    assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(90 / 40), pytest.approx(60 / 20)]
+    assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(60 / 40), pytest.approx(90 / 20)]  # unpaired
     assert (tmp_path / "out" / "table1_seeds.md").read_text() in out.stdout
     assert (tmp_path / "out" / "table1_seeds.png").stat().st_size > 10_000
     kept = read_trials([tmp_path / "out" / "table1_seeds_trials.csv"])  # the rows the table was made of

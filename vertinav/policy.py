@@ -138,6 +138,15 @@ def check_finite_weights(ckpt: Mapping, what: str):
 # ------------------------------------------------------------------ writing
 
 
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes, hex (``sha256sum``'s figure): which policy file flew a trial."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def remove_stale_tmp(folder: str | Path, older_than: float | None = None) -> list[Path]:
     """Remove the temp files ``save_atomic`` leaves when a write is killed (``NAME.XXXXXXXX.tmp``).
 

@@ -18,7 +18,7 @@ from vertinav.envs.config import DEFAULT_ENV_CONFIG
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
-from vertinav.policy import load_q_network
+from vertinav.policy import file_sha256, load_q_network
 
 
 def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None,
@@ -148,8 +148,9 @@ def evaluate_job(job):
                     cfg.get("depth_noise"), cfg.get("disturbance"), camera, flight_only=not recording)
     path = cfg["methods"][method]
     if path is None:
-        policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
+        policy, rec, sha = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None, ""
     else:
+        sha = file_sha256(path)  # before it is read: the bytes that fly
         policy = make_qvalue_actor(load_q_network(path)[0], env.action_spec)
         policy = with_eval_epsilon(policy, env.action_spec, float(cfg.get("epsilon") or 0.0))
         rec = _recorder_factory(cfg)(map_name, method)
@@ -157,6 +158,8 @@ def evaluate_job(job):
     results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec,
                                 progress=int(cfg["jobs"]) == 1)
     add_circuit_progress(map_name, results, paths)
+    for r in results:
+        r["policy_sha256"] = sha  # provenance: the policy file that flew the trial ("" for the random policy)
     if rec is not None:
         rec.close()
     env.close()

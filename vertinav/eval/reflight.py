@@ -57,7 +57,8 @@ def reflight_mismatches(results: list[Mapping], kept: Mapping[int, Mapping], cap
 
     A kept trial that ended before the cap must end the same way, within ``tol`` in flight time and
     travel distance; one that flew past the cap must still fly at it (no collision, flight time
-    within ``cap_tol`` of the cap: one control step). An empty list: the flights are the kept ones.
+    within ``cap_tol`` of the cap: one control step). A kept row with a ``policy_sha256`` must have been
+    flown by the same policy file. An empty list: the flights are the kept ones.
     """
     mismatches, ended = [], 0
     for i, got in enumerate(results):
@@ -65,6 +66,9 @@ def reflight_mismatches(results: list[Mapping], kept: Mapping[int, Mapping], cap
             mismatches.append(f"trial {i}: not in the kept table")
             continue
         want = kept[i]
+        if want.get("policy_sha256") and got.get("policy_sha256") != want["policy_sha256"]:
+            mismatches.append(f"trial {i}: flown by policy file {str(got.get('policy_sha256'))[:12]}, "
+                              f"kept rows by {want['policy_sha256'][:12]}")
         if float(want["flight_time"]) < cap_s:
             ended += 1
             if got["end"] != want["end"]:

@@ -3,9 +3,9 @@
 A run's agent flies ``n`` trials per map; its *seed mean* is the mean of those trials. Per map and
 row (the baseline, the proposed reward and any further one, such as another reading of it) the table
 gives every seed mean of TD and T, their mean, and each row's ratio to the baseline of the means of
-seed means, over the seeds the two share, with a 95 % percentile interval from resampling seeds with replacement
-(the two rewards' seed lists resampled together, index by index: :func:`bootstrap_ratio_ci`,
-``scipy.stats.bootstrap`` with ``paired=True``). A ratio whose interval holds 1 is not a
+seed means, each over its own seeds, with a 95 % percentile interval from resampling seeds with replacement,
+each row's seeds on their own (seed k of one reward shares nothing with seed k of another:
+:func:`bootstrap_ratio_ci_unpaired`, ``scipy.stats.bootstrap`` with ``paired=False``). A ratio whose interval holds 1 is not a
 difference. Beside TD it reports the net progress along the circuit, since TD also counts a drone
 that shuttles between two bars.
 
@@ -212,13 +212,12 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     with its own ratios to the baseline under ``<row>_td_ratio``, ``<row>_t_ratio``, ``<row>_np_ratio``. Each trained row holds
     ``seeds``, ``trials`` (per seed), ``seed_td_means``, ``seed_t_means``, ``seed_np_means`` and their
     means ``td_mean``, ``t_mean``, ``np_mean``; ``td_ratio.value`` = mean(proposed seed_td_means) /
-    mean(baseline seed_td_means) over the seeds both rewards have, ``ci95`` its seed-bootstrap interval,
-    ``seeds`` those shared seeds, ``row_mean`` and ``baseline_mean`` the two means over them (equal to the
-    rows' ``td_mean`` when both have the same seeds) and ``seeds_higher`` how many of them the row's seed
-    mean is above the baseline's.
+    mean(baseline seed_td_means), each over its own seeds, ``ci95`` its unpaired seed-bootstrap interval,
+    ``seeds`` and ``baseline_seeds`` the two rows' seeds, ``row_mean`` and ``baseline_mean`` the two means,
+    ``seeds_higher`` how many of the row's seed means are above the baseline's mean and ``pairs_higher`` the
+    share of (row seed, baseline seed) pairs in which the row's seed is ahead.
     A map is keyed ``A``/``B``/``C`` for the test maps, by its name otherwise. A ValueError names a
-    row with no seeds on a map, rows :func:`check_rows` refuses, or two rows for one trial. A row that
-    shares no seed with the baseline has a ratio of NaN.
+    row with no seeds on a map, rows :func:`check_rows` refuses, or two rows for one trial.
     """
     groups = dict(groups or {"baseline": "baseline", "proposed": "proposed"})
     check_rows(groups)
@@ -245,17 +244,15 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
             if row == "baseline":
                 continue
             prefix = "" if row == "proposed" else f"{row}_"
-            common = sorted(set(entry["baseline"]["seeds"]) & set(entry[row]["seeds"]))
-            for k in METRICS:
-                a = np.array([entry[row][f"seed_{k}_means"][entry[row]["seeds"].index(s)] for s in common])
-                b = np.array([entry["baseline"][f"seed_{k}_means"][entry["baseline"]["seeds"].index(s)]
-                              for s in common])
-                value = (math.nan if not len(common) else float(a.mean() / b.mean()) if b.mean() > 0 else math.inf)
-                lo, hi = bootstrap_ratio_ci(a, b, samples, boot_seed) if len(common) else (math.nan, math.nan)
-                entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": common,
-                                               "row_mean": float(a.mean()) if len(common) else math.nan,
-                                               "baseline_mean": float(b.mean()) if len(common) else math.nan,
-                                               "seeds_higher": int((a > b).sum())}
+            for k in METRICS:  # each row's own seeds: seed k of one reward shares nothing with seed k of another
+                a, b = np.array(entry[row][f"seed_{k}_means"]), np.array(entry["baseline"][f"seed_{k}_means"])
+                value = float(a.mean() / b.mean()) if b.mean() > 0 else math.inf
+                lo, hi = bootstrap_ratio_ci_unpaired(a, b, samples, boot_seed)
+                entry[f"{prefix}{k}_ratio"] = {"value": value, "ci95": [lo, hi], "seeds": entry[row]["seeds"],
+                                               "baseline_seeds": entry["baseline"]["seeds"],
+                                               "row_mean": float(a.mean()), "baseline_mean": float(b.mean()),
+                                               "seeds_higher": int((a > b.mean()).sum()),
+                                               "pairs_higher": float((a[:, None] > b[None, :]).mean())}
         paper = PAPER_TABLE1.get(m)
         if paper:
             entry["paper"] = {row: {"td": v[0], "t": v[1]} for row, v in paper.items()}
@@ -263,13 +260,18 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
             entry["paper"]["t_ratio"] = paper["proposed"][1] / paper["baseline"][1]
         out[MAP_KEYS.get(m, m)] = entry
     out["protocol"] = {"bootstrap": {"samples": int(samples), "seed": int(boot_seed),
-                                     "resampled": "seeds, with replacement"}, "groups": groups,
+                                     "resampled": "each row's seeds on their own, with replacement (unpaired)"}, "groups": groups,
                        **dict(protocol or {})}
     return out
 
 
-def _shared(r: Mapping) -> str:
-    return f"{len(r['seeds'])} seeds: {r['row_mean']:.1f} / {r['baseline_mean']:.1f}"
+def _means(r: Mapping) -> str:
+    return (f"{r['row_mean']:.1f} / {r['baseline_mean']:.1f} "
+            f"({len(r['seeds'])} / {len(r.get('baseline_seeds', r['seeds']))} seeds)")
+
+
+def _pairs(r: Mapping) -> str:
+    return f"{100 * r['pairs_higher']:.0f} %" if "pairs_higher" in r else "-"
 
 
 def _ci(r: Mapping) -> str:
@@ -300,8 +302,9 @@ def render_seed_table(table: Mapping) -> str:
             lines.append(f"| {m} | {row} | {len(r['seeds']) if 'seeds' in r else '-'} | {r['td_mean']:.1f} | {spread} "
                          f"| {r['t_mean']:.1f} | {r['np_mean']:.1f} | {p['td'] if p else '-'} | {p['t'] if p else '-'} |")
     lines += ["", "| Map | proposed / baseline TD [95 % seed-bootstrap] | paper | T ratio [95 %] | paper "
-              "| net-progress ratio [95 %] | seeds where proposed flies farther | TD over the shared seeds |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| net-progress ratio [95 %] | proposed seeds beyond the baseline's mean TD | seed pairs proposed ahead "
+              "| mean TD, proposed / baseline |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for m in maps:
         e = table[m]
         if "td_ratio" not in e:
@@ -309,20 +312,23 @@ def render_seed_table(table: Mapping) -> str:
         paper = e.get("paper", {})
         lines.append(f"| {m} | {_ci(e['td_ratio'])} | {_paper(paper, 'td_ratio')} | {_ci(e['t_ratio'])} "
                      f"| {_paper(paper, 't_ratio')} | {_ci(e['np_ratio'])} "
-                     f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} | {_shared(e['td_ratio'])} |")
+                     f"| {e['td_ratio']['seeds_higher']}/{len(e['td_ratio']['seeds'])} "
+                     f"| {_pairs(e['td_ratio'])} | {_means(e['td_ratio'])} |")
     for row in extra_rows(table):
         lines += ["", f"| Map | {row} / baseline TD [95 % seed-bootstrap] | T ratio [95 %] | net-progress ratio [95 %] "
-                  f"| seeds where {row} flies farther | TD over the shared seeds |", "|---|---|---|---|---|---|"]
+                  f"| {row} seeds beyond the baseline's mean TD | seed pairs {row} ahead | mean TD, {row} / baseline |",
+                  "|---|---|---|---|---|---|---|"]
         for m in maps:
             e = table[m]
             if f"{row}_td_ratio" in e:
                 r = e[f"{row}_td_ratio"]
                 lines.append(f"| {m} | {_ci(r)} | {_ci(e[f'{row}_t_ratio'])} | {_ci(e[f'{row}_np_ratio'])} "
-                             f"| {r['seeds_higher']}/{len(r['seeds'])} | {_shared(r)} |")
+                             f"| {r['seeds_higher']}/{len(r['seeds'])} | {_pairs(r)} | {_means(r)} |")
     b = table["protocol"]["bootstrap"]
-    lines += ["", f"Ratios: over the seeds a row shares with the baseline (last column: how many, and the two "
-              f"means of seed means over them), the row's mean of seed means over the baseline's; interval: "
-              f"{b['samples']} resamples of those seeds (seed {b['seed']}), percentiles 2.5 and 97.5."]
+    lines += ["", f"Ratios: a row's mean of seed means over the baseline's, each over its own seeds; interval: "
+              f"{b['samples']} resamples (seed {b['seed']}), each row's seeds resampled on their own (unpaired), "
+              f"percentiles 2.5 and 97.5. Seed pairs ahead: the share of (row seed, baseline seed) pairs in which "
+              f"the row's seed mean TD is the larger."]
     return "\n".join(lines) + "\n"
 
 
