@@ -119,3 +119,17 @@ def test_the_committed_seed_tables_are_rebuilt_from_their_kept_trials(name):
         p, b = table[m]["proposed"]["seed_td_means"], table[m]["baseline"]["seed_td_means"]
         assert table[m]["td_ratio"]["value"] == pytest.approx(math.fsum(p) / math.fsum(b), rel=1e-9)
         assert table[m]["random"]["td_mean"] > 0
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_every_committed_seed_flies_the_first_trial_of_its_kept_rows_again(path):
+    """Provenance: each kept row of docs/results/table1_seeds_trials.csv names the policy file that flew it
+    (``policy_sha256``, the SHA-256 of the file's bytes), and the file flies the row's map A trial 0 again to
+    60 s as kept: it ends the same way at the same time and distance, or still flies at 60 s."""
+    from vertinav.policy import file_sha256
+
+    kept = {t: r for t, r in kept_trials(ROOT / "docs" / "results" / "table1_seeds_trials.csv", path.stem,
+                                         "map_a").items() if t == 0}
+    assert kept and kept[0]["policy_sha256"] == file_sha256(path)
+    results = refly(path, path.stem, "map_a", 1, 60.0)
+    assert reflight_mismatches(results, kept, 60.0)[0] == []
