@@ -83,17 +83,17 @@ def test_the_command_writes_the_block_and_says_which_runs_are_missing(tmp_path):
 
     full = rows_for(full_grid({("baseline", "default"): [(15.0, 20.0)] * 3}))
     write(full, tmp_path / "all.csv")
-    out = subprocess.run([sys.executable, "recipes/tuning_table.py", str(tmp_path / "all.csv"), "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "all.csv"), "--tuning", "--out", str(tmp_path)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     data = json.loads((tmp_path / "tuning.json").read_text())
     assert data["winner"]["baseline"] == "default" and set(data["tables"]) == set(REWARDS)
     assert "| baseline | **default** |" in (tmp_path / "tuning.md").read_text()
     write([r for r in full if not r["method"].startswith("literal_fast")], tmp_path / "part.csv")
-    out = subprocess.run([sys.executable, "recipes/tuning_table.py", str(tmp_path / "part.csv"), "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "part.csv"), "--tuning", "--out", str(tmp_path)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode != 0 and "candidate 'fast': no seeds" in out.stderr
-    out = subprocess.run([sys.executable, "recipes/tuning_table.py", str(tmp_path / "part.csv"), "--out", str(tmp_path),
+    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "part.csv"), "--tuning", "--out", str(tmp_path),
                           "--partial"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     data = json.loads((tmp_path / "tuning.json").read_text())
