@@ -55,7 +55,7 @@ def test_a_grid_of_recipes_trains_each_config(tmp_path):
 
 
 def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_path):
-    """docs/table1_protocol.md's final sweep: --config-dir studies/config, and a grid of d3qn and baseline (recipes/config)
+    """studies/table1_v1/protocol.md's final sweep: --config-dir studies/config, and a grid of d3qn and baseline (recipes/config)
     with literal (studies/config), each composed as recipes/d3qn.py --config-dir would compose it."""
     from hydra import compose, initialize_config_dir
 

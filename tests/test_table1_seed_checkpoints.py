@@ -1,5 +1,5 @@
 """The committed slim checkpoints of the seed-level Table I's runs (checkpoints/table1_seeds/<row>_s<seed>.pt,
-docs/table1_protocol.md): each holds its row's recipe at its seed, fully trained, so the table is rebuilt from them."""
+studies/table1_v1/protocol.md): each holds its row's recipe at its seed, fully trained, so the table is rebuilt from them."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ STUDIES = ROOT / "studies" / "config"
 FILES = sorted(KEPT.glob("*.pt"))
 
 
-# the protocol's sweep trains every row at UTD 0.5, the recipe's ratio when the runs were made (docs/table1_protocol.md)
+# the protocol's sweep trains every row at UTD 0.5, the recipe's ratio when the runs were made (studies/table1_v1/protocol.md)
 PROTOCOL_OVERRIDES = ["optim.updates_per_batch=8"]
 
 
@@ -50,7 +50,7 @@ def test_a_kept_seed_is_its_rows_recipe_at_its_seed_fully_trained(path):
 
 def test_the_named_evaluation_flies_every_committed_seed_by_the_table1_protocol():
     """``python recipes/evaluate.py --config-name table1_seeds`` rebuilds the table from exactly these files, on
-    Table I's trials (evaluate.yaml's protocol keys), with the generalisation maps of docs/table1_protocol.md."""
+    Table I's trials (evaluate.yaml's protocol keys), with the generalisation maps of studies/table1_v1/protocol.md."""
     evaluate = load_script("recipes/evaluate.py")
     cfg = evaluate.load_config(ROOT / "recipes" / "config" / "table1_seeds.yaml", [])
     evaluate.check_config(cfg)
@@ -67,7 +67,7 @@ def test_the_named_evaluation_flies_every_committed_seed_by_the_table1_protocol(
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_validation_stages_runs_are_seeds_0_to_2_of_their_rows(seed):
-    """docs/table1_protocol.md, "The final runs": the same agents, not retrained."""
+    """studies/table1_v1/protocol.md, "The final runs": the same agents, not retrained."""
     validation = ROOT / "checkpoints" / "validation"
     for row, reading in (("d3qn", "combined"), ("literal", "literal")):
         assert (KEPT / f"{row}_s{seed}.pt").read_bytes() == (validation / f"{reading}_s{seed}.pt").read_bytes()

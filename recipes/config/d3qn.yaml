@@ -26,9 +26,7 @@ env:                       # vertinav.envs.make_env pipeline
     reward: proposed
     reward_params: {}      # the paper's parameters (vertinav/envs/rewards/paper.py)
     # named readings that fill the paper's gaps (docs/interpretations.md); []: the paper literally.
-    # The `combined` reading, chosen on the validation maps among the three built (docs/results/validation.md,
-    # docs/table1_protocol.md): mean net progress 82.7 m over seeds 0-2, against 35.1 m for
-    # [clearance_gating, cruise_altitude] with the Lidar episode end, and 29.5 m for the paper literally
+    # The `combined` reading, chosen on the validation maps among the three built (docs/results/validation.md)
     reward_readings:
       - clearance_gating
       - cruise_altitude

@@ -1,4 +1,4 @@
-# The seed-level Table I from the committed slim checkpoints (docs/table1_protocol.md): every seed's agent
+# The seed-level Table I from the committed slim checkpoints (studies/table1_v1/protocol.md): every seed's agent
 # of the proposed reward (d3qn: the reading the validation table chose), of the baseline and of the paper's
 # literal reading flies maps A, B, C and the generalisation maps, 12 trials each, beside the random policy.
 #   python recipes/evaluate.py --config-name table1_seeds

@@ -1,5 +1,5 @@
 # The proposed reward with the two readings `clearance_gating` and `cruise_altitude` and training episodes ending on
-# the Lidar collision thresholds: reading 2 of the seed-level Table I's validation stage (docs/table1_protocol.md,
+# the Lidar collision thresholds: reading 2 of the seed-level Table I's validation stage (studies/table1_v1/protocol.md,
 # docs/results/validation.md), and the reading under which docs/training.md's ablations (input size, geometry,
 # random shift, LayerNorm) were trained: their commands take `--config-dir studies/config --config-name clearance_cruise`.
 # python recipes/d3qn.py --config-dir studies/config --config-name clearance_cruise

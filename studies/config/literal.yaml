@@ -1,6 +1,6 @@
 # The proposed reward read literally (Eqs. 7-9 as the paper gives them, no named reading: docs/interpretations.md),
 # training episodes ending on the Lidar collision thresholds of §III-B's collision rule, as the paper's do:
-# reading 1 of the seed-level Table I's validation stage (docs/table1_protocol.md), and its own row in the table.
+# reading 1 of the seed-level Table I's validation stage (studies/table1_v1/protocol.md), and its own row in the table.
 # python recipes/d3qn.py --config-dir studies/config --config-name literal
 defaults:
   - d3qn

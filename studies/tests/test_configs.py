@@ -28,7 +28,7 @@ NATIVE = ["env.image.size=null"]
 UTD05 = ["optim.updates_per_batch=8"]
 NAMED = [("combined", "d3qn", NATIVE + COMBINED + UTD05), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64 + UTD05),
          ("baseline_cam64", "baseline", NATIVE + CAM64 + UTD05),
-         # the protocol's readings 1 and 2 (docs/table1_protocol.md); 3, the chosen, is d3qn.yaml's
+         # the protocol's readings 1 and 2 (studies/table1_v1/protocol.md); 3, the chosen, is d3qn.yaml's
          ("literal", "d3qn", ["env.env.reward_readings=[]", "env.env.terminate_on_lidar=true", *UTD05]),
          ("clearance_cruise", "d3qn", ["env.env.reward_readings=[clearance_gating,cruise_altitude]",
                                        "env.env.terminate_on_lidar=true", *UTD05])]

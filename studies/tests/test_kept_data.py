@@ -388,7 +388,7 @@ def test_the_kept_validation_trials_have_their_collisions(name):
 
 
 def test_the_committed_validation_table_is_rebuilt_from_the_kept_trials(tmp_path):
-    """docs/results/validation.{json,md}, the table that chose the recipe's reading (docs/table1_protocol.md),
+    """docs/results/validation.{json,md}, the table that chose the recipe's reading (studies/table1_v1/protocol.md),
     come out of the kept trials byte for byte, and they choose the combined reading."""
     import subprocess
     import sys

@@ -1,4 +1,4 @@
-"""The validation table that chooses among candidates (a reward's readings, docs/table1_protocol.md).
+"""The validation table that chooses among candidates (a reward's readings or recipes: docs/table1_protocol.md).
 
 Every candidate's seeds are flown by the validation protocol (``recipes/config/validation.yaml``:
 procedural maps that neither training nor Table I uses, greedy, 12 trials a map, 200 s cap). Per
