@@ -1,9 +1,6 @@
-# The fast learner at update-to-data ratio 0.5: about 4x fbf9df7's frames/s in the training benchmark
-# (3.84x and 4.04x in two runs; whole runs 3.18x; docs/training.md, "The fast learner" and "Throughput").
-# The recipe with 12 x 16 frames, 4 x 4 patch convolutions of 16 channels, a 64-unit head, the loss from the tensors
-# and one Ray collector a batch ahead of the learner; seven seeds fly TD 1.13 (0.82-1.50) and net progress 1.20
-# (0.86-1.61) times the recipe's ten at 0.5 on the validation maps, 6 of 7 over the ten-seed check's mark.
-# Not the default.
+# The fast learner at update-to-data ratio 0.5: 12 x 16 frames, 4 x 4 patch convolutions of 16 channels, a 64-unit
+# head, the loss from the tensors and one Ray collector a batch ahead of the learner. Its throughput and its scores
+# on the validation maps: docs/training.md, "The fast learner". Not the default.
 # Needs Ray: pip install -e ".[ray]".
 defaults:
   - d3qn
