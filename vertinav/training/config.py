@@ -143,7 +143,7 @@ class LoggerConfig:
     log_interval: int = _key("frames between logged scalars", ">= 1")
     eval_interval: int = _key("frames between greedy evaluations; 0: none", ">= 0")
     eval_map: str = _key("map of the greedy evaluation (a validation map: neither the training maze nor a test map)",
-                         "a map name or path")
+                         "a map name or path, not a test, generalisation or training map")
     eval_episodes: int = _key("greedy trials per evaluation", ">= 1")
     eval_max_steps: int = _key("step cap of an evaluation trial", ">= 1")
 
@@ -362,7 +362,7 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "logger.backend": _one_of("csv", "tensorboard"),
     "logger.log_interval": _ge(1),
     "logger.eval_interval": _ge(0),
-    "logger.eval_map": lambda v: bool(v),
+    "logger.eval_map": lambda v: bool(v) and _is_validation_map(v),
     "logger.eval_episodes": _ge(1),
     "logger.eval_max_steps": _ge(1),
     "checkpoint.interval": _ge(1),
@@ -370,6 +370,16 @@ RULES: dict[str, Callable[[Any], bool]] = {
     "name": lambda v: bool(v) and ".." not in Path(v).parts and not Path(v).is_absolute(),
     "run_dir": lambda v: bool(v),
 }
+
+
+def _is_validation_map(name) -> bool:
+    from vertinav.eval.splits import check_validation_maps
+
+    try:
+        check_validation_maps([str(name)])
+    except ValueError:
+        return False
+    return True
 
 
 def _clip(text: str, n: int = 60) -> str:
