@@ -11,7 +11,6 @@ once). ``tests/test_tuning_checkpoints.py`` holds every file there to its candid
 
 from __future__ import annotations
 
-import csv
 import shutil
 import sys
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from vertinav.eval.seed_table import read_trials, write_trials  # noqa: E402
 from vertinav.eval.tuning import SEEDS, run_name  # noqa: E402
 from vertinav.policy import file_sha256  # noqa: E402
 
@@ -41,8 +41,7 @@ def main() -> int:
     for (reward, cand), (trials, group, ckpt_group) in REUSED.items():
         rows = []
         if trials is not None:
-            with open(VALIDATION / trials, newline="") as f:
-                rows = list(csv.DictReader(f))
+            rows = read_trials([VALIDATION / trials])
         for s in SEEDS:
             name = run_name(reward, cand, s)
             ckpt = ROOT / "checkpoints" / f"{ckpt_group}_s{s}.pt"
@@ -56,10 +55,7 @@ def main() -> int:
             out_rows += [{**r, "method": name, "policy_sha256": sha} for r in mine]
     out = ROOT / "studies" / "data" / "tuning"
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "reused.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(out_rows[0]))
-        w.writeheader()
-        w.writerows(out_rows)
+    write_trials(out / "reused.csv", out_rows)
     print(f"written: {out / 'reused.csv'} ({len(out_rows)} trials), {len(REUSED) * len(SEEDS)} checkpoints in {dst}")
     return 0
 
