@@ -257,7 +257,7 @@ def train(cfg: DictConfig, stop: StopRequest):
 
 @hydra.main(config_path="config", config_name="d3qn", version_base="1.3")
 def hydra_main(cfg: DictConfig):
-    with one_line_errors():  # the library's errors as one line (HYDRA_FULL_ERROR=1: the traceback)
+    with one_line_errors("d3qn"):  # the library's errors as one line (HYDRA_FULL_ERROR=1: the traceback)
         main(cfg)
 
 

@@ -2,35 +2,21 @@
 
 ``check_command_line`` runs before ``@hydra.main``: an unknown ``--config-name`` lists the recipes,
 a mistyped key gets "did you mean", a value of the wrong type names the key and its type.
-``one_line_errors`` wraps the task: the library's own errors (bad config, checkpoint, map, a
-non-finite loss) end the process with one line on stderr and exit status 2; with
-``HYDRA_FULL_ERROR=1`` they raise with their traceback.
+``one_line_errors`` (:mod:`vertinav.cli`) wraps the task: the library's own errors (bad config,
+checkpoint, map, a non-finite loss) and the file system's end the process with one line on stderr
+and exit status 2, Ctrl-C with status 130; with ``HYDRA_FULL_ERROR=1`` errors raise with their traceback.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shlex
 import sys
 
-from vertinav.envs.maps import MapError
-from vertinav.policy import CheckpointError
-from vertinav.training.checkpoint import TrainingError
+from vertinav.cli import fail, one_line_errors  # noqa: F401  (one_line_errors: the recipe's wrapper)
 from vertinav.training.config import ConfigError, check_config_name, check_overrides
 
-ERRORS = (ConfigError, CheckpointError, TrainingError, MapError)
 _NO_CHECK_FLAGS = ("--hydra-help", "--version", "--shell-completion", "-sc", "--info", "-i")
-
-
-def _fail(err: Exception):
-    if os.environ.get("HYDRA_FULL_ERROR") == "1":
-        raise err
-    text = str(err).strip()
-    lines = text.splitlines() or [type(err).__name__]
-    sys.stderr.write("".join(f"error: {ln}\n" for ln in lines))
-    sys.stderr.flush()
-    sys.exit(2)
 
 
 def check_command_line(argv: list[str]) -> None:
@@ -47,15 +33,9 @@ def check_command_line(argv: list[str]) -> None:
         check_config_name(args.config_name, [args.config_dir] if args.config_dir else [])
         check_overrides(list(args.overrides or []))
     except ConfigError as err:
-        _fail(err)
-
-
-@contextlib.contextmanager
-def one_line_errors():
-    try:
-        yield
-    except ERRORS as err:
-        _fail(err)
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        fail(str(err))
 
 
 def resume_command() -> str:
