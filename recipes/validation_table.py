@@ -26,8 +26,10 @@ import json
 import sys
 from pathlib import Path
 
+from vertinav.cli import one_line_errors
 from vertinav.eval.seed_table import read_trials
-from vertinav.eval.tuning import CANDIDATES, REWARDS, SEEDS, TIE, tuning_block, tuning_tables
+from vertinav.eval.tuning import (CANDIDATES, REWARDS, SEEDS, TIE, behaviour, render_behaviour, tuning_block,
+                                  tuning_tables)
 from vertinav.eval.validation_table import render_validation_table, validation_table
 
 
@@ -66,7 +68,9 @@ def write_tuning(trials: list[str], out: Path, name: str, partial: bool) -> str:
     else:
         tables = tuning_tables(rows)
         block = tuning_block(tables)
-    data = {**(block or {"partial": True}), "tables": tables, "trials_files": [str(p) for p in trials]}
+    flown = behaviour(rows)
+    data = {**(block or {"partial": True}), "tables": tables, "behaviour": flown,
+            "trials_files": [str(p) for p in trials]}
     lines = [f"# Tuning: every reward under the same candidates ({'partial: not every run has flown' if block is None else 'complete'})",
              "", "Protocol: docs/table1_protocol.md. Command: `python recipes/validation_table.py "
              + " ".join(str(p) for p in trials) + f" --tuning --out {out}" + (" --partial" if block is None else "")
@@ -83,6 +87,9 @@ def write_tuning(trials: list[str], out: Path, name: str, partial: bool) -> str:
         if block is None:  # a choice among the candidates flown so far is not the protocol's
             text = text.replace("**(chosen)**", "(leading so far)").replace("Chosen:", "Leading so far:")
         lines += [f"## {reward}", "", text]
+    lines += ["## How the trials end", "", "Per seed: the share of the 36 trials that end at a real contact, the median "
+              "flight time of those, bars crossed per trial, and each action's share of the steps flown; "
+              "the mean over seeds (min-max).", "", render_behaviour(flown)]
     text = "\n".join(lines)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.json").write_text(json.dumps(data, indent=1))
@@ -91,6 +98,13 @@ def write_tuning(trials: list[str], out: Path, name: str, partial: bool) -> str:
 
 
 def main(argv=None) -> int:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("validation_table"):
+        return run(argv)
+
+
+def run(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("trials", nargs="+", help="trials.csv files flown by the validation protocol")
     ap.add_argument("--candidates", help="LABEL=GROUP or GROUP, comma-separated, in table order")

@@ -279,3 +279,43 @@ def test_write_trials_round_trips_appends_under_one_header_and_refuses_rows_it_c
     with pytest.raises(ValueError, match="no trial rows"):
         write_trials(tmp_path / "empty.csv", [])
     assert not (tmp_path / "bad.csv").exists() and not (tmp_path / "empty.csv").exists()
+
+
+def _tuning_block():
+    from vertinav.eval.tuning import CANDIDATES
+    per = {c: {"config": dict(v), "seeds": [0, 1, 2], "score": [1.0, 2.0, 3.0], "td": [2.0, 2.0, 2.0],
+               "mean_score": 2.0 + i} for i, (c, v) in enumerate(CANDIDATES.items())}
+    return {"tuning": {"baseline": per, "proposed": per}, "winner": {"baseline": "utd05", "proposed": "fast"}}
+
+
+def test_the_final_table_keeps_the_fresh_maps_apart_and_carries_the_tuning_block():
+    from vertinav.eval.seed_table import final_table, table_maps
+    values = dict(VALUES)
+    values.update({("procedural:700001", k[1]): v for k, v in VALUES.items() if k[1] != "other_s0"})
+    values[("procedural:700001", "prop_s1")] = [(10.0, 100.0, 5.0)]  # the fresh map's own figures
+    groups = {"baseline": "base", "proposed": "prop"}
+    t = final_table(rows_of(values), groups, _tuning_block(), ["procedural:700001"], samples=500)
+    assert table_maps(t) == ["A"] and set(t) == {"A", "protocol", "fresh", "tuning", "winner"}
+    assert t["A"]["proposed"]["seed_td_means"] == [60.0, 90.0]  # no fresh trial mixed into map A
+    assert table_maps(t["fresh"]) == ["procedural:700001"]
+    assert t["fresh"]["procedural:700001"]["proposed"]["seed_td_means"] == [60.0, 10.0]
+    assert t["winner"] == {"baseline": "utd05", "proposed": "fast"} and t["tuning"]["proposed"]["fast"]["mean_score"] == 4.0
+    md = render_seed_table(t)
+    assert "| proposed | fast | default 2.0, utd05 3.0, fast 4.0, in36x48 5.0 |" in md
+    assert "Fresh test maps" in md and "| procedural:700001 | proposed | 2 | 35.0 |" in md
+    spread_figure(t)  # the blocks are not drawn as maps
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda rows, tb, fresh: (rows, tb, ["procedural:700002"]), "fresh maps not flown: \\['procedural:700002'\\]"),
+    (lambda rows, tb, fresh: (rows, {"winner": tb["winner"]}, fresh), "the tuning block has the keys"),
+    (lambda rows, tb, fresh: (rows, {**tb, "winner": {"baseline": "utd05"}}, fresh), "rows \\['proposed'\\] have no winner"),
+    (lambda rows, tb, fresh: ([r for r in rows if r["map"] != "map_a"], tb, fresh), "no trials on maps other than"),
+])
+def test_the_final_table_refuses_a_missing_block_or_map(change, message):
+    from vertinav.eval.seed_table import final_table
+    values = dict(VALUES)
+    values.update({("procedural:700001", k[1]): v for k, v in VALUES.items()})
+    rows, tb, fresh = change(rows_of(values), _tuning_block(), ["procedural:700001"])
+    with pytest.raises(ValueError, match=message):
+        final_table(rows, {"baseline": "base", "proposed": "prop"}, tb, fresh, samples=100)

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from vertinav.eval.splits import FRESH_TEST_MAPS, check_role, check_validation_maps, fresh_test_seeds
-from vertinav.eval.tuning import CANDIDATES, REWARDS, SEEDS, overrides, reward_recipe, run_name, tuning_block, tuning_tables
+from vertinav.eval.tuning import (CANDIDATES, REWARDS, SEEDS, behaviour, overrides, render_behaviour, reward_recipe, run_name,
+                                  tuning_block, tuning_tables)
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = ("procedural:80001", "procedural:80002", "procedural:80003")
@@ -25,7 +26,8 @@ def rows_for(scores: dict, trials: int = 2) -> list[dict]:
                 for t in range(trials):
                     out.append({"map": m, "method": run_name(reward, cand, seed), "trial": t,
                                 "travel_distance": td, "flight_time": 200.0, "end": "time cap",
-                                "net_progress": -progress if t % 2 else progress})  # either direction counts
+                                "net_progress": -progress if t % 2 else progress,  # either direction counts
+                                "bars_crossed": 1, "n_forward": 3, "n_turn": 1, "n_climb": 0, "n_descend": 0})
     return out
 
 
@@ -89,6 +91,7 @@ def test_the_command_writes_the_block_and_says_which_runs_are_missing(tmp_path):
     data = json.loads((tmp_path / "tuning.json").read_text())
     assert data["winner"]["baseline"] == "default" and set(data["tables"]) == set(REWARDS)
     assert "| baseline | **default** |" in (tmp_path / "tuning.md").read_text()
+    assert data["behaviour"]["literal"]["fast"]["actions"]["forward"] == [0.75, 0.75, 0.75]
     write([r for r in full if not r["method"].startswith("literal_fast")], tmp_path / "part.csv")
     out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "part.csv"), "--tuning", "--out", str(tmp_path)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
@@ -109,3 +112,25 @@ def test_the_fresh_test_maps_follow_the_protocols_rule_and_no_validation_may_fly
     with pytest.raises(ValueError, match="test maps"):
         check_role("validation", FRESH_TEST_MAPS)
     assert check_role("test", FRESH_TEST_MAPS) == FRESH_TEST_MAPS
+
+
+def test_behaviour_says_where_trials_end_and_what_the_agent_does_per_seed():
+    rows = rows_for(full_grid())
+    mine = [r for r in rows if r["method"] == "baseline_fast_s1"]
+    for i, r in enumerate(mine):  # seed 1: half its trials end at contact, at 10, 20 and 30 s; it climbs in them
+        if i % 2 == 0:
+            r.update({"end": "collision", "flight_time": 10.0 * (i // 2 + 1), "n_forward": 1, "n_turn": 0, "n_climb": 3,
+                      "bars_crossed": 0})
+    b = behaviour(rows)
+    e = b["baseline"]["fast"]
+    assert e["seeds"] == [0, 1, 2] and e["collided"] == [0.0, 0.5, 0.0]
+    assert e["time_to_collision"][1] == 20.0 and all(v != v for v in e["time_to_collision"][::2])  # NaN: no contact
+    assert e["bars_crossed"] == [1.0, 0.5, 1.0]
+    # seed 1: 3 collided trials x (1 forward, 3 climb) + 3 others x (3 forward, 1 turn) = 12 forward of 24 steps
+    assert e["actions"]["forward"][1] == 0.5 and e["actions"]["climb"][1] == 0.375
+    assert b["proposed"]["default"]["collided"] == [0.0, 0.0, 0.0]
+    md = render_behaviour(b)
+    assert "| baseline | fast | 3 | 17% (0%-50%) | 20 (20-20) | 0.83 (0.50-1.00) | 67% (50%-75%) |" in md
+    assert "| literal | utd05 | 3 | 0% (0%-0%) | - |" in md
+    partial = behaviour([r for r in rows if r["method"] != "literal_fast_s2"])
+    assert "fast" not in partial["literal"] and "fast" in partial["baseline"]

@@ -28,7 +28,7 @@ from scipy import stats
 
 __all__ = ["bootstrap_ratio_ci", "bootstrap_ratio_ci_unpaired", "PAPER_TABLE1", "MAP_KEYS", "TRIAL_COLUMNS", "read_trials", "write_trials",
            "split_method", "group_trials", "table_rows", "check_rows", "extra_rows", "seed_table", "render_seed_table", "plot_seed_spread",
-           "spread_figure"]
+           "spread_figure", "TABLE_KEYS", "table_maps", "final_table"]
 
 PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
     "map_a": {"random": (5.71, 68.22), "baseline": (102.02, 397.48), "proposed": (178.21, 426.3)},
@@ -38,6 +38,7 @@ PAPER_TABLE1 = {  # the paper's Table I: TD (m), T (s)
 MAP_KEYS = {"map_a": "A", "map_b": "B", "map_c": "C"}
 METRICS = {"td": "travel_distance", "t": "flight_time", "np": "net_progress"}
 RESERVED_ROWS = ("random", "paper", "protocol")  # keys of a map's entry or of the table that are not rows
+TABLE_KEYS = ("protocol", "tuning", "winner", "fresh")  # keys of a table that are not maps (final_table's blocks)
 _SEEDED = re.compile(r"^(?P<group>.+)_s(?P<seed>[0-9]+)$")
 
 
@@ -265,6 +266,38 @@ def seed_table(rows: Iterable[Mapping], groups: Mapping[str, str] | None = None,
     return out
 
 
+def table_maps(table: Mapping) -> list[str]:
+    """The map keys of a seed table, in its order: every key but :data:`TABLE_KEYS`."""
+    return [k for k in table if k not in TABLE_KEYS]
+
+
+def final_table(rows: Iterable[Mapping], groups: Mapping[str, str], tuning: Mapping, fresh_maps: Iterable[str],
+                random: str = "random", samples: int = 10000, boot_seed: int = 0, protocol: Mapping | None = None) -> dict:
+    """The tuned Table I (docs/table1_protocol.md, "The table"): :func:`seed_table` of the rows on every map but
+    ``fresh_maps``, with the ``"tuning"`` and ``"winner"`` keys of ``tuning``
+    (:func:`vertinav.eval.tuning.tuning_block`) and a ``"fresh"`` key: the seed table of the rows on
+    ``fresh_maps``, in the same shape. Every row of ``groups`` must be a reward of ``tuning["winner"]``,
+    and every fresh map must have been flown. A ValueError names what is missing."""
+    rows, fresh_maps = list(rows), list(dict.fromkeys(fresh_maps))
+    if set(tuning) != {"tuning", "winner"}:
+        raise ValueError(f"the tuning block has the keys {sorted(tuning)}, expected ['tuning', 'winner']")
+    missing = sorted(set(groups) - set(tuning["winner"]))
+    if missing:
+        raise ValueError(f"rows {missing} have no winner in the tuning block (its rewards: {sorted(tuning['winner'])})")
+    flown = {r["map"] for r in rows}
+    if not fresh_maps or set(fresh_maps) - flown:
+        raise ValueError(f"fresh maps not flown: {sorted(set(fresh_maps) - flown) or 'none given'}")
+    test = [r for r in rows if r["map"] not in fresh_maps]
+    if not test:
+        raise ValueError("no trials on maps other than the fresh ones")
+    fresh = [r for r in rows if r["map"] in fresh_maps]
+    kw = {"random": random, "samples": samples, "boot_seed": boot_seed}
+    out = seed_table(test, groups, protocol=protocol, **kw)
+    out["fresh"] = seed_table(fresh, groups, protocol={"maps": fresh_maps}, **kw)
+    out["tuning"], out["winner"] = dict(tuning["tuning"]), dict(tuning["winner"])
+    return out
+
+
 def _means(r: Mapping) -> str:
     return (f"{r['row_mean']:.1f} / {r['baseline_mean']:.1f} "
             f"({len(r['seeds'])} / {len(r.get('baseline_seeds', r['seeds']))} seeds)")
@@ -289,7 +322,7 @@ def render_seed_table(table: Mapping) -> str:
     means, the number of seeds and the spread of seed means), the paper's beside, then the ratios."""
     lines = ["| Map | Method | seeds | TD (m): mean of seed means | seed means min-max | T (s) | net progress (m) "
              "| TD (m) paper | T (s) paper |", "|---|---|---|---|---|---|---|---|---|"]
-    maps = [k for k in table if k != "protocol"]
+    maps = table_maps(table)
     for m in maps:
         e = table[m]
         paper = e.get("paper", {})
@@ -329,6 +362,14 @@ def render_seed_table(table: Mapping) -> str:
               f"{b['samples']} resamples (seed {b['seed']}), each row's seeds resampled on their own (unpaired), "
               f"percentiles 2.5 and 97.5. Seed pairs ahead: the share of (row seed, baseline seed) pairs in which "
               f"the row's seed mean TD is the larger."]
+    if "winner" in table:
+        lines += ["", "Each reward's recipe, chosen on the validation maps (docs/table1_protocol.md):", "",
+                  "| reward | winner | each candidate's score: mean net progress (m) over its seeds |", "|---|---|---|"]
+        for reward, cand in table["winner"].items():
+            scores = ", ".join(f"{c} {v['mean_score']:.1f}" for c, v in table["tuning"][reward].items())
+            lines.append(f"| {reward} | {cand} | {scores} |")
+    if "fresh" in table:
+        lines += ["", "Fresh test maps (flown once, after every run was trained):", "", render_seed_table(table["fresh"]).rstrip()]
     return "\n".join(lines) + "\n"
 
 
@@ -344,7 +385,7 @@ def spread_figure(table: Mapping):
     figures are left alone)."""
     from matplotlib.figure import Figure
 
-    maps = [k for k in table if k != "protocol"]
+    maps = table_maps(table)
     fig = Figure(figsize=((1.0 + len(table["protocol"]["groups"])) * len(maps) + 1.2, 3.6))
     axes = fig.subplots(1, len(maps), squeeze=False)
     rows = ["baseline", "proposed", *extra_rows(table)]

@@ -13,10 +13,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
+import numpy as np
+
 from vertinav.eval.validation_table import validation_table
 
 __all__ = ["REWARDS", "CANDIDATES", "SEEDS", "TIE", "run_name", "overrides", "reward_recipe", "tuning_tables",
-           "tuning_block"]
+           "tuning_block",
+           "behaviour", "render_behaviour"]
 
 # reward -> (config folder, recipe name): the reward as its named recipe gives it
 REWARDS = {
@@ -104,3 +107,57 @@ def tuning_block(tables: Mapping[str, Mapping]) -> dict:
     if len(seeds) != 1:
         raise ValueError(f"the rewards' candidates were scored on different seeds: {sorted(seeds)}")
     return {"tuning": tuning, "winner": winner}
+
+
+ACTIONS = ("forward", "turn", "climb", "descend")  # the trial rows' n_<action> counts
+
+
+def behaviour(rows: Iterable[Mapping], seeds: Iterable[int] = SEEDS) -> dict[str, dict[str, dict]]:
+    """How each reward's runs fly under each candidate, over seeds: where the trials end and what the agent does.
+
+    ``{reward: {candidate: {"seeds", "collided", "time_to_collision", "bars_crossed", "actions"}}}``: per seed
+    (in the order of ``seeds``) the share of trials that end at a real contact, the median flight time of
+    those that do (s; NaN when none does), the mean number of bars crossed per trial, and the share of each
+    action of :data:`ACTIONS` among all the steps flown. Only (reward, candidate) pairs with every seed flown.
+    """
+    seeds = [int(s) for s in seeds]
+    by_run: dict[str, list[Mapping]] = {}
+    for r in rows:
+        by_run.setdefault(str(r["method"]), []).append(r)
+    out: dict[str, dict[str, dict]] = {}
+    for reward in REWARDS:
+        for cand in CANDIDATES:
+            runs = [by_run.get(run_name(reward, cand, s)) for s in seeds]
+            if not all(runs):
+                continue
+            entry = {"seeds": seeds, "collided": [], "time_to_collision": [], "bars_crossed": [],
+                     "actions": {a: [] for a in ACTIONS}}
+            for trials in runs:
+                hit = [float(t["flight_time"]) for t in trials if t["end"] == "collision"]
+                entry["collided"].append(len(hit) / len(trials))
+                entry["time_to_collision"].append(float(np.median(hit)) if hit else float("nan"))
+                entry["bars_crossed"].append(float(np.mean([float(t["bars_crossed"]) for t in trials])))
+                counts = {a: sum(int(t[f"n_{a}"]) for t in trials) for a in ACTIONS}
+                total = max(sum(counts.values()), 1)
+                for a in ACTIONS:
+                    entry["actions"][a].append(counts[a] / total)
+            out.setdefault(reward, {})[cand] = entry
+    return out
+
+
+def render_behaviour(table: Mapping[str, Mapping[str, Mapping]]) -> str:
+    """:func:`behaviour` as one markdown table: a row per reward and candidate, means over seeds (min-max)."""
+    def spread(v, fmt):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return "-" if not v.size else f"{fmt.format(v.mean())} ({fmt.format(v.min())}-{fmt.format(v.max())})"
+
+    lines = ["| reward | candidate | seeds | trials ending at contact | median time to contact (s) "
+             "| bars crossed per trial | " + " | ".join(f"{a} share" for a in ACTIONS) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(ACTIONS)]
+    for reward, per in table.items():
+        for cand, e in per.items():
+            lines.append(f"| {reward} | {cand} | {len(e['seeds'])} | {spread(e['collided'], '{:.0%}')} "
+                         f"| {spread(e['time_to_collision'], '{:.0f}')} | {spread(e['bars_crossed'], '{:.2f}')} | "
+                         + " | ".join(spread(e["actions"][a], "{:.0%}") for a in ACTIONS) + " |")
+    return "\n".join(lines) + "\n"
