@@ -23,7 +23,8 @@ Parameters (private; the launch file sets every one and clears the node's namesp
   ~frames_are_depth     false: the image topic already carries metric depth (32FC1)
   ~envelope/*           SafetyEnvelope fields (max_vx, max_wz, max_vz, forward_only, *_levels)
   ~twist/max_linear 1.0 (m/s at full tilt), ~twist/max_angular 1.7453 (rad/s), ~twist/max_vertical 1.0 (m/s)
-  ~frame_timeout 0.5, ~max_faults 5, ~inference_timeout 0.25, ~clock_jump_tolerance 0.25,
+  ~frame_timeout 0.5, ~max_faults 5, ~inference_timeout 0.25,
+  ~clock_jump_tolerance 0.25 (s; a larger step of ROS time against the monotonic clock is logged),
   ~watchdog_hz 20, ~takeoff_settle 5.0, ~auto_engage false
   ~record               MCAP path ("" = no recording); ~record_rgb false
   ~image_topic /bebop/image_raw, ~cmd_vel_topic /bebop/cmd_vel, ~takeoff_topic /bebop/takeoff,
@@ -127,8 +128,7 @@ def main(argv=None):  # pragma: no cover - needs ROS
     ctl = FlightController(runner, publish_twist, lambda: takeoff_pub.publish(Empty()),
                            lambda: land_pub.publish(Empty()), estimator=estimator, recorder=recorder,
                            record_rgb=bool(p("record_rgb", False)), takeoff_settle=float(p("takeoff_settle", 5.0)),
-                           log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)),
-                           clock=rospy.get_time)
+                           log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)))
 
     def report(cmd):
         if cmd is not None:
@@ -161,7 +161,8 @@ def main(argv=None):  # pragma: no cover - needs ROS
         rospy.Subscriber(p("odom_topic", "/bebop/odom"), Odometry,
                          lambda m: ctl.on_pose(odom_to_pose(m), m.header.stamp.to_sec()), queue_size=10)
     # The watchdog runs on the monotonic clock, not on a rospy.Timer: a ROS clock that steps backwards
-    # (or a paused /clock) would stall a Timer; the controller sees the step and counts it as a fault.
+    # (or a paused /clock) would stall a Timer. The controller times everything on the monotonic clock;
+    # the ROS times passed here only stamp.
     period = 1.0 / float(p("watchdog_hz", 20.0))
 
     def watchdog():

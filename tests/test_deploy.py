@@ -748,11 +748,12 @@ class _FakeDrone:
     def __init__(self):
         self.twists, self.events = [], []
         self.mono = 0.0  # the controller's monotonic clock: follows the times the test passes
+        self.logs = []
 
     def controller(self, runner, follow_clock=True, **kwargs) -> FlightController:
-        ctl = FlightController(runner, self.twist, self.takeoff, self.land, log=kwargs.pop("log", lambda s: None),
+        ctl = FlightController(runner, self.twist, self.takeoff, self.land, log=kwargs.pop("log", self.logs.append),
                                monotonic=lambda: self.mono, **kwargs)
-        for name in ("on_frame", "on_timer", "on_fault") if follow_clock else ():
+        for name in ("on_frame", "on_timer", "on_fault", "engage") if follow_clock else ():
             real = getattr(ctl, name)
 
             def timed(*args, real=real, name=name):
@@ -862,8 +863,11 @@ def test_no_frames_after_takeoff_lands_after_the_timeout(runner):
 
 
 @pytest.mark.parametrize("jump", [-10.0, +10.0])
-def test_a_clock_step_hovers_counts_one_fault_and_flies_on(runner, jump):
-    """ROS time steps against the monotonic clock: hover and one fault, never a frozen command, no landing."""
+def test_a_ros_clock_step_changes_no_decision_and_only_restamps(runner, jump):
+    """ROS time steps against the monotonic clock: no hover, no fault, no frozen command; it is logged once.
+
+    The commands go on at 5 Hz on the monotonic clock; those returned after the step carry the new ROS time.
+    """
     drone = _FakeDrone()
     ctl = drone.controller(runner, follow_clock=False, takeoff_settle=0.0)
     drone.mono = 100.0
@@ -873,15 +877,21 @@ def test_a_clock_step_hovers_counts_one_fault_and_flies_on(runner, jump):
         drone.mono = 100.0 + k / 30
         now = drone.mono + (jump if k > 30 else 0.0)
         n = len(drone.twists)
-        got.append((k, ctl.on_frame(_depth(seed=k), now), drone.twists[n:]))
+        got.append((k, now, ctl.on_frame(_depth(seed=k), now), drone.twists[n:]))
         n = len(drone.twists)
-        got.append((k, ctl.on_timer(now), drone.twists[n:]))
-    assert ctl.state == FLYING and drone.events == ["takeoff"] and runner.stats.clock_steps == 1
-    step = [(k, sent) for k, c, sent in got if c is not None and c.reason == "clock_jump"]
-    assert len(step) == 1 and step[0][0] == 31 and step[0][1] == [Twist()]  # hover at once
-    assert runner.faults <= 1
-    after = [c.status for k, c, _ in got if c is not None and k > 31]
-    assert after.count("ok") >= 4  # the policy flies again in the new time base
+        timer = ctl.on_timer(now)
+        assert timer is None and len(drone.twists) == n + 1 and drone.twists[-1] == ctl.last_command.twist, k
+        assert drone.twists[-1] != Twist(), k  # the watchdog re-sends the latest command: no freeze, no hover
+    assert ctl.state == FLYING and drone.events == ["takeoff"] and runner.faults == 0
+    assert runner.stats.clock_steps == 0 and ctl.clock_steps == 1
+    assert [line for line in drone.logs if "ROS clock stepped" in line] == [
+        f"vertinav: the ROS clock stepped {jump:+.3f} s against the monotonic clock (1 steps so far); "
+        f"it only stamps, flight timing is monotonic"]
+    decided = [(k, now, c, sent) for k, now, c, sent in got if c is not None]
+    assert [c.status for _, _, c, _ in decided] == ["ok"] * 10  # every 6th frame of 60, across the step
+    assert [k for k, _, _, _ in decided] == list(range(1, 61, 6))
+    assert all(sent == [c.twist] for _, _, c, sent in decided)  # each sent at once
+    assert all(c.stamp == now for _, now, c, _ in decided)  # stamped with ROS time, before and after the step
 
 
 def test_a_twist_scale_beyond_the_envelope_is_refused(ckpt):

@@ -16,27 +16,34 @@ sends hover when frames are stale (:meth:`PolicyRunner.tick`).
 
 Timing rules kept here (docs/deploy.md §3):
 
+- **One clock for safety**: every decision -- thinning, stale frames, hover,
+  the no-frame faults, land, the takeoff settle, the keep-alive -- is timed on
+  the monotonic clock (``monotonic``, read under the lock on every call), which
+  the runner gets as its only time. The ROS times given to the calls only stamp:
+  the commands this class returns and records, and the recorded frames. A ROS
+  clock that steps, jitters, pauses or runs backwards changes no decision; a
+  step of more than ``clock_jump_tolerance`` against the monotonic clock is
+  counted (``clock_steps``) and logged, nothing else.
+- **Keep-alive**: a command is sent, first or again, only while the frame it was
+  decided on is at most ``runner.frame_timeout`` old; after that the watchdog
+  sends hover.
 - **Faults after thinning**: a frame that cannot be decoded (:meth:`on_fault`)
   counts as a fault only when a frame is due (``PolicyRunner.due``), like any
   frame: at most one per control period.
-- **Clock steps**: every call reads the ROS clock (``clock``, else the time it is
-  given) and ``time.monotonic()`` together; when their difference moved by more
-  than ``clock_jump_tolerance`` and the next call confirms the new difference,
-  the clock stepped (backwards or forwards): one fault, hover, and the runner
-  restarts its timers from the new time. The call that first sees the step is
-  not passed on (a thread stalled between the two reads shows a one-call blip,
-  which the next call does not confirm).
 - **Takeoff timeout**: when the settle ends the runner's watchdog is armed at
   that time, so a flight that gets no valid frame lands after
   ``max_faults * frame_timeout`` (2.5 s; 7.5 s after takeoff with the defaults).
 - **Slow processing**: depth estimation and inference run outside this class's
   lock, so the watchdog keeps running; a frame whose processing overruns the
   runner's ``inference_timeout`` is a fault, and frames arriving meanwhile are
-  dropped (``busy_drops``), not queued.
+  dropped (``busy_drops``), not queued. A frame keeps the time it arrived at,
+  however long it is processed.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -44,7 +51,7 @@ from collections.abc import Callable
 import numpy as np
 
 from vertinav.deploy.envelope import Twist
-from vertinav.deploy.runner import HOVER, LAND, REJECTED, Command, PolicyRunner
+from vertinav.deploy.runner import HOVER, LAND, OK, REJECTED, Command, PolicyRunner
 
 IDLE, TAKING_OFF, FLYING, LANDED = "idle", "taking_off", "flying", "landed"
 ZERO_TWIST = Twist()
@@ -52,6 +59,9 @@ ZERO_TWIST = Twist()
 
 class FlightController:
     """Frames in, ``cmd_vel`` / takeoff / land out through the given callables.
+
+    Every call takes the ROS time of its event (``stamp`` / ``now``: what ``rospy.get_time``
+    said); it stamps the commands returned and recorded, and is never used for timing.
 
     Args:
         runner: the :class:`PolicyRunner`.
@@ -63,18 +73,16 @@ class FlightController:
         record_rgb: also record the camera frames (large).
         takeoff_settle: seconds of hover after takeoff before the policy flies.
         log: ``f(str)`` for warnings (``rospy.logwarn`` in the node).
-        clock_jump_tolerance: seconds by which the ROS clock and the monotonic clock
-            may move apart before it counts as a clock step.
-        clock: the ROS clock (``rospy.get_time``), read back to back with ``monotonic``
-            for the clock-step check; None: the times given to each call are used.
-        monotonic: the monotonic clock (``time.monotonic``; tests pass their own).
+        clock_jump_tolerance: seconds by which the ROS clock may move against the
+            monotonic clock before the move is counted and logged as a step.
+        monotonic: the clock of every timing decision (``time.monotonic``; tests pass their own).
     """
 
     def __init__(self, runner: PolicyRunner, publish_twist: Callable[[Twist], None],
                  publish_takeoff: Callable[[], None], publish_land: Callable[[], None], estimator=None,
                  recorder=None, record_rgb: bool = False, takeoff_settle: float = 5.0,
                  log: Callable[[str], None] = print, clock_jump_tolerance: float = 0.25,
-                 clock: Callable[[], float] | None = None, monotonic: Callable[[], float] = time.monotonic):
+                 monotonic: Callable[[], float] = time.monotonic):
         self.runner = runner
         self.publish_twist, self.publish_takeoff, self.publish_land = publish_twist, publish_takeoff, publish_land
         self.estimator = estimator
@@ -88,23 +96,27 @@ class FlightController:
         if not clock_jump_tolerance > 0:
             raise ValueError(f"clock_jump_tolerance must be > 0 s, got {clock_jump_tolerance!r}")
         self.clock_jump_tolerance = float(clock_jump_tolerance)
-        self.monotonic, self.clock = monotonic, clock
+        self.monotonic = monotonic
         self.log = log
         self.state = IDLE
         self.last_command: Command | None = None
         self.busy_drops = 0
+        self.clock_steps = 0  # steps of the ROS clock against the monotonic clock (logged, not acted on)
         self._twist = ZERO_TWIST
-        self._flying_at = None
+        self._twist_at: float | None = None  # monotonic time of the frame that ``_twist`` was decided on
+        self._flying_at: float | None = None  # monotonic end of the takeoff settle
+        self._mono = -math.inf  # the latest monotonic reading
+        self._offset: float | None = None  # ROS time - monotonic time, at the latest call
+        self._step_logged_at = -math.inf
         self._logged = None
-        self._offset: float | None = None  # ROS time - monotonic time, as last accepted
-        self._pending: tuple[float, int] | None = None  # a new offset awaiting confirmation, runner's clock_steps
         self._lock = threading.Lock()  # state; held briefly, never during estimation or inference
         self._frame_lock = threading.Lock()  # one frame in processing at a time
 
     # ------------------------------------------------------------ operator
-    def engage(self, now: float):
-        """Take off, hover ``takeoff_settle`` s, then fly the policy."""
+    def engage(self, now: float | None = None):
+        """Take off, hover ``takeoff_settle`` s (monotonic), then fly the policy; ``now``: ROS time."""
         with self._lock:
+            t = self._now(now)
             if self.state == LANDED:
                 self.log("vertinav: landed; reset the node before engaging again")
                 return
@@ -112,8 +124,8 @@ class FlightController:
                 return
             self.runner.reset()
             self.state = TAKING_OFF
-            self._flying_at = float(now) + self.takeoff_settle
-            self._twist = ZERO_TWIST
+            self._flying_at = t + self.takeoff_settle
+            self._hold(ZERO_TWIST)
             self.publish_takeoff()
 
     def disengage(self):
@@ -122,7 +134,7 @@ class FlightController:
             if self.state in (TAKING_OFF, FLYING):
                 self.publish_twist(ZERO_TWIST)
                 self.state = IDLE
-            self._twist = ZERO_TWIST
+            self._hold(ZERO_TWIST)
 
     def land(self, reason: str = "operator"):
         with self._lock:
@@ -135,7 +147,7 @@ class FlightController:
         self.publish_twist(ZERO_TWIST)
         self.publish_land()
         self.state = LANDED
-        self._twist = ZERO_TWIST
+        self._hold(ZERO_TWIST)
 
     def shutdown(self):
         """Node shutdown: land if airborne, close the recording."""
@@ -154,63 +166,79 @@ class FlightController:
         except Exception as err:  # noqa: BLE001 -- a full disk must not stop the flight logic
             self.log(f"vertinav: recording failed: {err}")
 
-    def _read_clocks(self, now: float) -> tuple[float, float]:
-        if self.clock is not None:
-            return float(self.clock()), float(self.monotonic())
-        return float(now), float(self.monotonic())
-
-    def _check_clock(self, ros_now: float, mono: float) -> tuple[bool, Command | None]:
-        """Under the lock: (skip this call, the clock-step command). See the module docstring."""
-        off = ros_now - mono
-        if self._offset is None:
+    def _now(self, ros_now=None) -> float:
+        """Under the lock: the monotonic time of this call (never earlier than the last); watches the ROS clock."""
+        t = float(self.monotonic())
+        if not t >= self._mono:
+            t = self._mono
+        self._mono = t
+        try:
+            ros = float(ros_now)
+        except (TypeError, ValueError):
+            ros = math.nan
+        if math.isfinite(ros) and ros > 0:  # 0: ROS time not yet received (use_sim_time before /clock)
+            off = ros - t
+            if self._offset is not None and abs(off - self._offset) > self.clock_jump_tolerance:
+                self.clock_steps += 1
+                if t - self._step_logged_at >= 1.0:  # a jittering clock logs once a second
+                    self._step_logged_at = t
+                    self.log(f"vertinav: the ROS clock stepped {off - self._offset:+.3f} s against the monotonic "
+                             f"clock ({self.clock_steps} steps so far); it only stamps, flight timing is monotonic")
             self._offset = off
-            return False, None
-        if abs(off - self._offset) <= self.clock_jump_tolerance:
-            self._offset, self._pending = off, None  # follows a slow drift (a simulator's clock)
-            return False, None
-        if self._pending is None or abs(off - self._pending[0]) > self.clock_jump_tolerance:
-            self._pending = (off, self.runner.stats.clock_steps)  # first sight: wait for the next call
-            return True, None
-        jump, steps_before = off - self._offset, self._pending[1]
-        self._offset, self._pending = off, None
-        if self.state == TAKING_OFF and self._flying_at is not None:
-            self._flying_at += jump  # the settle lasts its real duration
-        if self.runner.stats.clock_steps > steps_before:  # the runner saw this step itself
-            return True, None
-        cmd = self.runner.clock_jump(ros_now, f"the clock stepped {jump:+.3f} s against the monotonic clock")
-        if self.state != LANDED:
-            self._apply(cmd)
-        return True, cmd
+        return t
 
-    def _apply(self, cmd: Command):
+    def _hold(self, twist: Twist, at: float | None = None):
+        """The command to send (and re-send) from now on, decided on a frame at monotonic ``at``."""
+        self._twist, self._twist_at = twist, (at if twist != ZERO_TWIST else None)
+
+    def _send(self, t: float):
+        """Under the lock, while flying: send the held command, or hover once its frame is older than frame_timeout."""
+        if self._twist_at is not None and t - self._twist_at > self.runner.frame_timeout:
+            self._hold(ZERO_TWIST)
+        self.publish_twist(self._twist)
+
+    @staticmethod
+    def _stamped(cmd: Command, stamp) -> Command:
+        try:
+            stamp = float(stamp)
+        except (TypeError, ValueError):
+            stamp = math.nan
+        return dataclasses.replace(cmd, stamp=stamp)
+
+    def _apply(self, cmd: Command, stamp, t: float) -> Command:
+        """Under the lock: act on the runner's ``cmd`` (timed in monotonic seconds) at monotonic ``t``.
+
+        Returns the command stamped with the event's ROS time ``stamp``.
+        """
+        at = cmd.stamp  # the monotonic time of the frame (or tick) it was decided on
+        cmd = self._stamped(cmd, stamp)
         self.last_command = cmd
         if self.state != LANDED:
             self._record("write_command", cmd)
         if cmd.status == LAND:
             if self.state in (TAKING_OFF, FLYING):
                 self._land(f"{cmd.reason}: {cmd.detail}")
-            return
+            return cmd
         key = (cmd.status, cmd.reason)
         if key != self._logged and cmd.status == HOVER and cmd.reason != "waiting":
             self.log(f"vertinav: hover ({cmd.reason}: {cmd.detail})")
         self._logged = key
-        self._twist = cmd.twist if cmd.status != HOVER else ZERO_TWIST
+        self._hold(cmd.twist if cmd.status == OK else ZERO_TWIST, at)
         if self.state == FLYING:
-            self.publish_twist(self._twist)
+            self._send(t)
+        return cmd
 
     # ------------------------------------------------------------- streams
     def on_frame(self, image: np.ndarray, stamp: float) -> Command | None:
-        """A camera frame (RGB when there is an estimator, else metric depth) received at ``stamp``."""
+        """A camera frame (RGB when there is an estimator, else metric depth) received at ROS time ``stamp``."""
         started = time.monotonic()  # processing time
         if not self._frame_lock.acquire(blocking=False):
             self.busy_drops += 1  # the previous frame is still being processed
             return None
         try:
             with self._lock:
-                skip, step = self._check_clock(*self._read_clocks(stamp))
-                if skip:  # the frame that shows a clock step is not flown
-                    return step
-                if self.state == LANDED or not self.runner.due(stamp):
+                t = self._now(stamp)  # the frame's time, however long it is processed
+                if self.state == LANDED or not self.runner.due(t):
                     return None
             with self.runner.working(started):
                 if self.record_rgb and self._to_depth is not None:
@@ -219,34 +247,28 @@ class FlightController:
                     try:
                         depth = self._to_depth.estimate(image)
                     except Exception as err:  # noqa: BLE001 -- any estimator failure is a fault
-                        cmd = self.runner.report_fault(stamp, "depth_estimation", f"{type(err).__name__}: {err}")
+                        cmd = self.runner.report_fault(t, "depth_estimation", f"{type(err).__name__}: {err}")
                         with self._lock:
-                            self._apply(cmd)
-                        return cmd
+                            return self._apply(cmd, stamp, self._now())
                 else:
                     depth = image
-                cmd = self.runner.step(depth, stamp)
+                cmd = self.runner.step(depth, t)
             if isinstance(depth, np.ndarray) and depth.ndim == 2 and depth.dtype.kind in "fiu":
                 self._record("write_rejected" if cmd.reason in REJECTED else "write_depth", stamp, depth)
             with self._lock:
                 if self.state == LANDED:
-                    return cmd
-                self._apply(cmd)
-            return cmd
+                    return self._stamped(cmd, stamp)
+                return self._apply(cmd, stamp, self._now())
         finally:
             self._frame_lock.release()
 
     def on_fault(self, stamp: float, reason: str, detail: str = "") -> Command | None:
-        """A frame that the caller could not decode, at ``stamp``: a fault if a frame is due, else ignored."""
+        """A frame that the caller could not decode, at ROS time ``stamp``: a fault if a frame is due, else ignored."""
         with self._lock:
-            skip, step = self._check_clock(*self._read_clocks(stamp))
-            if skip:
-                return step
-            if self.state == LANDED or not self.runner.due(stamp):
+            t = self._now(stamp)
+            if self.state == LANDED or not self.runner.due(t):
                 return None
-            cmd = self.runner.report_fault(stamp, reason, detail)
-            self._apply(cmd)
-            return cmd
+            return self._apply(self.runner.report_fault(t, reason, detail), stamp, t)
 
     def stopped_externally(self, what: str):
         """Someone else sent land or emergency to the driver: stop sending anything."""
@@ -254,31 +276,27 @@ class FlightController:
             if self.state != LANDED:
                 self.log(f"vertinav: {what} seen on the driver topic; no more commands from this node")
                 self.state = LANDED
-                self._twist = ZERO_TWIST
+                self._hold(ZERO_TWIST)
 
     def on_pose(self, pose, stamp: float):
         self._record("write_pose", stamp, pose)
 
     def on_timer(self, now: float) -> Command | None:
-        """Watchdog and ``cmd_vel`` keep-alive; call at 10-20 Hz."""
+        """Watchdog and ``cmd_vel`` keep-alive, at ROS time ``now``; call at 10-20 Hz."""
         with self._lock:
-            skip, step = self._check_clock(*self._read_clocks(now))
-            if skip:
-                if step is None and self.state == FLYING:
-                    self.publish_twist(self._twist)  # keep-alive while a step is being confirmed
-                return step
+            t = self._now(now)
             if self.state == LANDED:
                 return None
             if self.state == TAKING_OFF:
-                if now < self._flying_at:
+                if t < self._flying_at:
                     return None
                 self.state = FLYING
                 # frames seen during takeoff do not count as flight history; the watchdog starts now
-                self.runner.reset(now)
-                self._twist = ZERO_TWIST
-            cmd = self.runner.tick(now)
+                self.runner.reset(t)
+                self._hold(ZERO_TWIST)
+            cmd = self.runner.tick(t)
             if cmd is not None:
-                self._apply(cmd)
-            elif self.state == FLYING:
-                self.publish_twist(self._twist)
-            return cmd
+                return self._apply(cmd, now, t)
+            if self.state == FLYING:
+                self._send(t)
+            return None

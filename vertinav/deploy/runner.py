@@ -31,11 +31,13 @@ Safety rules (each tested in ``tests/test_deploy.py`` and, through ROS, in
 4. **Stale frames**: :meth:`tick` hovers when no valid frame arrived for more than
    ``frame_timeout``; after :meth:`reset` with a time (the start of a flight) it
    counts the silence from then, so a flight that never gets a frame lands.
-5. **Clock steps**: a stamp or ``now`` earlier than the latest time seen by more
-   than ``clock_tolerance`` is one fault (``clock_backwards``); the runner then
+5. **Clock steps**: a frame's (or fault's) stamp earlier than the latest frame
+   stamp, or a ``now`` earlier than the latest time seen, by more than
+   ``clock_tolerance``, is one fault (``clock_backwards``); the runner then
    restarts its history and timers from the new time and hovers until the next
-   valid frame. :meth:`clock_jump` does the same for a step its caller detected
-   (the node compares ROS time with a monotonic clock, so forward steps too).
+   valid frame. A frame may lag the watchdog's ``now`` by its processing time:
+   it keeps the time it arrived at. Fed the monotonic clock (the flight
+   controller), the runner never sees a step.
 6. **Inference watchdog**: the network runs outside the runner's lock, so
    :meth:`tick` is never blocked by it; while the processing of a frame takes
    longer than ``inference_timeout`` :meth:`tick` hovers and counts one fault,
@@ -45,7 +47,8 @@ Safety rules (each tested in ``tests/test_deploy.py`` and, through ROS, in
    it, as at the start of an episode).
 
 ``stamp`` (in :meth:`step`) and ``now`` (in :meth:`tick`) must come from the
-same clock, in seconds.
+same clock, in seconds: the recorded stamps in a replay, the monotonic clock
+in flight (:class:`~vertinav.deploy.controller.FlightController`).
 """
 
 from __future__ import annotations
@@ -77,10 +80,13 @@ class Command:
     ``status``: ``"ok"`` (a policy action), ``"hover"`` (all zeros) or ``"land"``.
     ``reason``: why it is not ``ok``: ``waiting`` (no frame yet, watchdog not armed),
     ``no_frame`` (armed, no frame yet), ``stale``, ``malformed_frame``, ``depth_range``,
-    ``bad_stamp``, ``out_of_order``, ``clock_backwards``, ``clock_jump``,
-    ``inference_error``, ``inference_timeout``, ``superseded`` (an inference overtaken
-    by a reset or a clock step), ``depth_estimation`` (reported by the caller), ``max_faults`` (the fault that latched *land*) or ``latched`` (already
-    landing); ``detail`` says more. ``action_index`` is -1 for hover and land.
+    ``bad_stamp``, ``out_of_order``, ``clock_backwards``, ``inference_error``,
+    ``inference_timeout``, ``superseded`` (an inference overtaken by a reset or a
+    clock step), ``depth_estimation`` (reported by the caller), ``max_faults`` (the
+    fault that latched *land*) or ``latched`` (already landing); ``detail`` says
+    more. ``action_index`` is -1 for hover and land. ``stamp`` is in the clock of
+    the runner's inputs; the flight controller returns its commands stamped with
+    ROS time.
     """
 
     stamp: float
@@ -237,7 +243,8 @@ class PolicyRunner:
             self.history: deque[torch.Tensor] = deque(maxlen=self.frames)
             self.last_stamp: float | None = None  # the last valid frame's
             self._last_offered: float | None = None  # the last due frame given to step()/report_fault (for due())
-            self._latest: float | None = None  # the latest time seen from any input (clock-step detection)
+            self._latest: float | None = None  # the latest time seen from any input (clock steps, rule 5)
+            self._latest_frame: float | None = None  # the latest frame or fault stamp (clock steps, rule 5)
             self._silent_since: float | None = None  # since when no frame at all arrived (no-frame faults)
             self._stale_counted = 0
             self._rebased = False  # a clock step: hover until the next valid frame
@@ -311,20 +318,23 @@ class PolicyRunner:
         self.stats.clock_steps += 1
         self.history.clear()
         self.last_stamp = None
-        self._last_offered = None
+        self._last_offered = self._latest_frame = None
         self._latest = self._silent_since = t
         self._stale_counted = 0
         self._rebased = True
         self._generation += 1  # an inference started before the step is discarded
         return self._fault(t, reason, detail)
 
-    def _seen(self, t: float) -> Command | None:
-        """Record time ``t``; a step backwards beyond ``clock_tolerance`` re-bases (rule 5)."""
-        if self._latest is not None and t < self._latest - self.clock_tolerance:
-            return self._rebase(t, "clock_backwards", f"time {t:.3f} s is {self._latest - t:.3f} s before the "
-                                                      f"latest seen ({self._latest:.3f} s)")
+    def _seen(self, t: float, frame: bool) -> Command | None:
+        """Record time ``t`` (of a frame or fault, else of a tick); a step backwards re-bases (rule 5)."""
+        ref = self._latest_frame if frame else self._latest
+        if ref is not None and t < ref - self.clock_tolerance:
+            return self._rebase(t, "clock_backwards", f"time {t:.3f} s is {ref - t:.3f} s before the "
+                                                      f"latest seen ({ref:.3f} s)")
         if self._latest is None or t > self._latest:
             self._latest = t
+        if frame and (self._latest_frame is None or t > self._latest_frame):
+            self._latest_frame = t
         return None
 
     def _validate(self, depth) -> tuple[np.ndarray | None, str, str]:
@@ -401,7 +411,7 @@ class PolicyRunner:
             self.dropped_frames += 1
             self.stats.drop_reasons["bad_stamp"] += 1
             return self._fault(fallback, "bad_stamp", f"stamp {stamp} is not a time in [0, 2**32) s")
-        step = self._seen(stamp)
+        step = self._seen(stamp, frame=True)
         if step is not None:  # a clock step: this frame starts the new time base but is not flown
             self.dropped_frames += 1
             self.stats.drop_reasons["clock_backwards"] += 1
@@ -489,7 +499,7 @@ class PolicyRunner:
                 stamp = self._latest if self._latest is not None else 0.0
             if self.landed:
                 return self._land(stamp)
-            step = self._seen(stamp)
+            step = self._seen(stamp, frame=True)
             if step is not None:
                 self._last_offered = stamp
                 return step
@@ -497,13 +507,6 @@ class PolicyRunner:
                 self._last_offered = stamp
             self._silent_since, self._stale_counted = stamp, 0
             return self._fault(stamp, reason, detail)
-
-    def clock_jump(self, now: float, detail: str = "") -> Command:
-        """The caller saw its clock step (either way) to ``now``: one fault, restart from ``now`` (rule 5)."""
-        with self._lock:
-            if self.landed:
-                return self._land(now)
-            return self._rebase(float(now), "clock_jump", detail)
 
     def tick(self, now: float) -> Command | None:
         """Watchdog: *hover* (or *land*) when the last valid frame is older than ``frame_timeout``, else None.
@@ -526,7 +529,7 @@ class PolicyRunner:
                 return self._land(now if math.isfinite(now) else (self.last_stamp or 0.0))
             if not math.isfinite(now):
                 return self._make(self.last_stamp or 0.0, HOVER, "stale", f"non-finite clock {now}")
-            step = self._seen(now)
+            step = self._seen(now, frame=False)
             if step is not None:
                 return step
             if self._busy_since is not None:
