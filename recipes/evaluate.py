@@ -4,14 +4,21 @@
                                [--config-name NAME | --config F] [Hydra overrides: key=value, +key=value ...]
 
 The settings are ``recipes/config/evaluate.yaml``, composed by Hydra: overrides use the
-training recipe's syntax (``out_dir=docs/results``, ``methods.baseline=null``,
+training recipe's syntax (``out_dir=runs/eval/mine``, ``methods.baseline=null``,
 ``+methods.proposed_s1=runs/s1/checkpoint.pt``). ``--trials`` and ``--maps`` are short
 forms (``--trials`` sets the generalisation maps' trials too); ``--quick`` flies 2 trials per
 map and method to a 60 s cap and records no video (it prints what it cuts).
 Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
 grows as each job ends. The committed tables in ``docs/results/`` are rewritten only by the
-named configs that say so: ``python recipes/evaluate.py --config-name table1`` (the committed pair)
-and ``--config-name table1_seeds`` (the seed-level table from the committed seeds' checkpoints).
+named configs that own them, as they stand: ``python recipes/evaluate.py --config-name table1`` (the
+committed pair) and ``--config-name table1_seeds`` (the seed-level table from the committed seeds'
+checkpoints); those take only ``jobs``, ``threads``, ``backend`` and ``record.*`` overrides. Any other
+output folder inside ``docs/`` (``out_dir``, ``seed_table.out_dir``, ``record.dir``) is refused before
+anything flies.
+
+Every method flies the env its policy file's config describes (control rate, physics step, dynamics,
+actions, camera, frame stack, image pipeline and depth range: ``vertinav.eval.protocol.policy_flight``);
+agents trained in different envs are refused, naming the keys, and the random policy flies the agents' env.
 
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
@@ -40,7 +47,9 @@ from scipy import stats
 from vertinav.envs.config import ConfigError, check_number
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
-from vertinav.eval.protocol import evaluate_job, trial_env  # noqa: F401  (trial_env: for tests and users)
+from vertinav.envs.factory import DEFAULT_PIPELINE
+from vertinav.eval.protocol import evaluate_job, flight_differences, policy_flight
+from vertinav.eval.protocol import trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, check_rows, plot_seed_spread, render_seed_table,
                                       seed_table, split_method, table_rows,
                                       write_trials)
@@ -124,11 +133,109 @@ def check_config(cfg: dict):
         raise SystemExit(f"evaluation config (role: {cfg.get('role', 'test')!s:.20}): {err}") from None
 
 
+DOCS = CONFIG_DIR.parent.parent / "docs"  # committed documentation and results (tracked in git)
+# the named configs that own committed results, and the keys a run of them may override: those that change
+# neither the trials nor the tables
+COMMITTED_CONFIGS = ("table1", "table1_seeds")
+NEUTRAL_KEYS = ("jobs", "threads", "backend", "record")
+
+
+def _output_dirs(cfg: dict) -> dict:
+    """Every folder the evaluation writes into, by config key."""
+    dirs = {"out_dir": cfg.get("out_dir"), "seed_table.out_dir": (cfg.get("seed_table") or {}).get("out_dir")}
+    if int((cfg.get("record") or {}).get("trials", 0) or 0) > 0:
+        dirs["record.dir"] = (cfg.get("record") or {}).get("dir")
+    return {k: v for k, v in dirs.items() if isinstance(v, str) and v.strip()}
+
+
+def _inside(path: str, folder: Path) -> bool:
+    p, f = Path(path).resolve(), folder.resolve()
+    return p == f or f in p.parents
+
+
+def check_outputs(cfg: dict, config: Path, pristine: dict, no_generalisation: bool = False):
+    """Refuse (``SystemExit`` naming the key) an output folder inside ``docs/`` unless the run is one of the
+    named configs that own the committed results (:data:`COMMITTED_CONFIGS`), as it stands.
+
+    ``config``: the config file the run composed; ``pristine``: that config composed without overrides. An
+    owner writes into ``docs/`` only where its own file says, and only with overrides of
+    :data:`NEUTRAL_KEYS` (no ``--quick``, ``--trials``, ``--maps`` or ``--no-generalisation``).
+    """
+    in_docs = {k: v for k, v in _output_dirs(cfg).items() if _inside(v, DOCS)}
+    if not in_docs:
+        return
+    where = ", ".join(f"{k}={v}" for k, v in in_docs.items())
+    owner = Path(config).resolve().parent == CONFIG_DIR.resolve() and Path(config).stem in COMMITTED_CONFIGS
+    if not owner:
+        raise SystemExit(f"evaluation config: {where} is inside docs/, which holds the committed results; only "
+                         f"the configs that own them write there (python recipes/evaluate.py --config-name "
+                         f"{' / '.join(COMMITTED_CONFIGS)}); give another out_dir (default: runs/eval/<date_time>)")
+    own = {k: v for k, v in _output_dirs(pristine).items() if _inside(v, DOCS)}
+    for key, value in in_docs.items():
+        if key not in own or Path(own[key]).resolve() != Path(value).resolve():
+            raise SystemExit(f"evaluation config: {key}={value} is inside docs/; --config-name {Path(config).stem} "
+                             f"writes into docs/ only {', '.join(f'{k}={v}' for k, v in own.items())}")
+    changed = sorted(k for k in set(cfg) | set(pristine) if k not in NEUTRAL_KEYS and k not in in_docs
+                     and k not in ("out_dir", "seed_table") and cfg.get(k) != pristine.get(k))
+    st, st0 = dict(cfg.get("seed_table") or {}), dict(pristine.get("seed_table") or {})
+    if "seed_table.out_dir" not in in_docs:
+        st.pop("out_dir", None), st0.pop("out_dir", None)
+    if st != st0:
+        changed.append("seed_table")
+    if no_generalisation and cfg.get("generalisation"):
+        changed.append("--no-generalisation")
+    if changed:
+        raise SystemExit(f"evaluation config: --config-name {Path(config).stem} writes the committed results in "
+                         f"docs/ as the config stands, but this run changes {', '.join(changed)}; write a changed "
+                         "protocol elsewhere (out_dir=runs/eval/NAME)")
+
+
+def agents_flight(infos: dict) -> dict:
+    """The env every method flies (``vertinav.eval.protocol.policy_flight``): the one the agents' policy files
+    describe (control rate, physics step, dynamics, actions, camera, frames, image and depth range).
+
+    ``infos``: method -> ``load_q_network``'s info. Agents trained in different envs are refused, naming the
+    config keys that differ; with no agent (the random policy alone) the defaults fly.
+    """
+    if not infos:
+        return policy_flight({"config": {}, "frames": 6, "image": dict(DEFAULT_PIPELINE["image"])})
+    (first, info0), *others = infos.items()
+    flight = policy_flight(info0)
+    for method, info in others:
+        differ = flight_differences(flight, policy_flight(info))
+        if differ:
+            raise SystemExit(f"the agents were trained with different observation pipelines or envs ({first} and "
+                             f"{method} differ in {', '.join(differ)}); evaluate them separately")
+    return flight
+
+
 def picture_name(map_name: str) -> str:
     """A file-name part for a map given by name, ``procedural:<seed>`` or a path to a YAML file."""
     if map_name.endswith((".yaml", ".yml")):
         map_name = Path(map_name).stem
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in map_name)
+
+
+def _worker_pool(n: int):
+    """``n`` spawned worker processes that ignore SIGINT from their first instruction on.
+
+    SIGINT is ignored in this process while they start (an ignored signal stays ignored across ``exec``, and
+    Python then installs no handler of its own), so a Ctrl-C while they import prints no traceback of theirs;
+    the parent's handler is back before the first job.
+    """
+    import signal
+    import threading
+
+    from vertinav.eval.protocol import ignore_interrupts
+
+    ctx = multiprocessing.get_context("spawn")
+    if threading.current_thread() is not threading.main_thread():
+        return ctx.Pool(n, initializer=ignore_interrupts)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return ctx.Pool(n, initializer=ignore_interrupts)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def summarise(values) -> dict:
@@ -172,6 +279,7 @@ def main(argv=None):
         if not all(cfg["maps"]):
             raise SystemExit(f"--maps: give comma-separated map names, e.g. --maps map_a,map_b; got {args.maps!r:.80}")
     check_config(cfg)
+    check_outputs(cfg, config, load_config(config, []), args.no_generalisation)  # committed results: refused
     torch.set_num_threads(int(cfg["threads"]))
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
@@ -185,14 +293,8 @@ def main(argv=None):
     agents = {}
     for method, path in cfg["methods"].items():
         agents[method] = None if path is None else load_q_network(path)  # fails early on a bad checkpoint
-    infos = [a[1] for a in agents.values() if a is not None]
-    frames = infos[0]["frames"] if infos else 6
-    image = infos[0]["image"] if infos else {"min_depth": 0.1, "max_depth": 6.0, "mode": "scale", "size": None}
-    camera = infos[0]["camera"] if infos else None  # every method flies the camera the agents were trained with
-    for info in infos:
-        if info["frames"] != frames or info["image"] != image or info["camera"] != camera or \
-                (info["height"], info["width"]) != (infos[0]["height"], infos[0]["width"]):
-            raise SystemExit("the agents were trained with different observation pipelines; evaluate them separately")
+    flight = agents_flight({m: a[1] for m, a in agents.items() if a is not None})
+    frames, image, camera, sim = flight["frames"], flight["image"], flight["sim"]["camera"], flight["sim"]
 
     all_rows, summary, paths_by_map = [], {}, {}
     t_start = time.perf_counter()
@@ -200,7 +302,7 @@ def main(argv=None):
     if not args.no_generalisation and cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
     # one job per (map, method); agents first, since they fly longest
-    jobs = [(m, method, trials, cfg, image, frames, camera) for m, trials in eval_maps for method in agents]
+    jobs = [(m, method, trials, cfg, image, frames, camera, sim) for m, trials in eval_maps for method in agents]
     jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
     n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
     backend = cfg.get("backend", "local")
@@ -212,19 +314,29 @@ def main(argv=None):
         done, n_jobs = ray_imap_unordered(evaluate_job, jobs), 1  # n_jobs = 1: no process pool to close
     elif n_jobs == 1:
         done = map(evaluate_job, jobs)
-    else:  # separate processes (spawned: no forked torch / MuJoCo state), each on one thread
-        pool = multiprocessing.get_context("spawn").Pool(n_jobs)
+    else:  # separate processes (spawned: no forked torch / MuJoCo state), each on one thread; Ctrl-C is the
+        # parent's to handle (it ends the pool), so the workers ignore it
+        pool = _worker_pool(n_jobs)
         done = pool.imap_unordered(evaluate_job, jobs)
     results_by_job = {}
     bar = tqdm.tqdm(total=len(jobs), desc="evaluation", unit="job", dynamic_ncols=True)
     partial = out / "trials.csv"
-    for map_name, method, results, paths, line in done:
-        results_by_job[(map_name, method)] = (results, paths)
-        bar.write(line)
-        bar.update(1)
-        # each finished job's trials at once, so a stopped evaluation keeps what it flew
-        write_trials(partial, [{"map": map_name, "method": method, "trial": i, **r} for i, r in enumerate(results)],
-                     append=bar.n > 1)
+    try:
+        for map_name, method, results, paths, line in done:
+            results_by_job[(map_name, method)] = (results, paths)
+            bar.write(line)
+            bar.update(1)
+            # each finished job's trials at once, so a stopped evaluation keeps what it flew
+            write_trials(partial, [{"map": map_name, "method": method, "trial": i, **r}
+                                   for i, r in enumerate(results)], append=bar.n > 1)
+    except BaseException:  # Ctrl-C or a failed job: stop the workers now, keep the rows written so far
+        bar.close()
+        if n_jobs > 1:
+            pool.terminate()
+            pool.join()
+        if results_by_job:
+            print(f"the trials of the {len(results_by_job)} finished job(s) are in {partial}", file=sys.stderr)
+        raise
     bar.close()
     if n_jobs > 1:
         pool.close()
@@ -330,8 +442,19 @@ OTHER_COLORS = ["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
 
 
 def method_colors(methods) -> dict:
-    others = iter(OTHER_COLORS * 4)
-    return {m: METHOD_COLORS.get(m) or next(others) for m in methods}
+    """A colour for each of any number of methods: random, baseline and proposed keep theirs; the others take
+    :data:`OTHER_COLORS` while they last, else evenly spaced colours of the ``turbo`` colormap (one each)."""
+    methods = list(dict.fromkeys(methods))
+    others = [m for m in methods if m not in METHOD_COLORS]
+    if len(others) <= len(OTHER_COLORS):
+        palette = OTHER_COLORS[:len(others)]
+    else:
+        import matplotlib
+
+        palette = [tuple(float(c) for c in rgba) for rgba in
+                   matplotlib.colormaps["turbo"](np.linspace(0.05, 0.95, len(others)))]
+    colors = dict(zip(others, palette))
+    return {m: METHOD_COLORS.get(m) or colors[m] for m in methods}
 
 
 def _arc_length(corridor, xy: np.ndarray, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -422,10 +545,23 @@ def plot_results(out, summary, rows, paths_by_map):
     plt.close(fig)
 
 
+def run(argv=None) -> int:
+    """The command line: :func:`main`, its errors as one line and a non-zero exit status.
+
+    Bad input (a config, map or checkpoint error) ends with ``evaluate: <message>`` and status 1
+    (``HYDRA_FULL_ERROR=1``: the traceback); an ``OSError`` with ``error: <what>: <path>`` and status 2;
+    Ctrl-C with ``evaluate: interrupted`` and status 130 (``vertinav.cli.one_line_errors``).
+    """
+    from vertinav.cli import one_line_errors
+
+    with one_line_errors("evaluate"):
+        try:
+            return 0 if main(argv) is not None else 1
+        except (MapError, ConfigError, CheckpointError) as err:  # bad input: one line
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            sys.exit(f"evaluate: {err}")
+
+
 if __name__ == "__main__":
-    try:
-        sys.exit(0 if main() is not None else 1)
-    except (MapError, ConfigError, CheckpointError) as err:  # bad input: one line (HYDRA_FULL_ERROR=1: traceback)
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        sys.exit(f"evaluate: {err}")
+    sys.exit(run())

@@ -19,6 +19,15 @@ recorded command at the same time when there is one) and ``DIR/commands.png``
 (v_x, omega, v_z commanded over time, replayed vs recorded). DIR defaults to
 ``<recording stem>_replay`` next to the recording. Prints a summary, then as the
 last line ``replay_commands=<n> agreement=<fraction or nan>``.
+
+The policy flies as its file's config says: its control rate thins the frames, its frame stack,
+image pipeline and depth range make the network's input, its actions are the commands. Frames
+are taken at the recording's size (resized as in training when the network's differs). A
+recording that names the env it was flown in (an evaluation trial: ``action_names``,
+``camera``) must name the policy's: another action list or camera is refused, naming the key
+(``env.env.actions``, ``env.env.camera``). The recording's settings (``frame_timeout``,
+``envelope``, ``twist_scale``) are checked as it is read; a bad one, a bad argument, a missing
+file or Ctrl-C ends with one line (``vertinav.cli.one_line_errors``).
 """
 
 from __future__ import annotations
@@ -32,11 +41,30 @@ from pathlib import Path
 import numpy as np
 
 from vertinav.deploy.envelope import DEFAULT_MAX_ANGULAR, DEFAULT_MAX_LINEAR, DEFAULT_MAX_VERTICAL, from_twist
-from vertinav.deploy.recording import read_flight
+from vertinav.deploy.recording import RecordingError, read_flight
 from vertinav.deploy.runner import PolicyRunner
 
 COLUMNS = ["stamp", "source", "status", "reason", "action_index", "action_name", "vx", "wz", "vz",
            "linear_x", "linear_y", "linear_z", "angular_z", "q_max", "rec_action", "rec_vx", "rec_wz", "rec_vz"]
+
+
+def _number(low: float, low_open: bool = False, integer: bool = False):
+    """An argparse type: a finite number (an integer with ``integer``) above ``low``."""
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if integer else 'a number'}, got {text!r}") \
+                from None
+        if not math.isfinite(value) or (value <= low if low_open else value < low):
+            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if low_open else '>='} {low:g}, "
+                                             f"got {text!r}")
+        return value
+    return parse
+
+
+def _finite(text: str) -> float:
+    return _number(-math.inf, low_open=True)(text)
 
 
 def parse_args(argv):
@@ -45,16 +73,17 @@ def parse_args(argv):
     p.add_argument("recording", type=Path, help="an MCAP flight recording (vertinav.deploy.recording)")
     p.add_argument("--checkpoint", type=Path, required=True, help="a recipe checkpoint (checkpoint.pt)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: <recording stem>_replay)")
-    p.add_argument("--frame-timeout", type=float, default=None,
+    p.add_argument("--frame-timeout", type=_number(0.0, low_open=True), default=None,
                    help="PolicyRunner frame_timeout, s (default: the recording's, else 0.5)")
-    p.add_argument("--max-faults", type=int, default=5)
-    p.add_argument("--watchdog-hz", type=float, default=10.0, help="simulated watchdog rate between frames")
+    p.add_argument("--max-faults", type=_number(1, integer=True), default=5)
+    p.add_argument("--watchdog-hz", type=_number(0.0), default=10.0,
+                   help="simulated watchdog rate between frames (0: none)")
     p.add_argument("--every-frame", action="store_true",
                    help="feed every frame (ignore the control-period thinning of PolicyRunner.due)")
     p.add_argument("--depth-model", type=Path, default=None,
                    help="ONNX depth model for recordings with RGB frames only (vertinav.deploy.depth_estimation)")
-    p.add_argument("--depth-scale", type=float, default=1.0)
-    p.add_argument("--depth-shift", type=float, default=0.0)
+    p.add_argument("--depth-scale", type=_finite, default=1.0)
+    p.add_argument("--depth-shift", type=_finite, default=0.0)
     p.add_argument("--no-plot", action="store_true")
     return p.parse_args(argv)
 
@@ -168,22 +197,53 @@ def plot(rows, path: Path, title: str):
     plt.close(fig)
 
 
+def check_recording_env(flight: dict, info: dict, checkpoint) -> None:
+    """Refuse a recording flown in another env than the policy's: the action list it names
+    (``action_names``) and its depth camera (``camera``) must be the policy file's, else
+    :class:`RecordingError` names the policy config key. A recording that names neither (a real flight)
+    passes."""
+    meta, path = flight["metadata"], flight["path"]
+    names = [str(a.get("name", f"action{i}")) for i, a in enumerate(info["actions"])]
+    if "action_names" in meta and list(meta["action_names"]) != names:
+        raise RecordingError(f"{path} was flown with the actions {meta['action_names']}, but {checkpoint} was "
+                             f"trained with env.env.actions {names}: its recorded action indices are not this "
+                             "policy's; replay it with a policy of the same action list")
+    if "camera" in meta:
+        cam, want = dict(meta["camera"]), dict(info["camera"])
+        differ = sorted(k for k in set(cam) | set(want)
+                        if float(cam.get(k, math.nan)) != float(want.get(k, math.nan)))
+        if differ:
+            raise RecordingError(f"{path} was flown with the depth camera {cam}, but {checkpoint} was trained with "
+                                 f"env.env.camera {want} (they differ in {', '.join(differ)}); replay it with a "
+                                 "policy of the same camera")
+
+
 def main(argv=None) -> dict:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        flight = read_flight(args.recording, allow_truncated=True)
-    except (FileNotFoundError, ValueError) as err:
-        raise SystemExit(f"replay: {err}") from err
+    flight = read_flight(args.recording, allow_truncated=True)  # its metadata checked (RecordingError)
     if flight["truncated"]:
         print(f"{args.recording}: truncated (no MCAP footer); replaying its complete chunks")
     meta = flight["metadata"]
     frame_timeout = args.frame_timeout if args.frame_timeout is not None else float(meta.get("frame_timeout", 0.5))
     scale = {"max_linear": DEFAULT_MAX_LINEAR, "max_angular": DEFAULT_MAX_ANGULAR,
              "max_vertical": DEFAULT_MAX_VERTICAL, **(meta.get("twist_scale") or {})}
+    from vertinav.policy import load_q_network
+
+    net, info = load_q_network(args.checkpoint)
+    check_recording_env(flight, info, args.checkpoint)
+    # the frames at the recording's size (an evaluation's are the camera's, a flight's the runner's)
+    shape = tuple(flight["depth"].shape[1:]) if len(flight["depth"]) else None
     # offline the processing time is not flight time: a slow (or loaded) machine must not turn a
     # recorded frame into an inference-timeout hover, so the timeout is a day
-    runner = PolicyRunner(args.checkpoint, envelope=meta.get("envelope"), frame_timeout=frame_timeout,
-                          max_faults=args.max_faults, twist_scale=scale, inference_timeout=86400.0)
+    try:
+        runner = PolicyRunner.from_network(net, info, envelope=meta.get("envelope"), frame_timeout=frame_timeout,
+                                           max_faults=args.max_faults, twist_scale=scale, input_shape=shape,
+                                           inference_timeout=86400.0)
+    except (KeyError, TypeError, ValueError) as err:  # the recording's envelope and Twist scale do not fit
+        msg = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+        raise RecordingError(f"{args.recording}: its envelope and twist_scale do not fly {args.checkpoint}'s "
+                             f"actions: {msg}") from None
+    runner.checkpoint_path = Path(args.checkpoint)
     depth, stamps = _depth_frames(flight, args, runner)
     rows = replay(flight, runner, args.watchdog_hz, args.every_frame, depth, stamps, scale)
     out = args.out or args.recording.with_name(args.recording.stem + "_replay")
@@ -205,5 +265,15 @@ def main(argv=None) -> dict:
             "agreement": agreement, "runner": runner}
 
 
+def run(argv=None) -> int:
+    """The command line: :func:`main`, with a bad recording, checkpoint or file and Ctrl-C as one line
+    (``error: <message>``, status 2; ``replay: interrupted``, status 130)."""
+    from vertinav.cli import one_line_errors
+
+    with one_line_errors("replay", extra=(RecordingError,)):
+        main(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(run())

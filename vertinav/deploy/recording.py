@@ -33,7 +33,9 @@ flight (checkpoint, envelope, Twist scale, action and zone names, map, trial)
 as JSON strings.
 
 :func:`read_flight` reads any of them back (CRC-checked), a torn file too with
-``allow_truncated=True``.
+``allow_truncated=True``. The settings of the ``vertinav`` record that a replay acts on are checked
+as the file is read (:func:`check_metadata`): a bad one is a :class:`RecordingError` naming the
+file and the key, never a value passed on.
 """
 
 from __future__ import annotations
@@ -84,6 +86,81 @@ MSG_DEFINITIONS = {
 
 _classes: dict = {}
 _classes_lock = threading.Lock()
+
+
+class RecordingError(ValueError):
+    """A recording is not a readable flight, or its metadata holds a bad setting; the message names the file."""
+
+
+CAMERA_KEYS = ("height", "width", "hfov_deg", "vfov_deg", "max_range")  # the simulator's depth camera
+TWIST_SCALE_KEYS = ("max_linear", "max_angular", "max_vertical")  # to_twist's normalisers
+IMAGE_KEYS = ("mode", "min_depth", "max_depth", "size")  # DepthToImage settings
+
+
+def _finite(value, low: float = 0.0, low_open: bool = True, high: float = math.inf) -> bool:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    v = float(value)
+    return math.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+
+
+def _names(value) -> bool:
+    return isinstance(value, list) and all(isinstance(n, str) for n in value)
+
+
+def check_metadata(metadata: dict, path) -> dict:
+    """Check the settings of a recording's ``vertinav`` record that replays act on; returns ``metadata``.
+
+    ``frame_timeout`` (s) and ``control_hz`` (Hz): positive finite numbers; ``control_period`` (s): a
+    finite number >= 0; ``twist_scale``: a mapping of :data:`TWIST_SCALE_KEYS` to positive finite numbers;
+    ``envelope``: a mapping :meth:`SafetyEnvelope.from_dict <vertinav.deploy.envelope.SafetyEnvelope.from_dict>`
+    accepts (known keys, values in range); ``action_names``, ``zone_names``: lists of strings; ``camera``:
+    a mapping of :data:`CAMERA_KEYS` to positive finite numbers; ``frames``: an integer in [1, 64];
+    ``image``: a mapping of :data:`IMAGE_KEYS`. Other keys (``source``, ``map``, ...) are free. A bad value
+    raises :class:`RecordingError` naming the file and the key.
+    """
+    def bad(key, rule):
+        value = repr(metadata[key])
+        raise RecordingError(f"{path}: its metadata '{key}' must be {rule}, got "
+                             f"{value if len(value) <= 80 else value[:77] + '...'}")
+
+    for key in ("frame_timeout", "control_hz"):
+        if key in metadata and not _finite(metadata[key], high=1e6):
+            bad(key, "a positive finite number" + (" of seconds" if key == "frame_timeout" else " (Hz)"))
+    if "control_period" in metadata and not _finite(metadata["control_period"], low_open=False, high=1e6):
+        bad("control_period", "a finite number of seconds >= 0")
+    if "twist_scale" in metadata and metadata["twist_scale"] is not None:
+        scale = metadata["twist_scale"]
+        if not isinstance(scale, dict) or set(scale) - set(TWIST_SCALE_KEYS) or \
+                not all(_finite(v, high=1e6) for v in scale.values()):
+            bad("twist_scale", f"a mapping of {list(TWIST_SCALE_KEYS)} to positive finite numbers")
+    if "envelope" in metadata and metadata["envelope"] is not None:
+        from vertinav.deploy.envelope import SafetyEnvelope
+
+        if not isinstance(metadata["envelope"], dict):
+            bad("envelope", "a mapping of SafetyEnvelope settings")
+        try:
+            SafetyEnvelope.from_dict(metadata["envelope"])
+        except (KeyError, TypeError, ValueError) as err:
+            msg = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+            raise RecordingError(f"{path}: its metadata 'envelope' is not a safety envelope: {msg}") from None
+    for key in ("action_names", "zone_names"):
+        if key in metadata and not _names(metadata[key]):
+            bad(key, "a list of names (strings)")
+    if "camera" in metadata:
+        cam = metadata["camera"]
+        if not isinstance(cam, dict) or set(cam) - set(CAMERA_KEYS) or not all(_finite(v, high=1e6)
+                                                                              for v in cam.values()):
+            bad("camera", f"a mapping of {list(CAMERA_KEYS)} to positive finite numbers")
+    if "frames" in metadata and (isinstance(metadata["frames"], bool) or not isinstance(metadata["frames"], int)
+                                 or not 1 <= metadata["frames"] <= 64):
+        bad("frames", "an integer in [1, 64]")
+    if "image" in metadata:
+        image = metadata["image"]
+        if not isinstance(image, dict) or set(image) - set(IMAGE_KEYS) or \
+                not all(_finite(image.get(k, 1.0), low_open=k == "max_depth") for k in ("min_depth", "max_depth")):
+            bad("image", f"a mapping of {list(IMAGE_KEYS)} (depths finite, in metres)")
+    return metadata
 
 
 def _require_mcap_ros1():
@@ -315,9 +392,9 @@ def _decode_image(msg, where: str) -> np.ndarray:
             arr = np.frombuffer(data, dtype=np.uint8).reshape(h, step)[:, : w * 3].reshape(h, w, 3)
             return arr[..., ::-1].copy() if enc == "bgr8" else arr.copy()
     except ValueError as err:
-        raise ValueError(f"{where}: a {h} x {w} {enc} image with step {step} does not fit its {len(data)} bytes "
-                         f"({err})") from err
-    raise ValueError(f"{where}: unsupported image encoding {enc!r} (expected 32FC1, 16UC1, rgb8 or bgr8)")
+        raise RecordingError(f"{where}: a {h} x {w} {enc} image with step {step} does not fit its "
+                             f"{len(data)} bytes ({err})") from err
+    raise RecordingError(f"{where}: unsupported image encoding {enc!r} (expected 32FC1, 16UC1, rgb8 or bgr8)")
 
 
 def _stamp_ns(stamp) -> int:
@@ -359,7 +436,7 @@ class _Collector:
             return
         where = f"{self.path} topic {topic}"
         if schema is None or channel.message_encoding != "ros1":
-            raise ValueError(f"{where}: not a ROS 1 message (encoding {channel.message_encoding!r})")
+            raise RecordingError(f"{where}: not a ROS 1 message (encoding {channel.message_encoding!r})")
         decoder = self.decoders.get(schema.id)
         if decoder is None:
             decoder = self.decoders[schema.id] = self.factory.decoder_for(channel.message_encoding, schema)
@@ -369,9 +446,9 @@ class _Collector:
             key = self.image_topics[topic]
             value = _decode_image(ros_msg, where)
             if key in ("depth", "rejected") and (value.dtype != np.float32 or value.ndim != 2):
-                raise ValueError(f"{where}: expected a depth image, got encoding {ros_msg.encoding!r}")
+                raise RecordingError(f"{where}: expected a depth image, got encoding {ros_msg.encoding!r}")
             if key == "rgb" and value.ndim != 3:
-                raise ValueError(f"{where}: expected an RGB image, got encoding {ros_msg.encoding!r}")
+                raise RecordingError(f"{where}: expected an RGB image, got encoding {ros_msg.encoding!r}")
             self.add(key, value, _stamp_ns(ros_msg.header.stamp))
         elif topic == self.cmd_topic:
             self.add("twist", (ros_msg.linear.x, ros_msg.linear.y, ros_msg.linear.z, ros_msg.angular.z), ns)
@@ -461,10 +538,11 @@ def read_flight(path, depth_topic: str = DEPTH_TOPIC, rgb_topic: str = RGB_TOPIC
     ``vertinav`` record, JSON values decoded), ``topics`` and ``truncated`` (bool).
     Messages are in log-time order.
 
-    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` naming the file
-    when it is not an MCAP file, is truncated (unless ``allow_truncated``: then the
-    complete chunks are read, each still CRC-checked), is corrupt (a CRC mismatch
-    included), or holds none of the flight topics.
+    Raises ``FileNotFoundError`` for a missing file and :class:`RecordingError` (a
+    ``ValueError``) naming the file when it is not an MCAP file, is truncated (unless
+    ``allow_truncated``: then the complete chunks are read, each still CRC-checked), is
+    corrupt (a CRC mismatch included), holds none of the flight topics, or its metadata
+    holds a bad setting (:func:`check_metadata`).
     """
     _require_mcap_ros1()
     from mcap.stream_reader import CRCValidationError
@@ -480,10 +558,10 @@ def read_flight(path, depth_topic: str = DEPTH_TOPIC, rgb_topic: str = RGB_TOPIC
         f.seek(max(0, size - len(_MAGIC)))
         tail = f.read(len(_MAGIC))
     if head != _MAGIC:
-        raise ValueError(f"{path} is not an MCAP recording (its first bytes are {head!r}, not the MCAP magic)")
+        raise RecordingError(f"{path} is not an MCAP recording (its first bytes are {head!r}, not the MCAP magic)")
     truncated = size < 2 * len(_MAGIC) or tail != _MAGIC
     if truncated and not allow_truncated:
-        raise ValueError(f"{path} is truncated: it has no MCAP footer (the recorder did not close it, e.g. the "
+        raise RecordingError(f"{path} is truncated: it has no MCAP footer (the recorder did not close it, e.g. the "
                          f"flight was killed or the copy is incomplete); read_flight(..., allow_truncated=True) "
                          f"recovers the complete chunks")
 
@@ -530,20 +608,20 @@ def read_flight(path, depth_topic: str = DEPTH_TOPIC, rgb_topic: str = RGB_TOPIC
                 for record in reader.iter_metadata():
                     keep_metadata(record)
     except CRCValidationError as err:
-        raise ValueError(f"{path} is corrupt: {err}") from err
+        raise RecordingError(f"{path} is corrupt: {err}") from err
     except ValueError as err:
         if str(path) in str(err):
             raise
-        raise ValueError(f"{path} is not a readable flight recording: {err}") from err
+        raise RecordingError(f"{path} is not a readable flight recording: {err}") from err
     except Exception as err:  # noqa: BLE001 -- mcap raises many kinds (InvalidMagic, EndOfFile, CRC...)
-        raise ValueError(f"{path} is corrupt or not a ROS 1 MCAP flight recording: "
-                         f"{type(err).__name__}: {err}") from err
+        raise RecordingError(f"{path} is corrupt or not a ROS 1 MCAP flight recording: "
+                             f"{type(err).__name__}: {err}") from err
     if not got.series and truncated:
-        raise ValueError(f"{path} is truncated and holds no complete chunk of messages ({size} bytes)")
+        raise RecordingError(f"{path} is truncated and holds no complete chunk of messages ({size} bytes)")
     if not got.series:
-        raise ValueError(f"{path} holds none of the flight topics (/vertinav/*, {rgb_topic}, {cmd_topic})"
-                         f" (its topics: {sorted(got.topics) or 'none'})")
-    result = {"path": str(path), "metadata": metadata, "truncated": truncated}
+        raise RecordingError(f"{path} holds none of the flight topics (/vertinav/*, {rgb_topic}, {cmd_topic})"
+                             f" (its topics: {sorted(got.topics) or 'none'})")
+    result = {"path": str(path), "metadata": check_metadata(metadata, path), "truncated": truncated}
     result.update(got.result())
     return result
 

@@ -6,6 +6,8 @@ in spawned worker processes.
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -14,29 +16,108 @@ import tqdm
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from vertinav.envs import make_env
-from vertinav.envs.config import DEFAULT_ENV_CONFIG
+from vertinav.envs.config import DEFAULT_ENV_CONFIG, env_config
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
-from vertinav.policy import file_sha256, load_q_network
+from vertinav.policy import CheckpointError, file_sha256, load_q_network
+
+# The simulator keys of a policy's env config (``env.env``) that shape what it sees and does in flight: its
+# decision rate and physics step, its dynamics, its action list and its depth camera. A trial flies the
+# policy's values; every other simulator key (map, start poses and noise, episode cap, Lidars, reward,
+# disturbance) is the evaluation protocol's.
+FLIGHT_SIM_KEYS = ("control_hz", "physics_dt", "controller_decimation", "dynamics", "actions", "camera")
+
+
+def policy_flight(info: Mapping) -> dict:
+    """What a policy file's config says about the env it flies in (``info`` as ``load_q_network`` returns it).
+
+    ``{"sim": {control_hz, physics_dt, controller_decimation, dynamics, actions, camera}, "frames": N,
+    "image": {mode, min_depth, max_depth, size}}``: the simulator settings of :data:`FLIGHT_SIM_KEYS`
+    (the defaults merged under the stored ``env.env``), the frame stack and the depth-to-image pipeline
+    (the depth range included). :func:`trial_env` takes them as ``sim``, ``frames`` and ``image_cfg``.
+    """
+    sim = env_config(copy.deepcopy(((info.get("config") or {}).get("env") or {}).get("env") or {}))
+    return {"sim": {k: copy.deepcopy(sim[k]) for k in FLIGHT_SIM_KEYS}, "frames": int(info["frames"]),
+            "image": dict(info["image"])}
+
+
+def _config_key(key: str) -> str:
+    """The policy config key of a :func:`policy_flight` entry (``control_hz`` -> ``env.env.control_hz``)."""
+    return f"env.env.{key}" if key in FLIGHT_SIM_KEYS else f"env.{key}"
+
+
+def _image_key(image: Mapping | None, camera: Mapping | None) -> tuple | None:
+    """An image pipeline as a comparable tuple: its size is the camera's when it names none."""
+    if image is None:
+        return None
+    size = image.get("size")
+    if size is None and camera is not None:
+        size = (camera["height"], camera["width"])
+    return (image.get("mode", "scale"), float(image["min_depth"]), float(image["max_depth"]),
+            None if size is None else tuple(int(v) for v in size))
+
+
+def flight_differences(a: Mapping, b: Mapping) -> list[str]:
+    """The policy config keys on which two :func:`policy_flight` settings differ, e.g. ``env.env.control_hz``.
+
+    Missing parts (``None``) compare equal to anything; an image compares by its effective size.
+    """
+    out = []
+    sim_a, sim_b = a.get("sim") or {}, b.get("sim") or {}
+    for key in FLIGHT_SIM_KEYS:
+        if key in sim_a and key in sim_b and sim_a[key] is not None and sim_b[key] is not None:
+            va, vb = sim_a[key], sim_b[key]
+            if key == "actions":
+                from vertinav.envs.simulator import parse_actions
+
+                va, vb = parse_actions(va), parse_actions(vb)
+            elif key == "camera":
+                va, vb = ({k: float(v) for k, v in dict(DEFAULT_ENV_CONFIG["camera"], **c).items()}
+                          for c in (va, vb))
+            elif key != "dynamics":
+                va, vb = float(va), float(vb)
+            if va != vb:
+                out.append(_config_key(key))
+    if a.get("frames") is not None and b.get("frames") is not None and int(a["frames"]) != int(b["frames"]):
+        out.append("env.frames")
+    ia = _image_key(a.get("image"), sim_a.get("camera") or sim_b.get("camera") or DEFAULT_ENV_CONFIG["camera"])
+    ib = _image_key(b.get("image"), sim_b.get("camera") or sim_a.get("camera") or DEFAULT_ENV_CONFIG["camera"])
+    if ia is not None and ib is not None and ia != ib:
+        out.append("env.image")
+    return out
 
 
 def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noise=None, disturbance=None,
-              camera=None, flight_only: bool = False):
+              camera=None, flight_only: bool = False, sim: Mapping | None = None):
     """A batched env with one drone per trial; the network-facing pipeline of training.
 
+    ``image_cfg``, ``frames``: the policy's depth-to-image pipeline and frame stack.
+    ``sim``: the policy's simulator settings (``policy_flight(info)["sim"]``: control rate, physics step,
+    dynamics, actions, camera; any subset of :data:`FLIGHT_SIM_KEYS`); None keeps the simulator's
+    defaults. The trial's step cap is ``cap_s`` at the policy's control rate.
     ``disturbance``: the simulator's in-flight air disturbance (None: a deterministic flight).
     ``camera``: the depth camera the agent was trained with (``load_q_network``'s
-    ``info["camera"]``); None keeps the simulator's default.
+    ``info["camera"]``); None keeps ``sim``'s, else the simulator's default. Given with ``sim``, the two
+    must agree.
     ``flight_only``: read no Lidar and compute no reward (the simulator's ``flight_only``): the same
     flights, faster; the trial recorder, which writes the Lidars and zones, needs it False.
     """
-    step_time = 1.0 / DEFAULT_ENV_CONFIG["control_hz"]
-    sim = {"map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
-           "start_noise": start_noise, "disturbance": disturbance, "flight_only": bool(flight_only)}
+    flight = {k: copy.deepcopy(v) for k, v in (sim or {}).items()}
+    unknown = sorted(set(flight) - set(FLIGHT_SIM_KEYS))
+    if unknown:
+        raise ValueError(f"trial_env: sim takes the policy's flight settings {list(FLIGHT_SIM_KEYS)}, "
+                         f"got {unknown} (the protocol sets the others)")
     if camera is not None:
-        sim["camera"] = dict(camera)
-    env = make_env({"env": sim, "num_envs": trials, "frames": frames, "image": image_cfg,
+        if flight.get("camera") is not None and \
+                flight_differences({"sim": {"camera": flight["camera"]}}, {"sim": {"camera": camera}}):
+            raise ValueError(f"trial_env: camera {dict(camera)} and sim's camera {dict(flight['camera'])} differ")
+        flight["camera"] = dict(camera)
+    flight = {k: v for k, v in flight.items() if v is not None}
+    step_time = 1.0 / float(flight.get("control_hz", DEFAULT_ENV_CONFIG["control_hz"]))
+    env_cfg = {**flight, "map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
+               "start_noise": start_noise, "disturbance": disturbance, "flight_only": bool(flight_only)}
+    env = make_env({"env": env_cfg, "num_envs": trials, "frames": frames, "image": image_cfg,
                     "depth_noise": depth_noise})
     assign_trial_starts(env, map_name, trials)
     return env
@@ -138,22 +219,64 @@ def with_eval_epsilon(actor, action_spec, epsilon: float):
     return act
 
 
-def evaluate_job(job):
-    """Fly one method's trials on one map (runs in a worker process when jobs > 1)."""
+def job_flight(job, info: Mapping | None = None) -> dict:
+    """The flight settings a job flies (:func:`policy_flight`'s shape).
+
+    An agent flies what its policy file's config says (``info``: the file's, as ``load_q_network`` returns
+    it; None reads it); the settings the job passes (``image``, ``frames``, ``camera``, ``sim``) must agree
+    with the file, or :class:`~vertinav.policy.CheckpointError` names the config key. The random policy
+    flies the settings the job passes (those of the agents beside it).
+    """
     map_name, method, trials, cfg, image, frames, *rest = job
     camera = rest[0] if rest else None
-    torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
-    recording = cfg["methods"][method] is not None and int((cfg.get("record") or {}).get("trials", 0)) > 0
-    env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], image, frames,
-                    cfg.get("depth_noise"), cfg.get("disturbance"), camera, flight_only=not recording)
+    sim = dict(rest[1]) if len(rest) > 1 and rest[1] is not None else {}
+    if camera is not None:
+        sim["camera"] = dict(camera)
+    passed = {"sim": sim, "frames": frames, "image": image}
     path = cfg["methods"][method]
     if path is None:
-        policy, rec, sha = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None, ""
-    else:
+        return passed
+    flight = policy_flight(info if info is not None else load_q_network(path)[1])
+    differ = flight_differences(flight, passed)
+    if differ:
+        raise CheckpointError(f"checkpoint {path} (method {method}) was trained with other "
+                              f"{', '.join(differ)} than the evaluation job flies; a policy flies the env its "
+                              "config describes")
+    return flight
+
+
+def ignore_interrupts():
+    """A worker process's start (a pool's ``initializer``): SIGINT, which a terminal's Ctrl-C sends to the
+    whole process group, is left to the parent, which ends the workers itself."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def evaluate_job(job):
+    """Fly one method's trials on one map (runs in a worker process when jobs > 1).
+
+    ``job``: ``(map_name, method, trials, cfg, image, frames[, camera[, sim]])``; see :func:`job_flight`.
+    """
+    map_name, method, trials, cfg, *_ = job
+    torch.set_num_threads(1 if int(cfg["jobs"]) > 1 else int(cfg["threads"]))
+    path = cfg["methods"][method]
+    recording = path is not None and int((cfg.get("record") or {}).get("trials", 0)) > 0
+    net = info = None
+    sha = ""  # provenance: "" for the random policy
+    if path is not None:
         sha = file_sha256(path)  # before it is read: the bytes that fly
-        policy = make_qvalue_actor(load_q_network(path)[0], env.action_spec)
+        net, info = load_q_network(path)
+    flight = job_flight(job, info)
+    env = trial_env(map_name, trials, cfg["flight_time_cap"], cfg["start_noise"], flight["image"],
+                    flight["frames"], cfg.get("depth_noise"), cfg.get("disturbance"), flight_only=not recording,
+                    sim=flight["sim"])
+    if path is None:
+        policy, rec = RandomPolicy(env.action_spec.shape[-1], cfg["seed"]), None
+    else:
+        policy = make_qvalue_actor(net, env.action_spec)
         policy = with_eval_epsilon(policy, env.action_spec, float(cfg.get("epsilon") or 0.0))
-        rec = _recorder_factory(cfg)(map_name, method)
+        rec = _recorder_factory(cfg)(map_name, method, env, flight)
     torch.manual_seed(int(cfg["seed"]))  # the epsilon draws: the same for every method and run
     results, paths = fly_trials(env, policy, trials, cfg["seed"], f"{map_name} {method}", rec,
                                 progress=int(cfg["jobs"]) == 1)
@@ -184,16 +307,24 @@ def add_circuit_progress(map_name, results, paths):
 
 
 def _recorder_factory(cfg):
-    """``f(map_name, method)`` -> a :class:`~vertinav.eval.trial_recorder.TrialRecorder` of the first
-    ``record.trials`` trials (vertinav's one flight format: ROS 1 messages in MCAP), or None."""
+    """``f(map_name, method, env, flight)`` -> a :class:`~vertinav.eval.trial_recorder.TrialRecorder` of the
+    first ``record.trials`` trials (vertinav's one flight format: ROS 1 messages in MCAP), or None.
+
+    The recording names the env the trials flew: the env's actions (``action_names``), its control rate,
+    camera, frame stack and image pipeline (``control_hz``, ``camera``, ``frames``, ``image``).
+    """
     n = int((cfg.get("record") or {}).get("trials", 0))
     if n <= 0:
-        return lambda map_name, method: None
-    from vertinav.envs.simulator import parse_actions
-    from vertinav.envs.config import DEFAULT_ACTIONS
+        return lambda map_name, method, env, flight: None
     from vertinav.eval.trial_recorder import TrialRecorder
 
     rec_dir = Path(cfg["record"]["dir"])
-    return lambda map_name, method: TrialRecorder(
-        rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name, parse_actions(DEFAULT_ACTIONS),
-        metadata={"method": method, "checkpoint": str(cfg["methods"][method]), "seed": int(cfg["seed"])})
+
+    def make(map_name, method, env, flight):
+        sim = env.base_env.sim
+        return TrialRecorder(
+            rec_dir / f"{method}_{map_name.replace(':', '_')}", n, map_name, list(sim.actions),
+            metadata={"method": method, "checkpoint": str(cfg["methods"][method]), "seed": int(cfg["seed"]),
+                      "control_hz": float(sim.cfg["control_hz"]), "camera": dict(sim.cfg["camera"]),
+                      "frames": int(flight["frames"]), "image": dict(flight["image"])})
+    return make

@@ -15,7 +15,7 @@ import csv
 from collections.abc import Mapping
 from pathlib import Path
 
-from vertinav.eval.protocol import evaluate_job
+from vertinav.eval.protocol import evaluate_job, policy_flight
 from vertinav.policy import load_q_network
 
 # recipes/config/evaluate.yaml: the trials' seed and start-pose noise
@@ -34,8 +34,9 @@ def refly(checkpoint: str | Path | None, method: str, map_name: str, trials: int
           ) -> list[dict]:
     """Fly trials ``0 .. trials-1`` of ``method`` on ``map_name`` greedily to ``cap_s`` seconds.
 
-    ``checkpoint``: the policy file; None flies the random policy, whose camera pipeline is read from
-    ``image_from`` (the checkpoint its table was flown beside). Returns the trial rows
+    ``checkpoint``: the policy file; None flies the random policy, whose env (camera pipeline, control
+    rate, actions: ``policy_flight``) is read from ``image_from`` (the checkpoint its table was flown
+    beside). Returns the trial rows
     (``end``, ``flight_time``, ``travel_distance``, ...).
     """
     info_path = checkpoint if checkpoint is not None else image_from
@@ -46,7 +47,7 @@ def refly(checkpoint: str | Path | None, method: str, map_name: str, trials: int
            "flight_time_cap": float(cap_s), "methods": {method: checkpoint}, "record": {"trials": 0},
            "epsilon": 0.0, "depth_noise": None, "disturbance": None}
     _, _, results, _, _ = evaluate_job((map_name, method, int(trials), cfg, info["image"], info["frames"],
-                                        info["camera"]))
+                                        info["camera"], policy_flight(info)["sim"]))
     return results
 
 
