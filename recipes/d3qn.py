@@ -3,8 +3,11 @@
 Reads like TorchRL's sota-implementations/dqn: build env, model, loss, collector and replay
 buffer, then alternate collection and gradient steps. Settings are typed and range-checked before
 anything is built (``--help`` lists them). A run writes to ``run_dir``; started again, it resumes
-from ``run_dir/checkpoint.pt`` exactly where the checkpoint was (docs/training.md). Ctrl-C writes a
-checkpoint and stops.
+from ``run_dir/checkpoint.pt`` exactly where the checkpoint was (docs/training.md), after checking
+every value of it against this run and the training maps against their stored hashes. The
+``run_dir`` is locked while a run trains there: a second run on it is refused with the first one's
+pid. Ctrl-C writes a checkpoint and stops; a failed checkpoint write (a full disk) ends the run with
+one line and keeps the previous checkpoint.
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ from torchrl.envs import RewardSum
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
 from vertinav.training.builders import (make_eval_env, make_learner, make_logger, make_loss_fn, make_model,
                                         make_replay, make_train_env)
-from vertinav.training.checkpoint import (TrainingError, check_finite, collector_state, env_state, load_collector_state,
+from vertinav.training.checkpoint import (TrainingError, check_finite, check_learner_state, check_rollout_state,
+                                          checkpoint_write, collector_state, env_state, load_collector_state,
                                           load_env_state, load_multistep_state, load_plain_state, multistep_state,
                                           plain_state, rng_state, set_rng_state, to_cpu)
 from vertinav.training.cli import check_command_line, one_line_errors, resume_command
@@ -77,9 +81,14 @@ def train(cfg: DictConfig, stop: StopRequest):
     torch.manual_seed(seed)
     np.random.seed(seed)
     random.seed(seed)
-    run = RunDir(cfg.run_dir)
-    ckpt = run.open(cfg)  # the checkpoint to resume from; refuses a changed config or an unasked overwrite
+    with RunDir(cfg.run_dir) as run:  # locked until the run returns: one writer per run_dir
+        # the checkpoint to resume from; refuses a changed config or map, or an unasked overwrite
+        ckpt = run.open(cfg)
+        return run_training(cfg, stop, run, ckpt, seed)
 
+
+def run_training(cfg: DictConfig, stop: StopRequest, run: RunDir, ckpt: dict | None, seed: int):
+    """Build, resume (``ckpt``) and train into the locked ``run``; returns the counters."""
     env = make_train_env(cfg.env)
     env.append_transform(RewardSum())
     device = torch.device(cfg.device)  # the learner and inference; env, replay buffer and checkpoints stay on the CPU
@@ -102,7 +111,9 @@ def train(cfg: DictConfig, stop: StopRequest):
                 warnings.simplefilter("ignore", UserWarning)
                 target_updater.init_()
         check_finite(loss_module, f"checkpoint {cfg.checkpoint.init_from}")
-    if ckpt is not None:
+    if ckpt is not None:  # every value checked against what consumes it, then loaded
+        check_learner_state(ckpt, run.checkpoint, net=net, loss_module=loss_module, exploration=policy[-1],
+                            optimizer=optimizer, target_updater=target_updater, window=window)
         load_weights(loss_module, ckpt["loss"], "the loss module (online + target network)", run.checkpoint)
         load_weights(policy[-1], ckpt["exploration"], "the exploration module", run.checkpoint)
         optimizer.load_state_dict(ckpt["optimizer"])
@@ -126,6 +137,8 @@ def train(cfg: DictConfig, stop: StopRequest):
                                frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
                                policy_device=device, keys=READ_KEYS)
     if not remote and ckpt is not None and ckpt.get("env") is not None:  # the drones, frame stacks, n-step window
+        check_rollout_state(ckpt, run.checkpoint, env=env, collector=collector, n_step=n_step, policy=policy,
+                            device=device)
         load_env_state(env, ckpt["env"])
         load_collector_state(collector, ckpt["collector"])
         load_multistep_state(n_step, ckpt.get("n_step"))
@@ -139,6 +152,10 @@ def train(cfg: DictConfig, stop: StopRequest):
 
     def save(frames: int):
         check_finite(loss_module, f"weights at {frames} frames (nothing written)")
+        with checkpoint_write(run.checkpoint):  # a full disk: one line, the previous checkpoint kept
+            write(frames)
+
+    def write(frames: int):
         dump = dump_buffer(buffer, run.path, frames) if cfg.checkpoint.save_buffer else None
         save_atomic({
             "format": FORMAT,
@@ -155,6 +172,7 @@ def train(cfg: DictConfig, stop: StopRequest):
             "n_step": multistep_state(n_step),
             "window": window,
             "buffer": dump,
+            "maps": run.maps,  # the training maps' content hashes: a resume refuses a changed map file
         }, run.checkpoint)
         prune_dumps(run.path, keep=dump and dump["dir"])  # the dumps older checkpoints named
 
@@ -173,78 +191,82 @@ def train(cfg: DictConfig, stop: StopRequest):
                        f"{counters['updates']} updates ({how})")
     start = dict(counters)  # rates count this process's work only (a resumed run starts mid-way)
     stop.armed = True
-    t_last = last_save = time.perf_counter()
-    for data in collector:
-        t0 = time.perf_counter()
-        timers["collect"] += t0 - t_last
-        before = counters["frames"]
-        counters["frames"] += data.numel()
-        store(buffer, n_step, data)
-        data = data.reshape(-1)
-        done = data["next", "done"].squeeze(-1)
-        counters["episodes"] += int(done.sum())
-        window["return"] += data["next", "episode_reward"][done].squeeze(-1).tolist()
-        window["td"] += data["next", "travel_distance"][done].squeeze(-1).tolist()
-        for k in term_keys:
-            window[f"term_{k}"].append(float(data["next", "reward_terms", k].mean()))
+    try:  # the bar ends its line on any exit: an error prints on a line of its own
+        t_last = last_save = time.perf_counter()
+        for data in collector:
+            t0 = time.perf_counter()
+            timers["collect"] += t0 - t_last
+            before = counters["frames"]
+            counters["frames"] += data.numel()
+            store(buffer, n_step, data)
+            data = data.reshape(-1)
+            done = data["next", "done"].squeeze(-1)
+            counters["episodes"] += int(done.sum())
+            window["return"] += data["next", "episode_reward"][done].squeeze(-1).tolist()
+            window["td"] += data["next", "travel_distance"][done].squeeze(-1).tolist()
+            for k in term_keys:
+                window[f"term_{k}"].append(float(data["next", "reward_terms", k].mean()))
 
-        if counters["frames"] >= learn_from and len(buffer):
-            for _ in range(updates_per_batch):
-                batch = buffer.sample()
-                batch = batch if device.type == "cpu" else batch.to(device, non_blocking=True)
-                loss = gradient_step(loss_fn, optimizer, target_updater, batch, max_grad_norm)
-                counters["updates"] += 1
-                if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
-                    shrink_and_perturb(net, float(cfg.optim.reset_shrink))
-                if not torch.isfinite(loss):
-                    raise TrainingError(
-                        f"non-finite loss ({float(loss)}) at update {counters['updates']}, {counters['frames']} "
-                        f"frames: stopped before writing anything (the last checkpoint stays); lower optim.lr "
-                        f"({cfg.optim.lr}) or optim.max_grad_norm ({cfg.optim.max_grad_norm})")
-                window["loss"].append(float(loss))
-            policy[-1].step(data.numel())
-            if remote:
-                collector.update_policy_weights_()  # the remote collectors take them at their interval
-        t_last = time.perf_counter()
-        timers["learn"] += t_last - t0
+            if counters["frames"] >= learn_from and len(buffer):
+                for _ in range(updates_per_batch):
+                    batch = buffer.sample()
+                    batch = batch if device.type == "cpu" else batch.to(device, non_blocking=True)
+                    loss = gradient_step(loss_fn, optimizer, target_updater, batch, max_grad_norm)
+                    counters["updates"] += 1
+                    if reset_every and counters["updates"] % reset_every == 0:  # BBF's shrink-and-perturb
+                        shrink_and_perturb(net, float(cfg.optim.reset_shrink))
+                    if not torch.isfinite(loss):
+                        raise TrainingError(
+                            f"non-finite loss ({float(loss)}) at update {counters['updates']}, {counters['frames']} "
+                            f"frames: stopped before writing anything (the last checkpoint stays); lower optim.lr "
+                            f"({cfg.optim.lr}) or optim.max_grad_norm ({cfg.optim.max_grad_norm})")
+                    window["loss"].append(float(loss))
+                policy[-1].step(data.numel())
+                if remote:
+                    collector.update_policy_weights_()  # the remote collectors take them at their interval
+            t_last = time.perf_counter()
+            timers["learn"] += t_last - t0
 
-        frames = counters["frames"]
-        if crossed(before, frames, log_every):
-            elapsed = sum(timers.values())
-            metrics = {"eps": float(policy[-1].eps), "episodes": counters["episodes"],
-                       "updates": counters["updates"],
-                       "updates_per_s": (counters["updates"] - start["updates"]) / max(elapsed, 1e-9),
-                       "frames_per_s": (frames - start["frames"]) / max(elapsed, 1e-9)}
-            for key, values in window.items():
-                if values:
-                    metrics[{"return": "episode_return", "td": "episode_travel_distance"}.get(key, key)] = \
-                        float(np.mean(values))
-            for key, value in metrics.items():
-                logger.log_scalar(key, value, step=frames)
-            progress.set(eps=f"{metrics['eps']:.2f}")
-            if "episode_return" in metrics:  # episodes ended in this window
-                progress.set(ret=f"{metrics['episode_return']:.1f}", td=f"{metrics['episode_travel_distance']:.1f} m")
-            window = {k: [] for k in window}
-        if eval_env is not None and crossed(before, frames, eval_every):
-            if eval_net is not net:
-                eval_net.load_state_dict(net.state_dict())
-            trials = fly_greedy(eval_env, eval_actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
-            eval_td = float(np.mean([t["travel_distance"] for t in trials]))
-            logger.log_scalar("eval_travel_distance", eval_td, step=frames)
-            logger.log_scalar("eval_flight_time", float(np.mean([t["flight_time"] for t in trials])), step=frames)
-            progress.set(eval=f"{cfg.logger.eval_map} {eval_td:.1f} m @ {frames}")
-        progress.update(frames, counters["updates"])
+            frames = counters["frames"]
+            if crossed(before, frames, log_every):
+                elapsed = sum(timers.values())
+                metrics = {"eps": float(policy[-1].eps), "episodes": counters["episodes"],
+                           "updates": counters["updates"],
+                           "updates_per_s": (counters["updates"] - start["updates"]) / max(elapsed, 1e-9),
+                           "frames_per_s": (frames - start["frames"]) / max(elapsed, 1e-9)}
+                for key, values in window.items():
+                    if values:
+                        metrics[{"return": "episode_return", "td": "episode_travel_distance"}.get(key, key)] = \
+                            float(np.mean(values))
+                for key, value in metrics.items():
+                    logger.log_scalar(key, value, step=frames)
+                progress.set(eps=f"{metrics['eps']:.2f}")
+                if "episode_return" in metrics:  # episodes ended in this window
+                    progress.set(ret=f"{metrics['episode_return']:.1f}",
+                                 td=f"{metrics['episode_travel_distance']:.1f} m")
+                window = {k: [] for k in window}
+            if eval_env is not None and crossed(before, frames, eval_every):
+                if eval_net is not net:
+                    eval_net.load_state_dict(net.state_dict())
+                trials = fly_greedy(eval_env, eval_actor, int(cfg.logger.eval_episodes), seed=seed + 10**6)
+                eval_td = float(np.mean([t["travel_distance"] for t in trials]))
+                logger.log_scalar("eval_travel_distance", eval_td, step=frames)
+                logger.log_scalar("eval_flight_time", float(np.mean([t["flight_time"] for t in trials])), step=frames)
+                progress.set(eval=f"{cfg.logger.eval_map} {eval_td:.1f} m @ {frames}")
+            progress.update(frames, counters["updates"])
 
-        by_frames = crossed(before, frames, save_every) or frames >= total
-        by_time = time.perf_counter() - last_save >= save_seconds
-        if by_frames or by_time or stop.requested:
-            save(frames)
-            last_save = time.perf_counter()
-            if by_frames and cfg.checkpoint.snapshots:  # slim weights per interval, to compare stages of a run
-                export_policy(run.checkpoint, run.snapshots / f"frames_{frames:07d}.pt")
-        if stop.requested:
-            break
-    progress.close()
+            by_frames = crossed(before, frames, save_every) or frames >= total
+            by_time = time.perf_counter() - last_save >= save_seconds
+            if by_frames or by_time or stop.requested:
+                save(frames)
+                last_save = time.perf_counter()
+                if by_frames and cfg.checkpoint.snapshots:  # slim weights per interval, to compare stages of a run
+                    with checkpoint_write(run.snapshots / f"frames_{frames:07d}.pt"):
+                        export_policy(run.checkpoint, run.snapshots / f"frames_{frames:07d}.pt")
+            if stop.requested:
+                break
+    finally:
+        progress.close()
     collector.shutdown()
     if stop.requested:
         print(f"{stop.requested}: stopped at {counters['frames']} frames; checkpoint {run.checkpoint}; "

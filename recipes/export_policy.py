@@ -9,9 +9,17 @@ The policy file (vertinav.policy) is what evaluation and deployment read.
 
 import argparse
 
+from vertinav.cli import one_line_errors
 from vertinav.policy import CheckpointError, describe_policy, export_policy, rehash_policy
 
-if __name__ == "__main__":
+
+def main(argv=None) -> int:
+    """Bad files, the file system (read-only, full disk, a name too long) and Ctrl-C end in one line."""
+    with one_line_errors("export_policy"):
+        return run(argv)
+
+
+def run(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("src")
     ap.add_argument("dst", nargs="?")
@@ -20,7 +28,7 @@ if __name__ == "__main__":
     ap.add_argument("--rehash", action="store_true",
                     help="copy a file written before policy files carried a content hash, every key kept, with one "
                          "(only for a file you trust: its damage since then cannot be told)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if not args.describe and args.dst is None:
         ap.error("give a destination file, or --describe")
     try:
@@ -32,3 +40,8 @@ if __name__ == "__main__":
             print(f"wrote {export_policy(args.src, args.dst, args.note)}")
     except CheckpointError as err:
         raise SystemExit(str(err)) from None
+    return 0
+
+
+if __name__ == "__main__":
+    main()  # errors end the process with their own status

@@ -17,11 +17,19 @@ import json
 import sys
 from pathlib import Path
 
+from vertinav.cli import one_line_errors
 from vertinav.eval.curves import learning_curves, plot_curves, seed_scores
 from vertinav.eval.seed_table import read_trials
 
 
 def main(argv=None) -> int:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("learning_curves"):
+        return run(argv)
+
+
+def run(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("trials", nargs="+", help="trials.csv files of snapshot flights (validation protocol)")
     ap.add_argument("--groups", required=True, help="comma-separated groups (runs named <group>_s<seed>)")

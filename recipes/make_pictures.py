@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from vertinav.cli import one_line_errors  # noqa: E402
 from vertinav.envs import NavSimulator  # noqa: E402
 from vertinav.envs.mapviz import save_map_picture  # noqa: E402
 
@@ -58,10 +59,17 @@ def rgb_figure(out: Path):
     plt.close(fig)
 
 
-def main():
+def main(argv=None) -> int:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("make_pictures"):
+        return run(argv)
+
+
+def run(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="runs/pictures", help="folder (docs/images: the committed pictures)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name in ("train", "map_a", "map_b", "map_c", "procedural:7"):
@@ -69,7 +77,8 @@ def main():
     depth_figure(out)
     rgb_figure(out)
     print(f"pictures written to {out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    main()  # errors end the process with their own status

@@ -23,6 +23,8 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
+from vertinav.cli import one_line_errors  # noqa: E402
+
 REWARDS = {"proposed": "proposed reward (Eqs. 7-9)", "baseline": "baseline reward (Eq. 10)"}
 
 
@@ -118,7 +120,14 @@ def plot(runs: list[Path], labels: list[str] | None = None):
     return fig
 
 
-def main(argv=None):
+def main(argv=None) -> int:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("plot_training"):
+        return run(argv)
+
+
+def run(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="run folders (runs/<name>) with logs/scalars/*.csv")
     ap.add_argument("--labels", nargs="+", help="a legend label per run (default: reward and seed)")
@@ -133,7 +142,8 @@ def main(argv=None):
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
     print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    main()  # errors end the process with their own status

@@ -19,11 +19,19 @@ import json
 import sys
 from pathlib import Path
 
+from vertinav.cli import one_line_errors
 from vertinav.eval.seed_table import (plot_seed_spread, read_trials, render_seed_table, seed_table, table_rows,
                                       write_trials)
 
 
 def main(argv=None) -> int:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("seed_table"):
+        return run(argv)
+
+
+def run(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("trials", nargs="+", help="trials.csv files (a sweep's or recipes/evaluate.py's)")
     ap.add_argument("--proposed", default="proposed", help="the group of the proposed reward's runs (<group>_s<seed>)")

@@ -19,8 +19,11 @@ not trained again. Each finished run then flies ``evaluation.maps`` (``evaluatio
 as one Ray task per map. Writes ``sweep_dir/sweep.md``, ``sweep.json`` (per-run means, seed
 means per group, the ratio of seed means of ``compare.pair`` with a seed-bootstrap 95 %
 interval) and ``trials.csv`` (``table_name`` renames them). The last line printed is
-``seeds_done=N``: runs trained and evaluated. Exit status 0 when every run got there, 130 when
-stopped by Ctrl-C (every training run writes its checkpoint first).
+``seeds_done=N``: runs trained and evaluated. Exit status 0 when every run got there, 1 when a run
+failed (an ``error:`` line on stderr names them), 130 when stopped by Ctrl-C (every training run writes
+its checkpoint first), 2 for a refused start: ``sweep_dir`` in use by another sweep (its pid), a file
+system error (read-only, full, a name too long), bad input. Grid points are keyed by their resolved
+values: a value given twice, or two points that compose the same training config, are refused.
 """
 
 from __future__ import annotations
@@ -110,6 +113,18 @@ def check_simulator(run_name: str, run_cfg):
         raise SystemExit(f"{run_name}: env.env.reward / reward_params / reward_readings: {err}") from None
 
 
+def resolved_key(run_cfg) -> str:
+    """A run's training config as resolved, without its name and folder: equal for two points that train alike."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    resolved = OmegaConf.to_container(run_cfg, resolve=True)
+    for key in ("name", "run_dir"):
+        resolved.pop(key, None)
+    return json.dumps(resolved, sort_keys=True, default=str)
+
+
 def prepare(argv: list[str]):
     """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
     from omegaconf import OmegaConf
@@ -117,7 +132,7 @@ def prepare(argv: list[str]):
     from vertinav.envs.maps import MapError, load_map
     from vertinav.eval.splits import check_role
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
-    from vertinav.training.sweep import RECIPE_KEY, SweepError, SweepSettings, check_resumable, plan_runs
+    from vertinav.training.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
 
     name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
     recipe_dir = config_dir or str(CONFIG_DIR)
@@ -135,11 +150,17 @@ def prepare(argv: list[str]):
     sweep_dir = Path(s["sweep_dir"] or f"runs/sweep_{name}").resolve()
     try:
         runs = plan_runs(s["seeds"], s["grid"], sweep_dir, str(base.name), int(s["resources"]["threads"]), name)
+        trained: dict[str, Run] = {}  # each run's resolved training config (its folder aside) -> the run
         for run in runs:  # every run's config composes and validates, before Ray starts
             check_overrides(run.overrides)
             run_cfg = compose(recipe_dir, run.recipe, train_ovr + run.overrides, config_dir)
             validate(run_cfg)
             check_simulator(run.name, run_cfg)
+            same = trained.setdefault(resolved_key(run_cfg), run)
+            if same is not run:
+                raise SweepError(f"grid points {same.grid_point or same.recipe} and {run.grid_point or run.recipe} "
+                                 f"compose the same training config ({same.name} and {run.name} would train one run "
+                                 "twice): give each point once")
             run.total_frames = int(run_cfg.collector.total_frames)
             run.frames = check_resumable(run, run_cfg)
     except (SweepError, ConfigError) as err:
@@ -193,19 +214,41 @@ def prepare(argv: list[str]):
 
 
 def main(argv=None) -> int:
-    from vertinav.training.sweep import run_sweep
+    from vertinav.cli import one_line_errors
+    from vertinav.training.sweep import SweepError
+
+    # bad input, the file system (read-only, full, a name too long) and Ctrl-C: one line, never a traceback
+    with one_line_errors("sweep", extra=(SweepError,)):
+        return sweep(argv)
+
+
+def sweep(argv=None) -> int:
+    from vertinav.training import sweep as machinery
 
     runs, settings = prepare(sys.argv[1:] if argv is None else argv)
     if argv is None:  # a command: Ctrl-C stops the sweep even if its parent ignored or blocked SIGINT
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         signal.signal(signal.SIGINT, signal.default_int_handler)
-    done, table = run_sweep(runs, settings)
+    done, table = machinery.run_sweep(runs, settings)
     if table is None:  # stopped by Ctrl-C
         print(f"seeds_done={done}", flush=True)
         return 130
     print((Path(settings.sweep_dir) / f"{settings.table_name}.md").read_text())
     print(f"seeds_done={done}", flush=True)
-    return 0 if done == len(runs) else 1
+    if done != len(runs):
+        try:  # the plan written beside the table names the runs that failed
+            import json
+
+            plan = json.loads((Path(settings.sweep_dir) / f"{settings.table_name}.json").read_text())["plan"]
+            failed = plan["failed"]
+        except (OSError, ValueError, KeyError, TypeError):
+            failed = None
+        sys.stderr.write(f"error: {len(runs) - done} of {len(runs)} runs did not finish"
+                         + (f" ({', '.join(failed)})" if failed else "")
+                         + f"; their [failed] lines above say why; the table in {settings.sweep_dir} has the others\n")
+        sys.stderr.flush()
+        return 1
+    return 0
 
 
 if __name__ == "__main__":

@@ -11,6 +11,12 @@ the last accepted start). :meth:`RunDir.open` decides, before anything is built 
   deletes the checkpoint, snapshots, logs and buffer dumps first;
 * then temp files of a killed write and buffer dumps no checkpoint names are removed, and CSV log
   rows past the checkpoint's frame count are cut, so a resumed run's logs continue without repeats.
+
+Before any of that the folder is locked (``train.lock``, :class:`vertinav.training.lock.FolderLock`)
+until :meth:`RunDir.close`: a second run on the same ``run_dir`` is refused with the pid of the one
+that trains there. A resume also refuses a training map whose content changed since the checkpoint
+was written: the checkpoint stores a hash of each map of ``env.env.map`` (``maps``,
+:func:`vertinav.training.checkpoint.map_hashes`); a checkpoint without one has nothing to compare.
 """
 
 from __future__ import annotations
@@ -23,7 +29,9 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from vertinav.policy import CheckpointError, load_checkpoint
+from vertinav.training.checkpoint import changed_maps, map_file, map_hashes
 from vertinav.training.config import ConfigError, training_differences
+from vertinav.training.lock import FolderLock
 from vertinav.training.replay import prune_dumps
 
 TRAINING_KEYS = ("loss", "optimizer", "exploration", "counters", "rng")
@@ -43,10 +51,26 @@ class RunDir:
         self.snapshots = self.path / "snapshots"
         self.logs = self.path / "logs"
         self.notes: list[str] = []  # one-line remarks for the user (e.g. an ignored legacy buffer)
+        self.lock = FolderLock(self.path, "train", "run_dir")
+        self.maps: dict[str, str] = {}  # the training maps' content hashes, stored in every checkpoint
+
+    def __enter__(self) -> "RunDir":
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def close(self):
+        """Release the folder's lock (the process's end releases it too, however it ends)."""
+        self.lock.release()
 
     # --------------------------------------------------------------------------------- the start
     def open(self, cfg: DictConfig) -> dict | None:
-        """Accept or refuse this start; returns the checkpoint to resume from (``None``: a fresh start)."""
+        """Lock the folder, then accept or refuse this start; returns the checkpoint to resume from
+        (``None``: a fresh start)."""
+        self.lock.acquire()
+        self.maps = map_hashes(cfg.env.env)
         ckpt = None
         if self.checkpoint.exists():
             if not cfg.checkpoint.resume:
@@ -87,6 +111,13 @@ class RunDir:
                 f"{self.path} was trained with another config ({shown}): resuming would mix two runs. "
                 "Start a new run with name=NEW_NAME, or start this one over with checkpoint.resume=false "
                 "checkpoint.overwrite=true")
+        changed = changed_maps(ckpt.get("maps"), self.maps, self.checkpoint)
+        if changed:
+            raise ConfigError(
+                f"{self.path} was trained on {', '.join(map_file(m) for m in changed)}, whose content has changed "
+                "since its checkpoint was written: resuming would put the saved drones into another world. Restore "
+                "the map file, start a new run with name=NEW_NAME, or start this one over with "
+                "checkpoint.resume=false checkpoint.overwrite=true")
         return ckpt
 
     def clear(self):

@@ -6,6 +6,12 @@ which resumes from ``run_dir/checkpoint.pt`` when it exists), one task per (run,
 evaluation (``evaluate_task``: ``vertinav.eval.protocol.evaluate_job``). Tasks report their
 progress through a ``ray.util.queue.Queue``. ``sweep_dir`` must be a folder every node sees
 (one machine, or a shared file system on a cluster).
+
+One sweep at a time writes into a ``sweep_dir``: :func:`run_sweep` holds its ``sweep.lock``
+(:class:`vertinav.training.lock.FolderLock`) from the start to the table, and each training run
+locks its own ``run_dir``. Grid points are keyed by their values as the config resolves them
+(``1e-4`` and ``0.0001`` are one value): a value given twice is refused, as are two points whose
+composed training configs are equal (``recipes/sweep.py``), so no two runs share a folder.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from vertinav.eval.seed_table import bootstrap_ratio_ci, write_trials
+from vertinav.training.lock import FolderLock
 
 STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to write its checkpoint
 RECIPE_KEY = "recipe"  # a grid key that picks the training config instead of overriding a key
@@ -72,13 +79,37 @@ def override_value(value) -> str:
     raise SweepError(f"grid value {value!r}: not a number, string, list or mapping")
 
 
+def resolved_value(value):
+    """A grid value as the config resolves it: numbers by value (``1e-4`` is ``0.0001``, ``1`` is ``1.0``),
+    booleans apart from numbers, lists and mappings by their items; hashable, to key points by."""
+    if isinstance(value, bool) or value is None:
+        return value
+    if isinstance(value, (int, float)):
+        return ("number", float(value))
+    if isinstance(value, (list, tuple)):
+        return ("list", tuple(resolved_value(v) for v in value))
+    if isinstance(value, dict):
+        return ("mapping", tuple(sorted((str(k), resolved_value(v)) for k, v in value.items())))
+    return ("text", str(value))
+
+
 def grid_points(grid: dict | None) -> list[dict]:
-    """Every combination of the grid's values, in the grid's order (``[{}]`` for no grid)."""
+    """Every combination of the grid's values, in the grid's order (``[{}]`` for no grid).
+
+    A value given twice for one key (as resolved: ``[1e-4, 0.0001]``) is a SweepError: its points
+    would be one run trained twice into one folder.
+    """
     if not grid:
         return [{}]
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise SweepError(f"grid.{key}: must be a non-empty list of values, got {values!r}")
+        seen = {}
+        for v in values:
+            first = seen.setdefault(resolved_value(v), v)
+            if first is not v:
+                raise SweepError(f"grid.{key}: {first!r} and {v!r} are the same value: give each value once "
+                                 "(each grid point is one run in its own folder)")
     keys = list(grid)
     return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
 
@@ -143,6 +174,7 @@ def check_resumable(run: Run, cfg) -> int | None:
     from omegaconf import OmegaConf
 
     from vertinav.policy import CheckpointError, load_checkpoint
+    from vertinav.training.checkpoint import changed_maps, map_file, map_hashes
     from vertinav.training.config import training_differences
 
     path = Path(run.run_dir) / "checkpoint.pt"
@@ -157,7 +189,18 @@ def check_resumable(run: Run, cfg) -> int | None:
     if diffs:
         raise SweepError(f"{run.name}: {path} was trained with other settings ({'; '.join(diffs)}); "
                          "resuming it would mix them: use another sweep_dir")
-    return int(ckpt.get("counters", {}).get("frames", 0))
+    try:
+        changed = changed_maps(ckpt.get("maps"), map_hashes(cfg.env.env), path)
+    except CheckpointError as err:
+        raise SweepError(f"{run.name}: {err}") from None
+    if changed:
+        raise SweepError(f"{run.name}: {path} was trained on {', '.join(map_file(m) for m in changed)}, whose "
+                         "content has changed since: resuming would mix two worlds: restore the map file or use "
+                         "another sweep_dir")
+    frames = ckpt.get("counters", {}).get("frames", 0) if isinstance(ckpt.get("counters"), dict) else None
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise SweepError(f"{run.name}: {path}: counters.frames is {frames!r}, not a frame count")
+    return frames
 
 
 def checkpoint_frames(run_dir: str | Path) -> int | None:
@@ -168,9 +211,10 @@ def checkpoint_frames(run_dir: str | Path) -> int | None:
     if not path.exists():
         return None
     try:
-        return int(load_checkpoint(path).get("counters", {}).get("frames", 0))
-    except CheckpointError:
+        frames = load_checkpoint(path).get("counters", {}).get("frames", 0)
+    except (CheckpointError, AttributeError):
         return None
+    return frames if isinstance(frames, int) and not isinstance(frames, bool) and frames >= 0 else None
 
 
 # ------------------------------------------------------------------------------------ Ray tasks
@@ -381,14 +425,24 @@ class SweepSettings:
 def run_sweep(runs: list[Run], s: SweepSettings, write=print) -> tuple[int, dict]:
     """Train, resume or skip every run, evaluate each finished one, write the table; (runs done, table).
 
-    Ctrl-C stops it: every training run writes a checkpoint and exits; (runs done, None).
+    Ctrl-C stops it: every training run writes a checkpoint and exits; (runs done, None). ``sweep_dir`` is
+    locked meanwhile: a second sweep into it is refused (:class:`~vertinav.training.lock.FolderBusy`).
     """
+    sweep_dir = Path(s.sweep_dir)
+    names, folders = [r.name for r in runs], [r.run_dir for r in runs]
+    twice = sorted({r.name for r in runs if names.count(r.name) > 1 or folders.count(r.run_dir) > 1})
+    if twice:
+        raise SweepError(f"runs {', '.join(twice)} are planned twice: each run needs a folder of its own")
+    with FolderLock(sweep_dir, "sweep", "sweep_dir"):  # one sweep per sweep_dir; refused at once otherwise
+        return _run_sweep(runs, s, write)
+
+
+def _run_sweep(runs: list[Run], s: SweepSettings, write) -> tuple[int, dict]:
     import ray
     import tqdm
     from ray.util.queue import Empty, Queue
 
     sweep_dir = Path(s.sweep_dir)
-    sweep_dir.mkdir(parents=True, exist_ok=True)
     ctx: dict = {}  # Ray starts only when there is a task to run
 
     def ray_ctx() -> dict:
