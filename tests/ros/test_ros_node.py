@@ -6,6 +6,7 @@ to 1 s. Bounds are loose: the machine has 2 shared cores. Each test prints what 
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import numpy as np
@@ -115,21 +116,28 @@ def test_bursts_of_bad_frames_hover_and_only_sustained_ones_land(ros, node_files
     print(f"\nmeasured: land {land - sustained:.3f} s after bad frames began (0.5 s bursts: no land)")
 
 
-def test_clock_steps_backwards_and_forwards_hover_count_and_fly_on(ros, node_files):
+def test_clock_steps_backwards_and_forwards_change_no_decision(ros, node_files):
+    """ROS time (use_sim_time) steps -10 s, then +20 s: the node flies on as if nothing happened, and logs it."""
     ros.launch(checkpoint=node_files["checkpoint"], frames_are_depth="true", use_sim_time="true")
     f = ros.fly([{"kind": "good", "duration": SETTLE + 2.0}, {"kind": "clock_jump", "jump": -10.0},
                  {"kind": "good", "duration": 2.5}, {"kind": "clock_jump", "jump": 20.0},
                  {"kind": "good", "duration": 2.5}], sim_clock=True)
     ctx = f.context()
     assert f.first("land", 0.0) is None, ctx
+    assert not [s for s in f.statuses() if s.startswith("hover:clock")], ctx
     for i in (1, 3):
         tj = f.phase(i)["start"]
         assert "ok:" in f.statuses(tj - 0.6, tj), (i, ctx)
-        seen = f.first("status", tj, pred=lambda s: s in ("hover:clock_jump", "hover:clock_backwards"))
-        assert seen is not None and seen - tj <= 0.5, (i, ctx)
-        assert f.first("cmd_vel", tj, pred=_zero) - tj <= 0.5, (i, ctx)  # hover, not the last command
-        assert "ok:" in f.statuses(tj + 0.2, tj + 1.5), (i, ctx)  # and the policy flies again
-        print(f"\nmeasured: clock step {f.phase(i)['jump']:+.0f} s seen {seen - tj:.3f} s later")
+        assert f.statuses(tj, tj + 1.5).count("ok:") >= 5, (i, ctx)  # 5 Hz decisions straight through
+        around = [t for t, _ in f.data("cmd_vel", tj - 0.5, tj + 1.5)]
+        gap = max(b - a for a, b in zip(around, around[1:]))
+        assert gap <= 0.25, (i, gap, ctx)  # the keep-alive never stalls
+        assert not [d for _, d in f.data("cmd_vel", tj, tj + 1.5) if _zero(d)], (i, ctx)  # and never hovers
+        print(f"\nmeasured: clock step {f.phase(i)['jump']:+.0f} s: longest cmd_vel gap {gap:.3f} s, "
+              f"{f.statuses(tj, tj + 1.5).count('ok:') / 1.5:.2f} decisions/s after it")
+    log = (ros.tmp / "roslaunch.log").read_text()
+    logged = [float(s) for s in re.findall(r"the ROS clock stepped ([-+][0-9.]+) s", log)]
+    assert len(logged) == 2 and abs(logged[0] + 10.0) < 0.1 and abs(logged[1] - 20.0) < 0.1, (logged, ctx)
 
 
 def test_no_frames_after_takeoff_lands_after_the_timeout(ros, node_files):
