@@ -27,7 +27,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from vertinav.envs.maps import load_map
 from vertinav.envs.rewards import ZONE_NAMES
 from vertinav.eval.progress import circuit_progress, turn_backs
-from vertinav.eval.protocol import fly_trials, trial_env
+from vertinav.eval.protocol import fly_trials, policy_flight, trial_env
 from vertinav.modules import make_qvalue_actor
 from vertinav.policy import load_q_network
 
@@ -56,8 +56,9 @@ def diagnose(checkpoint: str, map_name: str, trials: int, steps: int, window: in
              disturbance: dict | None = None) -> list[dict]:
     net, info = load_q_network(checkpoint)
     image = dict(info["image"], size=(info["height"], info["width"]))
-    env = trial_env(map_name, trials, steps * 0.2, {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image, info["frames"],
-                    disturbance=disturbance, camera=info["camera"])
+    sim = policy_flight(info)["sim"]  # the policy's control rate, actions and camera
+    env = trial_env(map_name, trials, steps / sim["control_hz"], {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}, image,
+                    info["frames"], disturbance=disturbance, camera=info["camera"], sim=sim)
     actor = make_qvalue_actor(net, env.action_spec)
     names = env.base_env.action_names
     trace = _Trace()

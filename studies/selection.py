@@ -24,7 +24,7 @@ import torch
 
 from vertinav.envs.maps import load_map
 from vertinav.eval.progress import circuit_progress
-from vertinav.eval.protocol import fly_trials, trial_env
+from vertinav.eval.protocol import fly_trials, policy_flight, trial_env
 from vertinav.eval.splits import check_validation_maps
 from vertinav.modules import make_qvalue_actor
 from vertinav.policy import CheckpointError, load_q_network
@@ -52,7 +52,8 @@ def validate_policy(path: str | Path, maps=DEFAULT_VALIDATION_MAPS, trials: int 
     noise = start_noise or {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}
     per_map = {}
     for map_name in maps:
-        env = trial_env(map_name, trials, cap_s, noise, image, info["frames"], camera=info["camera"])
+        env = trial_env(map_name, trials, cap_s, noise, image, info["frames"], camera=info["camera"],
+                        sim=policy_flight(info)["sim"])
         actor = make_qvalue_actor(net, env.action_spec)
         results, paths = fly_trials(env, actor, trials, seed, f"{Path(path).name} {map_name}")
         env.close()
