@@ -102,10 +102,13 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait(lambda: (run / "checkpoint.pt").exists(), first)  # it trains: its checkpoint is there
+        # the second asks for a run length of its own (a key a resume may change): without the lock it would
+        # resume the first one's checkpoint and write into its folder at once
+        short = [*long_run[1:], "collector.total_frames=48"]
         with pytest.raises(TrainingError, match=rf"run_dir={run} is in use: pid {first.pid} \(train\)"):
-            train(run, *long_run)
+            train(run, *short)
         # from the command line: one line, exit status 2, nothing of the first run touched
-        second = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *long_run],
+        second = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *short],
                                 cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert second.returncode == 2, second.stderr[-2000:]
         assert second.stderr.strip().splitlines() == [
@@ -124,18 +127,20 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
     assert train(run, *long_run[1:], f"collector.total_frames={frames + 16}")["frames"] == frames + 16
 
 
-def _hold(folder: Path, role: str, what: str) -> subprocess.Popen:
-    """A process that holds ``folder``'s lock until killed."""
-    code = ("import sys, time\nfrom vertinav.training.lock import FolderLock\n"
-            "FolderLock(sys.argv[1], sys.argv[2], sys.argv[3]).acquire()\nprint('held', flush=True)\ntime.sleep(600)\n")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(folder), role, what], stdout=subprocess.PIPE, text=True)
+def _hold(folder: Path, role: str) -> subprocess.Popen:
+    """A process that holds ``folder/<role>.lock`` (flock, its pid and role written in) until killed."""
+    code = ("import fcntl, os, sys, time\nos.makedirs(sys.argv[1], exist_ok=True)\n"
+            "f = open(os.path.join(sys.argv[1], sys.argv[2] + '.lock'), 'w')\n"
+            "fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)\nf.write(f'{os.getpid()} {sys.argv[2]}\\n')\nf.flush()\n"
+            "print('held', flush=True)\ntime.sleep(600)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(folder), role], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "held"
     return proc
 
 
 def test_a_held_lock_refuses_before_anything_is_written_and_goes_with_its_holder(tmp_path):
     run = tmp_path / "run"
-    holder = _hold(run, "train", "run_dir")
+    holder = _hold(run, "train")
     try:
         with pytest.raises(TrainingError, match=rf"pid {holder.pid}"):
             train(run, *TINY)
@@ -154,7 +159,7 @@ def test_a_second_sweep_on_a_sweep_dir_is_refused_naming_the_first_ones_pid(tmp_
         raise AssertionError("a refused sweep must not start Ray")
 
     monkeypatch.setattr(ray, "init", no_ray)
-    holder = _hold(tmp_path, "sweep", "sweep_dir")
+    holder = _hold(tmp_path, "sweep")
     try:
         with pytest.raises(SystemExit) as exit_:
             load_script("recipes/sweep.py").main(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
