@@ -26,6 +26,8 @@
   <arg name="takeoff_settle" default="5.0"/>
   <arg name="image_topic" default="/bebop/image_raw"/>
   <arg name="use_sim_time" default="false"/>  <!-- true only against a simulator publishing /clock -->
+  <arg name="timing_clock" default="monotonic"/>  <!-- "ros": time flight decisions on /clock (SITL only) -->
+  <arg name="envelope_file" default=""/>  <!-- a YAML of envelope fields loaded over the ones below (SITL) -->
   <arg name="python" default="python3"/>  <!-- e.g. /home/me/vertinav/.venv/bin/python -->
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
@@ -65,6 +67,7 @@
       max_twist_linear_z: 0.25
       max_twist_angular_z: 0.25
     </rosparam>
+    <rosparam if="$(eval envelope_file != '')" ns="envelope" command="load" file="$(arg envelope_file)"/>
     <!-- cmd_vel normalisers: read the drone's settings (docs/deploy.md, "Twist scaling"). -->
     <param name="twist/max_linear" value="1.0"/>        <!-- m/s of forward speed at full tilt: CALIBRATE -->
     <param name="twist/max_angular" value="1.7453"/>    <!-- rad/s = SpeedSettingsMaxRotationSpeedCurrent (100 deg/s) -->
@@ -77,6 +80,7 @@
     <param name="watchdog_hz" value="20"/>
     <param name="takeoff_settle" value="$(arg takeoff_settle)"/>
     <param name="auto_engage" value="$(arg auto_engage)"/>
+    <param name="timing_clock" value="$(arg timing_clock)"/>
     <param name="record" value="$(arg record)"/>
     <param name="record_rgb" value="$(arg record_rgb)"/>
 

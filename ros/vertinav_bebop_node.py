@@ -26,6 +26,8 @@ Parameters (private; the launch file sets every one and clears the node's namesp
   ~frame_timeout 0.5, ~max_faults 5, ~inference_timeout 0.25,
   ~clock_jump_tolerance 0.25 (s; a larger step of ROS time against the monotonic clock is logged),
   ~watchdog_hz 20, ~takeoff_settle 5.0, ~auto_engage false
+  ~timing_clock monotonic: the clock of every flight decision; "ros" times them on ROS time instead, for a
+                        simulator publishing /clock (software in the loop, ros/sitl.launch; needs /use_sim_time)
   ~record               MCAP path ("" = no recording); ~record_rgb false
   ~image_topic /bebop/image_raw, ~cmd_vel_topic /bebop/cmd_vel, ~takeoff_topic /bebop/takeoff,
   ~land_topic /bebop/land, ~reset_topic /bebop/reset, ~odom_topic /bebop/odom ("" = none)
@@ -125,10 +127,16 @@ def main(argv=None):  # pragma: no cover - needs ROS
         m.linear.x, m.linear.y, m.linear.z, m.angular.z = t.linear_x, t.linear_y, t.linear_z, t.angular_z
         cmd_pub.publish(m)
 
+    timing = p("timing_clock", "monotonic")
+    if timing not in ("monotonic", "ros") or (timing == "ros" and not rospy.get_param("/use_sim_time", False)):
+        rospy.logfatal(f"vertinav: ~timing_clock {timing!r}: 'monotonic', or 'ros' with /use_sim_time true "
+                       "(a simulator's /clock)")
+        sys.exit(2)
     ctl = FlightController(runner, publish_twist, lambda: takeoff_pub.publish(Empty()),
                            lambda: land_pub.publish(Empty()), estimator=estimator, recorder=recorder,
                            record_rgb=bool(p("record_rgb", False)), takeoff_settle=float(p("takeoff_settle", 5.0)),
-                           log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)))
+                           log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)),
+                           **({"monotonic": rospy.get_time} if timing == "ros" else {}))
 
     def report(cmd):
         if cmd is not None:

@@ -127,7 +127,9 @@ def test_start_poses_and_metrics_equal_the_protocols():
     b = SimBebop("map_a", 0, sim=flight["sim"], start="air", start_noise=noise, seed=1234, limits=lim)
     plan = [0] * 15 + [2] * 4 + [1] * 10 + [5] * 3 + [8] * 3 + [0] * 10
     path = [sim.pose()[:3]]
-    for a in plan:
+    for n, a in enumerate(plan):
+        if n % 7 == 3:
+            b.metrics()  # asked for during the flight (the ROS node publishes them): the sums are the same
         obs = sim.step(a)
         path.append(obs["pose"][:3].astype(float))
         act = sim.actions[a]

@@ -205,6 +205,8 @@ class SimBebop:
         self._next_frame = 0  # index of the next capture
         self._next_odom = 0
         self._renderer = None
+        self._bars = None
+        self._progress, self._crossed, self._progress_at = 0.0, 0, 0
         if self.start == "air":
             self.state = FLYING
             self.trajectory.append((x, y, z))
@@ -352,15 +354,26 @@ class SimBebop:
 
     # ------------------------------------------------------------------ metrics
     def metrics(self) -> dict:
-        """Contact, TD, T, net progress and bars crossed of the flight so far, the state and the end."""
-        from vertinav.eval.protocol import add_circuit_progress
+        """Contact, TD, T, net progress and bars crossed of the flight so far, the state and the end.
 
-        row = {"travel_distance": self.travel_distance, "flight_time": self.flight_time}
-        path = np.array(self.trajectory if len(self.trajectory) > 1 else [self.trajectory[0]] * 2
-                        if self.trajectory else [self.pose()[:3]] * 2, dtype=float)
-        add_circuit_progress(self.map_name, [row], [path])
-        return {**row, "contact": self.contact, "state": self.state, "end": self.end, "time": self.time,
-                "speed": self.speed(), "pose": [float(v) for v in self.pose()]}
+        Net progress and bar crossings are :func:`vertinav.eval.progress.circuit_progress` over the flown
+        trajectory (what :func:`vertinav.eval.protocol.add_circuit_progress` computes), summed over the
+        parts flown since the last call, so asking often costs no more than asking once.
+        """
+        from vertinav.eval.progress import circuit_progress
+
+        if self._bars is None:
+            self._bars = [self.nav.map.corridor.project(o.xy)[0] for o in self.nav.map.obstacles if o.kind == "bar"]
+        new = self.trajectory[max(0, self._progress_at - 1):]
+        if len(new) > 1:
+            progress, crossed = circuit_progress(self.nav.map.corridor, np.array(new)[:, :2], self._bars)
+            self._progress += progress
+            self._crossed += crossed
+            self._progress_at = len(self.trajectory)
+        return {"travel_distance": self.travel_distance, "flight_time": self.flight_time,
+                "net_progress": float(self._progress), "bars_crossed": int(self._crossed), "contact": self.contact,
+                "state": self.state, "end": self.end, "time": self.time, "speed": self.speed(),
+                "pose": [float(v) for v in self.pose()]}
 
 
 # ---------------------------------------------------------------------- the launch file's node parameters
@@ -498,7 +511,11 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="trials.csv to write")
     ap.add_argument("--append", action="store_true")
     a = ap.parse_args(argv)
+    import torch
+
     from vertinav.eval.seed_table import write_trials
+
+    torch.set_num_threads(1)  # one small network a frame: more threads only contend
 
     rows = fly_sitl_trials(a.checkpoint, a.map, a.trials, a.cap, a.seed,
                            camera=CameraConfig(a.camera_rate, latency=a.latency, drop=a.drop),
