@@ -468,3 +468,17 @@ def test_a_recipe_writing_under_a_file_is_one_line(tmp_path, capsys):
         load_script("recipes/make_pictures.py").main(["--out", str(tmp_path / "file" / "pictures")])
     assert exit_.value.code == 2
     assert capsys.readouterr().err == f"error: not a directory: {tmp_path / 'file' / 'pictures'}\n"
+
+
+def test_a_sweep_refuses_to_resume_a_run_whose_map_file_changed(tmp_path, own_map):
+    sweep_dir = tmp_path / "sweep"
+    overrides = [*TINY, f"env.env.map={own_map}"]
+    train(sweep_dir / "smoke_s0", *overrides, "seed=0", "name=smoke_s0")  # the run the sweep would resume
+    sweep = load_script("recipes/sweep.py")
+    argv = ["--config-name", "smoke", "seeds=[0]", f"sweep_dir={sweep_dir}", "evaluation.maps=[map_a]", *overrides]
+    runs, _ = sweep.prepare(argv)
+    assert runs[0].frames == 32  # resumable as it stands
+    own_map.write_text(own_map.read_text().replace("radius: 0.3}", "radius: 0.35}"))
+    with pytest.raises(SystemExit, match=rf"smoke_s0: .*checkpoint.pt was trained on {own_map}, whose content has "
+                                         "changed since"):
+        sweep.prepare(argv)
