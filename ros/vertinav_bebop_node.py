@@ -136,7 +136,7 @@ def main(argv=None):  # pragma: no cover - needs ROS
                            lambda: land_pub.publish(Empty()), estimator=estimator, recorder=recorder,
                            record_rgb=bool(p("record_rgb", False)), takeoff_settle=float(p("takeoff_settle", 5.0)),
                            log=rospy.logwarn, clock_jump_tolerance=float(p("clock_jump_tolerance", 0.25)),
-                           **({"monotonic": rospy.get_time} if timing == "ros" else {}))
+                           **({"monotonic": rospy.get_time, "stamps_from_clock": True} if timing == "ros" else {}))
 
     def report(cmd):
         if cmd is not None:

@@ -1,8 +1,8 @@
 """Software in the loop on a real roscore: ``ros/sitl.launch`` -- the simulated Bebop and the real node with its
 real launch parameters -- flies the committed proposed agent.
 
-Simulated time runs faster than real time (``rate``); the node times its decisions on it (``timing_clock
-ros``). Each test prints what it measured.
+Simulated time runs at up to twice real time (``rate 2``); the node times its decisions on it (``timing_clock
+ros``). One recorded 60 s flight serves the flight test and the replay test. Each test prints what it measured.
 """
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
-from conftest import ROOT
+from conftest import ROOT, Ros
 
 SITL_LAUNCH = ROOT / "ros" / "sitl.launch"
 CKPT = ROOT / "checkpoints" / "d3qn_proposed.pt"
@@ -38,15 +39,40 @@ def sitl(ros, timeout, **args) -> dict:
     return out
 
 
-def test_the_node_flies_the_proposed_agent_past_a_bar_without_contact(ros):
-    out = sitl(ros, 300, map="map_a", start_index=0, duration=60.0, rate=2.0, takeoff_settle=1.0,
-               envelope_file=TRAINING_ENVELOPE)
-    m, ctx = out["metrics"], ros.log("roslaunch")
-    assert not m["contact"] and m["end"] == "", (m, out["events"], ctx)
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    """One 60 s SITL flight of the proposed agent on map A from start 0, recorded: two tests read it."""
+    ros = Ros(tmp_path_factory.mktemp("sitl_flight"))
+    try:
+        record = ros.tmp / "sitl_flight.mcap"
+        out = sitl(ros, 300, map="map_a", start_index=0, duration=60.0, rate=2.0, takeoff_settle=1.0,
+                   envelope_file=TRAINING_ENVELOPE, record=record)
+        out["record"], out["log"] = record, ros.log("roslaunch")
+        yield out
+    finally:
+        ros.close()
+
+
+def test_the_node_flies_the_proposed_agent_past_a_bar_without_contact(flight):
+    m, ctx = flight["metrics"], flight["log"]
+    assert not m["contact"] and m["end"] == "", (m, flight["events"], ctx)
     assert m["bars_crossed"] >= 1 and m["net_progress"] > 10.0, (m, ctx)
-    print(f"\nmeasured: 60 s simulated in {out['wall_s']:.1f} s (real-time factor {out['real_time_factor']:.2f}; "
-          f"launch to end {out['launch_wall_s']:.1f} s): TD {m['travel_distance']:.1f} m, net progress "
-          f"{m['net_progress']:.1f} m, {m['bars_crossed']} bars, no contact")
+    print(f"\nmeasured: 60 s simulated in {flight['wall_s']:.1f} s (real-time factor "
+          f"{flight['real_time_factor']:.2f}; launch to end {flight['launch_wall_s']:.1f} s): TD "
+          f"{m['travel_distance']:.1f} m, net progress {m['net_progress']:.1f} m, {m['bars_crossed']} bars, no contact")
+
+
+def test_a_sitl_recording_replays_to_the_nodes_own_actions(flight, tmp_path):
+    record = flight["record"]
+    assert record.exists(), flight["log"]
+    rep = subprocess.run([sys.executable, str(ROOT / "recipes" / "replay.py"), str(record), "--checkpoint", str(CKPT),
+                          "--out", str(tmp_path / "replay")], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert rep.returncode == 0, rep.stdout + rep.stderr
+    last = rep.stdout.strip().splitlines()[-1]
+    fields = dict(kv.split("=") for kv in last.split())
+    n, agreement = int(fields["replay_commands"]), float(fields["agreement"])
+    assert n >= 100 and agreement == 1.0, rep.stdout
+    print(f"\nmeasured: {n} replayed commands, agreement {agreement:.2f}")
 
 
 def test_camera_stops_the_drone_stops_within_a_second_and_lands(ros):
@@ -68,17 +94,3 @@ def test_camera_stops_the_drone_stops_within_a_second_and_lands(ros):
     print(f"\nmeasured: speed < 0.1 m/s {t_slow:.2f} s after the camera stopped, land sent at "
           f"{land[0] - stop:.2f} s, landed (simulated time)")
 
-
-def test_a_sitl_recording_replays_to_the_nodes_own_actions(ros):
-    record = ros.tmp / "sitl_flight.mcap"
-    out = sitl(ros, 200, map="map_a", start_index=0, duration=12.0, rate=2.0, takeoff_settle=1.0,
-               envelope_file=TRAINING_ENVELOPE, record=record)
-    assert record.exists() and not out["metrics"]["contact"], ros.log("roslaunch")
-    rep = subprocess.run([sys.executable, str(ROOT / "recipes" / "replay.py"), str(record), "--checkpoint", str(CKPT),
-                          "--out", str(ros.tmp / "replay")], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert rep.returncode == 0, rep.stdout + rep.stderr
-    last = rep.stdout.strip().splitlines()[-1]
-    fields = dict(kv.split("=") for kv in last.split())
-    n, agreement = int(fields["replay_commands"]), float(fields["agreement"])
-    assert n >= 20 and agreement == 1.0, rep.stdout
-    print(f"\nmeasured: {n} replayed commands, agreement {agreement:.2f}")

@@ -76,13 +76,16 @@ class FlightController:
         clock_jump_tolerance: seconds by which the ROS clock may move against the
             monotonic clock before the move is counted and logged as a step.
         monotonic: the clock of every timing decision (``time.monotonic``; tests pass their own).
+        stamps_from_clock: stamp frames and commands with ``monotonic``'s reading instead of the ROS time
+            given, for a ``monotonic`` that is itself the ROS clock (software in the loop, ``/clock``): the
+            recording then holds the times the decisions were made at, and a replay makes the same ones.
     """
 
     def __init__(self, runner: PolicyRunner, publish_twist: Callable[[Twist], None],
                  publish_takeoff: Callable[[], None], publish_land: Callable[[], None], estimator=None,
                  recorder=None, record_rgb: bool = False, takeoff_settle: float = 5.0,
                  log: Callable[[str], None] = print, clock_jump_tolerance: float = 0.25,
-                 monotonic: Callable[[], float] = time.monotonic):
+                 monotonic: Callable[[], float] = time.monotonic, stamps_from_clock: bool = False):
         self.runner = runner
         self.publish_twist, self.publish_takeoff, self.publish_land = publish_twist, publish_takeoff, publish_land
         self.estimator = estimator
@@ -97,6 +100,7 @@ class FlightController:
             raise ValueError(f"clock_jump_tolerance must be > 0 s, got {clock_jump_tolerance!r}")
         self.clock_jump_tolerance = float(clock_jump_tolerance)
         self.monotonic = monotonic
+        self.stamps_from_clock = bool(stamps_from_clock)
         self.log = log
         self.state = IDLE
         self.last_command: Command | None = None
@@ -238,6 +242,8 @@ class FlightController:
         try:
             with self._lock:
                 t = self._now(stamp)  # the frame's time, however long it is processed
+                if self.stamps_from_clock:
+                    stamp = t
                 if self.state == LANDED or not self.runner.due(t):
                     return None
             with self.runner.working(started):
@@ -266,6 +272,8 @@ class FlightController:
         """A frame that the caller could not decode, at ROS time ``stamp``: a fault if a frame is due, else ignored."""
         with self._lock:
             t = self._now(stamp)
+            if self.stamps_from_clock:
+                stamp = t
             if self.state == LANDED or not self.runner.due(t):
                 return None
             return self._apply(self.runner.report_fault(t, reason, detail), stamp, t)
@@ -285,6 +293,8 @@ class FlightController:
         """Watchdog and ``cmd_vel`` keep-alive, at ROS time ``now``; call at 10-20 Hz."""
         with self._lock:
             t = self._now(now)
+            if self.stamps_from_clock:
+                now = t
             if self.state == LANDED:
                 return None
             if self.state == TAKING_OFF:
