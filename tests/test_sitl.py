@@ -168,3 +168,22 @@ def test_headless_runner_writes_trials_rows(tmp_path):
     write_trials(tmp_path / "trials.csv", rows)
     back = read_trials([tmp_path / "trials.csv"])
     assert [b["method"] for b in back] == ["sitl_s0", "sitl_s0"]
+
+
+def test_stamps_from_clock_stamp_commands_with_the_decision_time():
+    from vertinav.deploy.controller import FlightController
+    from vertinav.deploy.runner import PolicyRunner
+
+    clock = [10.0]
+    runner = PolicyRunner(CKPT, envelope=launch_parameters()["envelope"], inference_timeout=1e9)
+    ctl = FlightController(runner, lambda t: None, lambda: None, lambda: None, takeoff_settle=0.0,
+                           log=lambda s: None, monotonic=lambda: clock[0], stamps_from_clock=True)
+    ctl.engage(9.99)
+    ctl.on_timer(9.99)
+    depth = np.full((36, 48), 3.0, np.float32)
+    stamps = []
+    for k in range(8):
+        clock[0] = 10.0 + 0.2 * k
+        cmd = ctl.on_frame(depth, clock[0] - 0.013)  # the ROS time the event carried: older than the clock
+        stamps.append(cmd.stamp)
+    assert stamps == pytest.approx([10.0 + 0.2 * k for k in range(8)])  # the clock the decision was timed on
