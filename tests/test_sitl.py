@@ -100,8 +100,6 @@ def test_contact_ends_the_flight():
 
 
 def test_start_poses_and_metrics_equal_the_protocols():
-    import torch
-
     from vertinav.envs.simulator import NavSimulator
     from vertinav.eval.protocol import add_circuit_progress, policy_flight, trial_env
     from vertinav.policy import load_q_network
@@ -115,7 +113,6 @@ def test_start_poses_and_metrics_equal_the_protocols():
         b = SimBebop("map_a", i, sim=flight["sim"], start="air", start_noise=noise, seed=1234 + i)
         assert np.allclose(b.start_pose, poses[i], atol=1e-5)
     env.close()
-    del torch
 
     # the same commands: the simulator's action and the Twist that the driver's limits map to it
     sim = NavSimulator({**flight["sim"], "map": "map_a", "start_noise": noise, "flight_only": True,
