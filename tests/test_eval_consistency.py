@@ -311,7 +311,7 @@ def test_ctrl_c_from_the_shell_stops_the_workers_without_a_traceback(tmp_path):
             proc.wait()
     text = "".join(err)
     assert proc.returncode == 130, text[-3000:]
-    assert "Traceback" not in text and text.strip().splitlines()[-1].endswith("evaluate: interrupted")
+    assert "Traceback" not in text and text.strip().splitlines()[-1].endswith("evaluate: interrupted"), text[-4000:]
 
 
 @pytest.fixture

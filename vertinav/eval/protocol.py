@@ -247,10 +247,14 @@ def job_flight(job, info: Mapping | None = None) -> dict:
 
 def ignore_interrupts():
     """A worker process's start (a pool's ``initializer``): SIGINT, which a terminal's Ctrl-C sends to the
-    whole process group, is left to the parent, which ends the workers itself."""
+    whole process group, is left to the parent, which ends the workers itself. The worker's progress bars
+    share a thread lock, not tqdm's default process lock: a worker ended by the parent then leaves no
+    semaphore behind for the resource tracker to warn of."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tqdm.tqdm.set_lock(threading.RLock())
 
 
 def evaluate_job(job):
