@@ -14,9 +14,10 @@ With ``HYDRA_FULL_ERROR=1`` the first two raise with their traceback, for debugg
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import sys
+
+from vertinav.errors import TrainingError, describe_os_error  # noqa: F401  (describe_os_error: imported from here)
 
 INTERRUPTED = 130  # exit status of a process ended by SIGINT (128 + 2)
 
@@ -25,18 +26,9 @@ def library_errors() -> tuple[type[BaseException], ...]:
     """The exception types that mean bad input to the library (imported late: no package cycle)."""
     from vertinav.envs.maps import MapError
     from vertinav.policy import CheckpointError
-    from vertinav.training.checkpoint import TrainingError
     from vertinav.training.config import ConfigError
 
     return ConfigError, CheckpointError, TrainingError, MapError
-
-
-def describe_os_error(err: OSError) -> str:
-    """``<what went wrong>: <path>``, e.g. ``no space left on device: runs/x/checkpoint.pt``."""
-    what = err.strerror or (errno.errorcode.get(err.errno, "") if err.errno else "") or str(err) or type(err).__name__
-    what = what[:1].lower() + what[1:]
-    paths = [p for p in (err.filename, err.filename2) if p is not None]
-    return f"{what}: {' -> '.join(os.fsdecode(p) for p in paths)}" if paths else what
 
 
 def fail(text: str, status: int = 2):

@@ -19,10 +19,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-
-class TrainingError(RuntimeError):
-    """Training cannot go on (non-finite loss or weights, a failed checkpoint write, a folder in use);
-    nothing was written after the last checkpoint."""
+from vertinav.errors import TrainingError, describe_os_error
 
 
 # ------------------------------------------------------------------------------------------- RNG
@@ -617,8 +614,6 @@ def describe_write_error(err: BaseException, path) -> str:
     """Why writing ``path`` failed, in a few words: the OS error, or torch's writer with the free space left."""
     import shutil
     from pathlib import Path
-
-    from vertinav.cli import describe_os_error
 
     if isinstance(err, OSError):
         return describe_os_error(err)

@@ -18,7 +18,7 @@ import fcntl
 import os
 from pathlib import Path
 
-from vertinav.training.checkpoint import TrainingError
+from vertinav.errors import TrainingError
 from vertinav.training.config import ConfigError
 
 
