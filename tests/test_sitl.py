@@ -73,6 +73,36 @@ def test_frames_come_at_the_rate_with_latency_and_drops():
     assert b.pop_frames() == []  # stopped
 
 
+def test_depth_noise_corrupts_each_frame_as_depthnoise_does_and_is_seeded():
+    def frames(noise, seed):
+        cam = CameraConfig(rate_hz=10.0, height=24, width=32, depth_noise=noise)
+        b = SimBebop("map_a", 0, start="air", camera=cam, seed=seed)
+        b.run(1.0)
+        return b, [f.depth for f in b.pop_frames()]
+
+    _, exact = frames(None, 0)
+    b, noisy = frames({}, 0)  # DepthNoise's defaults: 15 % scale error, edge blur, 3 % noise, 1 % holes
+    assert len(noisy) == len(exact) == 11  # 0, 0.1, ..., 1.0 s
+    scale = float(b._noise.scale[0])
+    assert 0.85 <= scale <= 1.15 and scale != 1.0  # one scale error for the whole flight
+    for e, n in zip(exact, noisy):
+        assert n.shape == e.shape and n.dtype == np.float32
+        assert not np.array_equal(n, e)
+        assert float(n.min()) >= 0.0 and float(n.max()) <= b.nav.camera.max_range  # inside the camera's range
+        holes = n == 0.0
+        assert 0 < holes.sum() < 0.05 * n.size  # ~1 % of pixels lost
+        ratio = np.median(n[~holes] / e[~holes])
+        assert ratio == pytest.approx(scale, rel=0.03)  # the frame is the exact one times the flight's scale
+    _, again = frames({}, 0)
+    assert all(np.array_equal(a, n) for a, n in zip(again, noisy))  # the trial seed fixes the noise
+    _, other = frames({}, 1)
+    assert not np.array_equal(other[0], noisy[0])
+    _, drops = frames({"scale_error": 0.0, "edge_blur": 0, "noise_std": 0.0, "hole_prob": 0.0}, 0)
+    assert all(np.array_equal(d, e) for d, e in zip(drops, exact))  # no corruption asked: the exact depth
+    with pytest.raises(ValueError, match="depth_noise must be a mapping"):
+        CameraConfig(depth_noise=0.1)
+
+
 def test_takeoff_climbs_to_about_one_metre_and_land_lands():
     b = SimBebop("map_a", 0, start="ground", takeoff_height=1.0)
     b.run(1.0)

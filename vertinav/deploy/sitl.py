@@ -65,6 +65,9 @@ PROCESSING_TAKES_NO_SIM_TIME = 1e9
 PROTOCOL_START_NOISE = {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}  # recipes/config/evaluate.yaml's
 
 
+DEPTH_NOISE_STREAM = 1  # the depth noise's random stream beside the camera's drops (both from the trial seed)
+
+
 @dataclass(frozen=True)
 class TwistLimits:
     """The driver's limits that scale ``cmd_vel`` fractions (the node's ``~twist/*`` normalisers)."""
@@ -99,7 +102,9 @@ class CameraConfig:
     """The simulated camera: ``rate_hz`` frames a second, ``height`` x ``width`` (None: the policy's camera),
     ``latency`` s from capture to delivery, ``drop`` the probability of losing a frame, ``stop_at`` the
     simulated time at which it stops (None: never), ``rgb`` also render an RGB picture
-    (``mujoco.Renderer``, needs OpenGL: ``MUJOCO_GL=egl``) of ``rgb_size`` (height, width)."""
+    (``mujoco.Renderer``, needs OpenGL: ``MUJOCO_GL=egl``) of ``rgb_size`` (height, width).
+    ``depth_noise``: :class:`~vertinav.envs.transforms.DepthNoise` arguments (``{}``: its defaults) applied to
+    every depth frame at capture, a monocular estimator's depth in place of the exact one; None: exact depth."""
 
     rate_hz: float = 30.0
     height: int | None = None
@@ -109,6 +114,7 @@ class CameraConfig:
     stop_at: float | None = None
     rgb: bool = False
     rgb_size: tuple[int, int] = (240, 320)
+    depth_noise: Mapping | None = None
 
     def __post_init__(self):
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
@@ -117,6 +123,9 @@ class CameraConfig:
             raise ValueError(f"CameraConfig.latency must be >= 0 s, got {self.latency!r}")
         if not 0.0 <= self.drop < 1.0:
             raise ValueError(f"CameraConfig.drop must be a probability in [0, 1), got {self.drop!r}")
+        if self.depth_noise is not None and not isinstance(self.depth_noise, Mapping):
+            raise ValueError(f"CameraConfig.depth_noise must be a mapping of DepthNoise arguments or None, "
+                             f"got {self.depth_noise!r}")
 
 
 @dataclass
@@ -205,6 +214,14 @@ class SimBebop:
         self._next_frame = 0  # index of the next capture
         self._next_odom = 0
         self._renderer = None
+        self._noise = None
+        if self.camera.depth_noise is not None:  # one estimator scale error a flight, as DepthNoise draws per episode
+            from vertinav.envs.transforms import DepthNoise
+
+            self._noise = DepthNoise(**dict(self.camera.depth_noise))
+            self._noise.set_seed(np.random.SeedSequence([self.seed, DEPTH_NOISE_STREAM]))
+            self._noise.max_depth = float(nav.camera.max_range)
+            self._noise._new_scale(())
         self._bars = None
         self._progress, self._crossed, self._progress_at = 0.0, 0, 0
         if self.start == "air":
@@ -329,7 +346,10 @@ class SimBebop:
         nav = self.nav
         x, y, z, yaw = nav.pose().tolist()
         origin = self.data.qpos[:3] + nav.camera_offset * np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        return nav.camera.render(self.model, self.data, origin, yaw, nav.drone_body)
+        depth = nav.camera.render(self.model, self.data, origin, yaw, nav.drone_body)
+        if self._noise is not None:
+            depth = self._noise._corrupt(depth, float(self._noise.scale[0]))
+        return depth
 
     def render_rgb(self) -> np.ndarray:
         h, w = self.camera.rgb_size
@@ -507,6 +527,8 @@ def main(argv=None):
     ap.add_argument("--camera-rate", type=float, default=30.0)
     ap.add_argument("--latency", type=float, default=0.0)
     ap.add_argument("--drop", type=float, default=0.0)
+    ap.add_argument("--depth-noise", type=json.loads, default=None, metavar="JSON",
+                    help="DepthNoise arguments as a JSON mapping ('{}': its defaults) applied to every frame")
     ap.add_argument("--takeoff-settle", type=float, default=None)
     ap.add_argument("--out", required=True, help="trials.csv to write")
     ap.add_argument("--append", action="store_true")
@@ -518,7 +540,8 @@ def main(argv=None):
     torch.set_num_threads(1)  # one small network a frame: more threads only contend
 
     rows = fly_sitl_trials(a.checkpoint, a.map, a.trials, a.cap, a.seed,
-                           camera=CameraConfig(a.camera_rate, latency=a.latency, drop=a.drop),
+                           camera=CameraConfig(a.camera_rate, latency=a.latency, drop=a.drop,
+                                               depth_noise=a.depth_noise),
                            envelope=load_envelope(a.envelope) if a.envelope else None, method=a.method,
                            start=a.start, takeoff_settle=a.takeoff_settle, progress=True)
     write_trials(a.out, rows, append=a.append)
