@@ -309,7 +309,7 @@ def main(argv=None):
     if backend not in ("local", "ray"):
         raise SystemExit(f"evaluation config: backend must be 'local' or 'ray', got {backend!r}")
     if backend == "ray":  # every job a Ray task (one CPU each): a local Ray, or the cluster of RAY_ADDRESS
-        from vertinav.training.sweep import ray_imap_unordered
+        from vertinav.distributed.sweep import ray_imap_unordered
 
         done, n_jobs = ray_imap_unordered(evaluate_job, jobs), 1  # n_jobs = 1: no process pool to close
     elif n_jobs == 1:

@@ -132,7 +132,7 @@ def prepare(argv: list[str]):
     from vertinav.envs.maps import MapError, load_map
     from vertinav.eval.splits import check_role
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
-    from vertinav.training.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
+    from vertinav.distributed.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
 
     name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
     recipe_dir = config_dir or str(CONFIG_DIR)
@@ -215,7 +215,7 @@ def prepare(argv: list[str]):
 
 def main(argv=None) -> int:
     from vertinav.cli import one_line_errors
-    from vertinav.training.sweep import SweepError
+    from vertinav.distributed.sweep import SweepError
 
     # bad input, the file system (read-only, full, a name too long) and Ctrl-C: one line, never a traceback
     with one_line_errors("sweep", extra=(SweepError,)):
@@ -223,7 +223,7 @@ def main(argv=None) -> int:
 
 
 def sweep(argv=None) -> int:
-    from vertinav.training import sweep as machinery
+    from vertinav.distributed import sweep as machinery
 
     runs, settings = prepare(sys.argv[1:] if argv is None else argv)
     if argv is None:  # a command: Ctrl-C stops the sweep even if its parent ignored or blocked SIGINT

@@ -1,4 +1,4 @@
-"""Learning curves over seeds (vertinav/eval/curves.py, recipes/learning_curves.py)."""
+"""Learning curves over seeds (vertinav/eval/curves.py, recipes/plots.py mode=curves)."""
 
 from __future__ import annotations
 
@@ -66,12 +66,12 @@ def test_the_command_draws_the_curves_and_writes_their_figures(tmp_path):
         w = csv.DictWriter(f, fieldnames=list(rows(values)[0]))
         w.writeheader()
         w.writerows(rows(values))
-    out = subprocess.run([sys.executable, "recipes/learning_curves.py", str(tmp_path / "t.csv"), "--groups", "g",
-                          "--out", str(tmp_path / "c.png")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "recipes/plots.py", "mode=curves", f"inputs=[{tmp_path / 't.csv'}]",
+                          "groups=[g]", f"out={tmp_path / 'c.png'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((tmp_path / "c.json").read_text())
     assert data["curves"]["g"]["mean"] == [10.0, 15.0]  # (5 + 15) / 2 at 50k, (10 + 20) / 2 at the end
-    out = subprocess.run([sys.executable, "recipes/learning_curves.py", str(tmp_path / "t.csv"), "--groups", "g,h",
-                          "--out", str(tmp_path / "c.png")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "recipes/plots.py", "mode=curves", f"inputs=[{tmp_path / 't.csv'}]",
+                          "groups=[g,h]", f"out={tmp_path / 'c.png'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode != 0 and "no flights of h" in out.stderr

@@ -1,4 +1,4 @@
-"""Table I over seeds (vertinav/eval/seed_table.py, recipes/seed_table.py, evaluate.py's seed_table)."""
+"""Table I over seeds (vertinav/eval/seed_table.py, recipes/tables.py mode=seeds, evaluate.py's seed_table)."""
 
 from __future__ import annotations
 
@@ -177,9 +177,9 @@ def test_method_names_carry_the_group_and_seed(name, parts):
 def test_the_command_writes_json_markdown_picture_and_the_trials_it_used(tmp_path, write_trials_csv):
     rows = rows_of(VALUES)
     path = write_trials_csv(rows)
-    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
-                          "--baseline", "base", "--out", str(tmp_path / "out"), "--bootstrap-samples", "2000",
-                          "--bootstrap-seed", "3"], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "tables.py"), "mode=seeds", f"inputs=[{path}]", "proposed=prop",
+                          "baseline=base", f"out={tmp_path / 'out'}", "bootstrap_samples=2000",
+                          "bootstrap_seed=3"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     table = json.loads((tmp_path / "out" / "table1_seeds.json").read_text())
     assert table["A"]["td_ratio"]["ci95"] == [pytest.approx(60 / 40), pytest.approx(90 / 20)]  # unpaired
@@ -188,26 +188,26 @@ def test_the_command_writes_json_markdown_picture_and_the_trials_it_used(tmp_pat
     kept = read_trials([tmp_path / "out" / "table1_seeds_trials.csv"])  # the rows the table was made of
     assert kept == [r for r in rows if r["method"] != "other_s0"] and len(kept) == len(rows) - 1
     lit = rows_of({("map_a", "lit_s0"): [(20.0, 200.0, 5.0)], ("map_a", "lit_s1"): [(60.0, 400.0, 30.0)]})
-    with_row = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path),
-                               str(write_trials_csv(lit, "lit.csv")), "--proposed", "prop", "--baseline", "base",
-                               "--row", "literal=lit", "--out", str(tmp_path / "rows"), "--bootstrap-samples", "100"],
+    with_row = subprocess.run([sys.executable, str(ROOT / "recipes" / "tables.py"), "mode=seeds",
+                               f"inputs=[{path},{write_trials_csv(lit, 'lit.csv')}]", "proposed=prop", "baseline=base",
+                               "rows=[literal:lit]", f"out={tmp_path / 'rows'}", "bootstrap_samples=100"],
                               capture_output=True, text=True, timeout=120)
     assert with_row.returncode == 0, with_row.stderr
     table = json.loads((tmp_path / "rows" / "table1_seeds.json").read_text())
     assert table["A"]["literal_td_ratio"]["value"] == pytest.approx(40.0 / 30.0)
     assert table["protocol"]["groups"] == {"baseline": "base", "proposed": "prop", "literal": "lit"}
-    clash = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--row", "proposed=x",
-                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert clash.returncode != 0 and "--row 'proposed=x': ROW=GROUP" in clash.stderr
-    bad = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(tmp_path / "none.csv"),
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    clash = subprocess.run([sys.executable, str(ROOT / "recipes" / "tables.py"), "mode=seeds", f"inputs=[{path}]", "rows=[proposed:x]",
+                            f"out={tmp_path}"], capture_output=True, text=True, timeout=60)
+    assert clash.returncode != 0 and "rows 'proposed:x': LABEL:GROUP or GROUP, a row other than baseline and proposed" in clash.stderr
+    bad = subprocess.run([sys.executable, str(ROOT / "recipes" / "tables.py"), "mode=seeds", f"inputs=[{tmp_path / 'none.csv'}]",
+                          f"out={tmp_path}"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [
-        f"seed_table: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
-    typo = subprocess.run([sys.executable, str(ROOT / "recipes" / "seed_table.py"), str(path), "--proposed", "prop",
-                           "--baseline", "base", "--maps", "map_a,mapb", "--out", str(tmp_path / "typo")],
+        f"tables: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
+    typo = subprocess.run([sys.executable, str(ROOT / "recipes" / "tables.py"), "mode=seeds", f"inputs=[{path}]", "proposed=prop",
+                           "baseline=base", "maps=[map_a,mapb]", f"out={tmp_path / 'typo'}"],
                           capture_output=True, text=True, timeout=60)
     assert typo.returncode != 0 and typo.stderr.strip().splitlines() == [
-        "seed_table: --maps mapb: no trials on this map in the files (their maps: map_a)"]
+        "tables: maps mapb: no trials on this map in the files (their maps: map_a)"]
     assert not (tmp_path / "typo").exists()  # nothing written
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from script_loader import load_script
-from vertinav.training.sweep import (Run, SweepError, bootstrap_ratio_ci, checkpoint_frames, override_value,
+from vertinav.distributed.sweep import (Run, SweepError, bootstrap_ratio_ci, checkpoint_frames, override_value,
                                      plan_runs, render_table, sweep_table)
 
 ROOT = Path(__file__).resolve().parents[1]

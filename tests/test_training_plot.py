@@ -1,4 +1,4 @@
-"""recipes/plot_training.py: runs named by reward and seed, one reward scale per axis, the evaluation map named."""
+"""recipes/plots.py mode=runs (vertinav.eval.report.training_figure): runs named by reward and seed, one reward scale per axis, the evaluation map named."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from script_loader import load_script
 
+from vertinav.eval.report import training_figure
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _script():
-    return load_script("recipes/plot_training.py")
+    return load_script("recipes/plots.py")
 
 
 PLOT = _script()
@@ -39,7 +41,7 @@ def fake_run(folder: Path, recipe: str, seed: int, scale: float):
 def test_two_rewards_get_two_return_axes_and_readable_labels(tmp_path):
     runs = [fake_run(tmp_path / "mu01_proposed_s0", "d3qn", 0, 300.0),
             fake_run(tmp_path / "bars2_baseline_s0", "baseline", 3, 30.0)]
-    fig = PLOT.plot(runs)
+    fig = training_figure(runs)
     titles = [ax.get_title() for ax in fig.axes]
     assert titles[0] == "training return, proposed reward (Eqs. 7-9)"
     assert titles[1] == "training return, baseline reward (Eq. 10)"
@@ -56,8 +58,8 @@ def test_two_rewards_get_two_return_axes_and_readable_labels(tmp_path):
 
 def test_the_command_writes_the_picture_and_names_bad_folders(tmp_path, capsys):
     run = fake_run(tmp_path / "a", "smoke", 0, 10.0)
-    PLOT.main([str(run), "--labels", "my run", "--out", str(tmp_path / "curves.png")])
+    PLOT.main(["mode=runs", f"inputs=[{run}]", "labels=['my run']", f"out={tmp_path / 'curves.png'}"])
     assert (tmp_path / "curves.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):
-        PLOT.main([str(tmp_path / "nope")])
+        PLOT.main(["mode=runs", f"inputs=[{tmp_path / 'nope'}]"])
     assert "no logs/scalars in" in capsys.readouterr().err

@@ -199,7 +199,7 @@ def test_two_recipes_that_compose_the_same_config_are_one_point(tmp_path):
 
 
 def test_a_sweep_with_failed_runs_says_which_on_stderr(tmp_path, capsys, monkeypatch):
-    import vertinav.training.sweep as machinery
+    import vertinav.distributed.sweep as machinery
 
     def half_done(runs, settings, write=print):
         (Path(settings.sweep_dir) / "sweep.md").write_text("| table |\n")

@@ -85,7 +85,7 @@ def test_the_command_writes_the_block_and_says_which_runs_are_missing(tmp_path):
 
     full = rows_for(full_grid({("baseline", "default"): [(15.0, 20.0)] * 3}))
     write(full, tmp_path / "all.csv")
-    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "all.csv"), "--tuning", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "recipes/tables.py", "mode=tuning", f"inputs=[{tmp_path / 'all.csv'}]", f"out={tmp_path}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     data = json.loads((tmp_path / "tuning.json").read_text())
@@ -93,11 +93,11 @@ def test_the_command_writes_the_block_and_says_which_runs_are_missing(tmp_path):
     assert "| baseline | **default** |" in (tmp_path / "tuning.md").read_text()
     assert data["behaviour"]["literal"]["fast"]["actions"]["forward"] == [0.75, 0.75, 0.75]
     write([r for r in full if not r["method"].startswith("literal_fast")], tmp_path / "part.csv")
-    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "part.csv"), "--tuning", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "recipes/tables.py", "mode=tuning", f"inputs=[{tmp_path / 'part.csv'}]", f"out={tmp_path}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode != 0 and "candidate 'fast': no seeds" in out.stderr
-    out = subprocess.run([sys.executable, "recipes/validation_table.py", str(tmp_path / "part.csv"), "--tuning", "--out", str(tmp_path),
-                          "--partial"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "recipes/tables.py", "mode=tuning", f"inputs=[{tmp_path / 'part.csv'}]",
+                          f"out={tmp_path}", "partial=true"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     data = json.loads((tmp_path / "tuning.json").read_text())
     assert data["partial"] is True and "winner" not in data

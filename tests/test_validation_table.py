@@ -1,4 +1,4 @@
-"""The validation table and its choice rule (vertinav/eval/validation_table.py, recipes/validation_table.py)."""
+"""The validation table and its choice rule (vertinav/eval/validation_table.py, recipes/tables.py mode=validation)."""
 
 import json
 import subprocess
@@ -78,15 +78,15 @@ def test_the_recipe_writes_the_table_and_refuses_an_unreadable_file(tmp_path, wr
     rows = rows_of(VALUES)
     path = write_trials_csv(rows)
     assert len(read_trials([path, path])) == 2 * len(rows)
-    cmd = [sys.executable, str(ROOT / "recipes" / "validation_table.py"), str(path), "--candidates",
-           "literal=lit,comb", "--seeds", "0,1", "--out", str(tmp_path / "out")]
+    cmd = [sys.executable, str(ROOT / "recipes" / "tables.py"), f"inputs=[{path}]",
+           "candidates=[literal:lit,comb]", "seeds=[0,1]", f"out={tmp_path / 'out'}"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     table = json.loads((tmp_path / "out" / "validation.json").read_text())
     assert table["choice"] == "literal" and list(table["candidates"]) == ["literal", "comb"]
     assert (tmp_path / "out" / "validation.md").read_text() in out.stdout
-    bad = subprocess.run([*cmd[:2], str(tmp_path / "none.csv"), *cmd[3:]], capture_output=True, text=True, timeout=60)
+    bad = subprocess.run([*cmd[:2], f"inputs=[{tmp_path / 'none.csv'}]", *cmd[3:]], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and bad.stderr.strip().splitlines() == [
-        f"validation_table: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
-    twice = subprocess.run([*cmd[:4], "lit,lit", *cmd[5:]], capture_output=True, text=True, timeout=60)
+        f"tables: cannot read {tmp_path / 'none.csv'}: No such file or directory"]
+    twice = subprocess.run([*cmd[:3], "candidates=[lit,lit]", *cmd[4:]], capture_output=True, text=True, timeout=60)
     assert twice.returncode != 0 and "given twice" in twice.stderr

@@ -396,9 +396,9 @@ def test_the_committed_validation_table_is_rebuilt_from_the_kept_trials(tmp_path
     committed = ROOT / "docs" / "results"
     files = json.loads((committed / "validation.json").read_text())["trials_files"]
     assert files == [f"studies/data/validation/{n}.csv" for n in ("in24x32", "combined", "literal")]
-    out = subprocess.run([sys.executable, "recipes/validation_table.py", *files, "--candidates",
-                          "default=in24x32,literal,combined", "--seeds", "0,1,2", "--out", str(tmp_path),
-                          "--name", "validation"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "recipes/tables.py", "mode=validation",
+                          f"inputs=[{','.join(files)}]", "candidates=[default:in24x32,literal,combined]",
+                          "seeds=[0,1,2]", f"out={tmp_path}", "name=validation"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     for suffix in (".json", ".md"):
         assert (tmp_path / f"validation{suffix}").read_text() == (committed / f"validation{suffix}").read_text()

@@ -1,0 +1,1 @@
+"""Orchestration across processes and machines: the Ray / subprocess sweep (``sweep.py``)."""

@@ -1,0 +1,266 @@
+"""Typed schemas of the recipes besides training, and the machinery every recipe's command line shares.
+
+Each recipe (``recipes/tables.py``, ``recipes/plots.py``, ...) is ``@hydra.main`` over a yaml in
+``recipes/config`` whose defaults list starts with ``schema: <name>``: the dataclass registered here
+under that name in Hydra's ``ConfigStore``. OmegaConf checks every value's type; a field's ``check``
+(:mod:`vertinav.checks`) is its range rule, applied by :func:`validate` and printed by ``--help``, so
+the rule is written once. Before Hydra runs, :func:`check_command_line` refuses a key the schema does
+not have with "did you mean" and a value of the wrong type with the key's type, as the training
+recipe does (:mod:`vertinav.training.cli`).
+
+This module imports only Hydra, OmegaConf and :mod:`vertinav.checks`: a recipe that draws a table
+does not load the simulator or torch to check its command line.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
+from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hints
+
+from omegaconf import OmegaConf
+
+from vertinav.checks import Check, ConfigError, at_least, one_of
+
+__all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
+           "check_command_line", "validate", "help_text", "TablesConfig", "PlotsConfig", "SCHEMAS"]
+
+SCHEMA_GROUP = "schema"
+REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
+
+#: name -> (schema class, the recipe's usage line, notes printed under the keys)
+SCHEMAS: dict[str, tuple[type, str, list[str]]] = {}
+
+
+def setting(default: Any, doc: str, check: Check | None = None, rule: str = "") -> Any:
+    """A schema field: its default (``REQUIRED``: the command line gives it), its meaning and its rule.
+
+    ``check``: the value's rule (:mod:`vertinav.checks`), which :func:`validate` applies and ``--help``
+    prints; ``rule``: words of a rule checked elsewhere (they replace the check's words in ``--help``).
+    """
+    meta = {"doc": doc, "rule": rule or (check.rule if check is not None else ""), "check": check}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: type(default)(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def register(name: str, cls: type, usage: str, notes: list[str] | None = None) -> type:
+    """Store ``cls`` in Hydra's ConfigStore as ``schema/<name>`` and remember its help text."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(group=SCHEMA_GROUP, name=name, node=cls, package="_global_")
+    SCHEMAS[name] = (cls, usage, list(notes or []))
+    return cls
+
+
+# ------------------------------------------------------------------------------- keys, types, names
+def schema_keys(cls, prefix: str = "") -> dict[str, tuple[Any, dict]]:
+    """Every leaf key of the schema, dotted, with its type and metadata (doc, rule, check)."""
+    hints = get_type_hints(cls)
+    out = {}
+    for f in fields(cls):
+        tp, key = hints[f.name], prefix + f.name
+        if is_dataclass(tp):
+            out.update(schema_keys(tp, key + "."))
+        else:
+            out[key] = (tp, dict(f.metadata))
+    return out
+
+
+def _is_mapping(tp) -> bool:
+    args = [a for a in get_args(tp) if a is not type(None)]
+    return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
+
+
+def type_name(tp) -> str:
+    """``an integer``, ``a list of strings or null``, ``a mapping``: the type in the words of ``--help``."""
+    one = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    many = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
+    args = [a for a in get_args(tp) if a is not type(None)]
+    optional = type(None) in get_args(tp)
+    base = args[0] if optional and len(args) == 1 else tp
+    if get_origin(base) in (list, List):
+        text = f"a list of {many.get(get_args(base)[0], 'values')}"
+    elif _is_mapping(base):
+        text = "a mapping"
+    else:
+        text = one.get(base, "a value" if base is Any else str(base))
+    return text + (" or null" if optional else "")
+
+
+def suggest(cls, key: str) -> str:
+    """`` (did you mean groups?)`` for a mistyped key of ``cls``, or ``""``."""
+    keys = list(schema_keys(cls))
+    sections = sorted({k.rsplit(".", 1)[0] for k in keys if "." in k})
+    match = difflib.get_close_matches(key, keys + sections, n=1, cutoff=0.6)
+    if not match and "." in key:
+        leaf = key.rsplit(".", 1)[1]
+        match = difflib.get_close_matches(leaf, [k.rsplit(".", 1)[-1] for k in keys], n=1, cutoff=0.75)
+        match = [k for k in keys if k.rsplit(".", 1)[-1] == match[0]][:1] if match else []
+    return f" (did you mean {match[0]}?)" if match else ""
+
+
+def _clip(text: str, n: int = 60) -> str:
+    text = str(text)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+# ---------------------------------------------------------------------------------- the command line
+def check_overrides(cls, overrides: list[str], prog: str) -> None:
+    """Command-line overrides against ``cls``, before Hydra composes anything.
+
+    A key the schema does not have is a :class:`ConfigError` with "did you mean"; a value of the wrong
+    type names the key and its type. Keys under a free-form mapping and ``hydra.*`` pass through.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except Exception:  # noqa: BLE001 - a grammar error: Hydra reports it with its position
+        return
+    keys = schema_keys(cls)
+    free = [k for k, (tp, _) in keys.items() if _is_mapping(tp)]
+    sections = {k.rsplit(".", 1)[0] for k in keys if "." in k}
+    for o in parsed:
+        key = o.key_or_group
+        if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
+            continue
+        if any(key.startswith(p + ".") for p in free):
+            continue
+        if key not in keys and not (key in sections and not o.is_add()):
+            what = "adds a key nothing reads" if o.is_add() or o.is_force_add() else "is not a setting of this recipe"
+            raise ConfigError(f"'{_clip(o.input_line)}': {_clip(key)} {what}{suggest(cls, key)}; "
+                              f"`python recipes/{prog}.py --help` lists every key")
+        if o.is_sweep_override():
+            continue
+        value = o.value()
+        if isinstance(value, str) and "${" in value:
+            continue
+        probe = OmegaConf.structured(cls)
+        OmegaConf.set_struct(probe, True)
+        try:
+            OmegaConf.update(probe, key, value, merge=True)
+        except OmegaConfBaseException as err:
+            if key not in keys:
+                first = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise ConfigError(f"'{_clip(o.input_line)}': {first}") from None
+            tp, meta = keys[key]
+            rule = f", {meta['rule']}" if meta.get("rule") else ""
+            raise ConfigError(f"'{_clip(o.input_line)}': {key} must be {type_name(tp)}{rule}") from None
+
+
+_NO_CHECK_FLAGS = ("--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc", "--info", "-i", "--cfg",
+                   "-c")
+
+
+def check_command_line(name: str, argv: list[str]) -> None:
+    """The overrides on ``argv`` (``sys.argv[1:]``) against the schema ``name``; a bad one ends the process.
+
+    Prints ``error: <line>`` and exits with status 2 (``HYDRA_FULL_ERROR=1``: raises)."""
+    from vertinav.cli import fail
+
+    if any(a in _NO_CHECK_FLAGS or a.startswith(("--info=", "--shell-completion=", "--cfg=")) for a in argv):
+        return
+    from hydra._internal.utils import get_args_parser
+
+    args, _ = get_args_parser().parse_known_args(argv)
+    try:
+        check_overrides(SCHEMAS[name][0], list(args.overrides or []), name)
+    except ConfigError as err:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        fail(str(err))
+
+
+def validate(name: str, cfg) -> dict:
+    """The composed ``cfg`` as a plain dict, every required key given and every field's rule kept.
+
+    A :class:`ConfigError` names the first key that breaks its rule, with the rule."""
+    cls, _, _ = SCHEMAS[name]
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        keys = schema_keys(cls)
+        raise ConfigError("; ".join(f"{k} is required: {keys[k][1]['doc']} ({type_name(keys[k][0])})"
+                                    if k in keys else f"{k} is required" for k in missing)
+                          + f" (`python recipes/{name}.py --help`)")
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    for key, (tp, meta) in schema_keys(cls).items():
+        check = meta.get("check")
+        value = plain
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if check is not None and not check(value):
+            raise ConfigError(f"{key} must be {check.rule}, got {_clip(repr(value))}")
+    return plain
+
+
+# --------------------------------------------------------------------------------------------- help
+def help_text(name: str) -> str:
+    """``--help`` of a recipe: usage, then every key with its meaning, type and rule, then notes."""
+    cls, usage, notes = SCHEMAS[name]
+    lines = [usage, "", "Settings (KEY=VALUE; lists as [a,b], mappings as {k: v}):"]
+    for key, (tp, meta) in schema_keys(cls).items():
+        rule = f", {meta['rule']}" if meta.get("rule") else ""
+        lines.append(f"    {key:<20} {meta['doc']} ({type_name(tp)}{rule})")
+    lines += ["", *notes, "Errors show one line; HYDRA_FULL_ERROR=1 shows the traceback.",
+              "", "Composed config (with your overrides):", "", "$CONFIG", "Hydra flags:", "$FLAGS_HELP"]
+    return "\n".join(ln.replace("$", "$$") if not ln.startswith("$") else ln for ln in lines)
+
+
+OmegaConf.register_new_resolver("vertinav_recipe_help", help_text, replace=True)
+
+
+# ------------------------------------------------------------------------------------- the schemas
+TABLE_MODES = ("validation", "tuning", "seeds", "final")
+PLOT_MODES = ("curves", "runs")
+
+
+@dataclass
+class TablesConfig:
+    mode: str = setting("validation", "validation: choose among candidates; tuning: every reward by the tuning "
+                        "protocol; seeds: Table I over seeds; final: the tuned Table I with its fresh maps",
+                        one_of(TABLE_MODES))
+    inputs: List[str] = setting(REQUIRED, "trials.csv files (joined), e.g. inputs=[a.csv,b.csv]")
+    out: str = setting(REQUIRED, "the folder NAME.json, NAME.md (seeds, final: also NAME.png, NAME_trials.csv) go into")
+    name: Optional[str] = setting(None, "the files' name; null: the mode's (validation, tuning, table1_seeds, table1)")
+    candidates: Optional[List[str]] = setting(None, "validation: LABEL:GROUP or GROUP items in table order, runs "
+                                              "named <group>_s<seed>, e.g. [default:in24x32,literal]")
+    seeds: Optional[List[int]] = setting(None, "validation: the seeds compared; null: every seed in the files")
+    tie: float = setting(0.05, "validation: scores within this fraction of the best tie (TD decides)",
+                         Check(lambda v: isinstance(v, (int, float)) and v >= 0, ">= 0"))
+    partial: bool = setting(False, "tuning: the candidates flown so far, no winner")
+    proposed: str = setting("proposed", "seeds, final: the group of the proposed reward's runs (<group>_s<seed>)")
+    baseline: str = setting("baseline", "seeds, final: the group of the baseline reward's runs")
+    rows: List[str] = setting([], "seeds, final: further ROW:GROUP rows, each with its ratios to the baseline, "
+                              "e.g. [literal:literal]")
+    maps: Optional[List[str]] = setting(None, "seeds: the maps kept; null: every map in the files")
+    tuning_block: Optional[str] = setting(None, "final: a JSON file with the 'tuning' and 'winner' blocks "
+                                          "(tables.py mode=tuning's tuning.json)")
+    bootstrap_samples: int = setting(10000, "seeds, final: bootstrap resamples of the ratios' intervals", at_least(1))
+    bootstrap_seed: int = setting(0, "seeds, final: the bootstrap's seed")
+
+
+@dataclass
+class PlotsConfig:
+    mode: str = setting("curves", "curves: validation score over seeds against frames and time; runs: the training "
+                        "logs of run folders", one_of(PLOT_MODES))
+    inputs: List[str] = setting(REQUIRED, "curves: trials.csv files of snapshot flights; runs: run folders "
+                                "(runs/<name>) with logs/scalars/*.csv")
+    out: Optional[str] = setting(None, "the picture (PNG; curves: the figures beside it as .json); null: "
+                                 "runs/plots/<mode>.png")
+    groups: Optional[List[str]] = setting(None, "curves: the groups drawn (runs named <group>[_f<frames>]_s<seed>)")
+    logs: Optional[str] = setting(None, "curves: a folder of <run>/frames_per_s.csv for the time axis")
+    final_frames: int = setting(150000, "curves: frames of a run's final checkpoint", at_least(1))
+    title: str = setting("", "curves: the figure's title")
+    labels: Optional[List[str]] = setting(None, "runs: a legend label per run; null: reward and seed")
+
+
+register("tables", TablesConfig,
+         "Tables from flown trials: python recipes/tables.py mode=MODE inputs=[TRIALS.csv,...] out=DIR [KEY=VALUE ...]",
+         ["Modes: validation (vertinav/eval/validation_table.py; needs candidates), tuning (vertinav/eval/tuning.py),",
+          "seeds (vertinav/eval/seed_table.py), final (seed_table.final_table; needs tuning_block).", ""])
+register("plots", PlotsConfig,
+         "Training plots: python recipes/plots.py mode=curves|runs inputs=[...] [KEY=VALUE ...]",
+         ["curves: vertinav/eval/curves.py; runs: vertinav/eval/report.py (training_figure).", ""])
