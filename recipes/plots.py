@@ -33,7 +33,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vertinav.cli import one_line_errors
-from vertinav.eval.config import ConfigError, check_command_line, validate
+from vertinav.eval.config import ConfigError, check_command_line, expand_inputs, validate
 
 RUNS_OUT = "docs/images/learning_curves.png"  # mode=runs without out: the README's picture
 
@@ -90,6 +90,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe 
 def hydra_main(cfg: DictConfig) -> None:
     with one_line_errors("plots", extra=(ConfigError,)):  # the library's errors and the file system's as one line
         plain = validate("plots", cfg)
+        plain["inputs"] = expand_inputs(plain["inputs"])
         (curves if plain["mode"] == "curves" else runs)(plain)
 
 

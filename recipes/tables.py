@@ -44,7 +44,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vertinav.cli import one_line_errors
-from vertinav.eval.config import ConfigError, check_command_line, validate
+from vertinav.eval.config import ConfigError, check_command_line, expand_inputs, validate
 
 NAMES = {"validation": "validation", "tuning": "tuning", "seeds": "table1_seeds", "final": "table1"}
 
@@ -142,7 +142,8 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="tables", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
     with one_line_errors("tables", extra=(ConfigError,)):  # the library's errors and the file system's as one line
-        run(validate("tables", cfg))
+        plain = validate("tables", cfg)
+        run({**plain, "inputs": expand_inputs(plain["inputs"])})
 
 
 def main(argv=None) -> None:

@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 from vertinav.checks import Check, ConfigError, at_least, one_of
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
-           "check_command_line", "validate", "help_text", "TablesConfig", "PlotsConfig", "SCHEMAS"]
+           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
 REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
@@ -196,6 +196,24 @@ def validate(name: str, cfg) -> dict:
     return plain
 
 
+def expand_inputs(items) -> list[str]:
+    """File list items in order, each with ``*``, ``?`` or ``[`` expanded to its sorted matches
+    (``inputs=['studies/data/tuning/*.csv']``); a pattern that matches nothing is a :class:`ConfigError`."""
+    import glob
+
+    out = []
+    for item in items or []:
+        item = str(item)
+        if any(c in item for c in "*?["):
+            found = sorted(glob.glob(item))
+            if not found:
+                raise ConfigError(f"inputs: {item!r} matches no file")
+            out += found
+        else:
+            out.append(item)
+    return out
+
+
 # --------------------------------------------------------------------------------------------- help
 def help_text(name: str) -> str:
     """``--help`` of a recipe: usage, then every key with its meaning, type and rule, then notes."""
@@ -222,7 +240,8 @@ class TablesConfig:
     mode: str = setting("validation", "validation: choose among candidates; tuning: every reward by the tuning "
                         "protocol; seeds: Table I over seeds; final: the tuned Table I with its fresh maps",
                         one_of(TABLE_MODES))
-    inputs: List[str] = setting(REQUIRED, "trials.csv files (joined), e.g. inputs=[a.csv,b.csv]")
+    inputs: List[str] = setting(REQUIRED, "trials.csv files (joined), e.g. inputs=[a.csv,b.csv] or "
+                                "'inputs=[dir/*.csv]' (a pattern: its files, sorted)")
     out: str = setting(REQUIRED, "the folder NAME.json, NAME.md (seeds, final: also NAME.png, NAME_trials.csv) go into")
     name: Optional[str] = setting(None, "the files' name; null: the mode's (validation, tuning, table1_seeds, table1)")
     candidates: Optional[List[str]] = setting(None, "validation: LABEL:GROUP or GROUP items in table order, runs "
@@ -247,7 +266,7 @@ class PlotsConfig:
     mode: str = setting("curves", "curves: validation score over seeds against frames and time; runs: the training "
                         "logs of run folders", one_of(PLOT_MODES))
     inputs: List[str] = setting(REQUIRED, "curves: trials.csv files of snapshot flights; runs: run folders "
-                                "(runs/<name>) with logs/scalars/*.csv")
+                                "(runs/<name>) with logs/scalars/*.csv; a pattern: its matches, sorted")
     out: Optional[str] = setting(None, "the picture (PNG; curves: the figures beside it as .json); null: "
                                  "runs/plots/<mode>.png")
     groups: Optional[List[str]] = setting(None, "curves: the groups drawn (runs named <group>[_f<frames>]_s<seed>)")
