@@ -33,6 +33,8 @@ from pathlib import Path
 
 import torch
 
+from vertinav.checks import short
+
 FORMAT = "vertinav-d3qn-1"
 HASH_KEY = "content_sha256"
 WEIGHT_KEYS = ("model", "loss")  # network weights: finite or refused
@@ -45,12 +47,6 @@ class CheckpointError(ValueError, RuntimeError):
 
     A ``ValueError`` (bad input) and, as before, a ``RuntimeError``.
     """
-
-
-def _short(value) -> str:
-    from vertinav.envs.maps import short
-
-    return short(value)
 
 
 # ------------------------------------------------------------------ content hash
@@ -230,7 +226,7 @@ def load_checkpoint(path: str | Path, allow_unhashed: bool = False) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated zip, foreign file, pickled code...
         raise CheckpointError(f"checkpoint {path} is corrupt or not a vertinav checkpoint: "
-                              f"{_short(str(err).splitlines()[0] if str(err) else type(err).__name__)[1:-1]}") \
+                              f"{short(str(err).splitlines()[0] if str(err) else type(err).__name__)[1:-1]}") \
             from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a vertinav D3QN checkpoint (no format {FORMAT!r})")
@@ -296,7 +292,7 @@ def load_q_network(path: str | Path):
         image = check_image("env.image", {**DEFAULT_PIPELINE["image"], **(cfg["env"].get("image") or {})})
         frames = cfg["env"].get("frames", 6)
         if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= 64:
-            raise ConfigError(f"env.frames must be an integer in [1, 64], got {_short(frames)}")
+            raise ConfigError(f"env.frames must be an integer in [1, 64], got {short(frames)}")
     except ConfigError as err:
         raise CheckpointError(f"checkpoint {path}: its config: {err}") from None
     size = image["size"] or (sim["camera"]["height"], sim["camera"]["width"])
@@ -309,7 +305,7 @@ def load_q_network(path: str | Path):
         net.load_state_dict(ckpt["model"])
     except (RuntimeError, TypeError, AttributeError) as err:
         raise CheckpointError(f"checkpoint {path}: weights do not fit the network its config describes: "
-                              f"{_short(str(err))[1:-1]}") from None
+                              f"{short(str(err))[1:-1]}") from None
     net.eval()
     counters = ckpt.get("counters", {})
     info = {"config": cfg, "frames": frames, "height": int(size[0]), "width": int(size[1]),

@@ -9,11 +9,21 @@ by ``load_map`` (``MapError``), rewards by ``rewards.make_reward``.
 from __future__ import annotations
 
 import copy
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
+
+from vertinav.checks import (  # noqa: F401 - the library's checks, re-exported where they were
+    ConfigError,
+    UnknownKeyError,
+    check_bool,
+    check_choice,
+    check_mapping,
+    check_number,
+    is_list,
+    short,
+)
 
 # Ten single-axis actions derived from the paper's baseline caps (Eq. 10): forward
 # reward <= 0.8, turn/climb rewards <= 0.6 -> |omega| <= 0.5 rad/s, |v_z| <= 0.4 m/s.
@@ -67,79 +77,6 @@ MAX_RANGE = 1000.0  # m, any sensor range
 MAX_EPISODE_STEPS = 10**9
 
 
-class ConfigError(ValueError):
-    """A config value is missing, of the wrong type or out of range; the message names the key."""
-
-
-class UnknownKeyError(ConfigError, KeyError):
-    """A config key that does not exist (also a ``KeyError``, as dict lookups raise)."""
-
-    def __str__(self):  # KeyError quotes its message; this one reads as a sentence
-        return str(self.args[0]) if self.args else ""
-
-
-def _short(value) -> str:
-    from vertinav.envs.maps import short
-
-    return short(value)
-
-
-def _bound(x) -> str:
-    return str(x) if isinstance(x, int) else f"{x:g}"
-
-
-def check_number(where: str, value, *, low=None, high=None, low_open=False, high_open=False, integer=False,
-                 unit: str = ""):
-    """``value`` as a float (or int), or ``ConfigError``: a finite number (no bool) within the bounds."""
-    kind = "an integer" if integer else "a finite number"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
-        if integer and isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ConfigError(f"{where} must be {kind}, got {_short(value)}")
-    try:
-        as_float = float(value)
-    except OverflowError:
-        as_float = math.inf
-    if not math.isfinite(as_float):
-        raise ConfigError(f"{where} must be {kind}, got {_short(value)}")
-    lo_ok = low is None or (as_float > low if low_open else as_float >= low)
-    hi_ok = high is None or (as_float < high if high_open else as_float <= high)
-    if not (lo_ok and hi_ok):
-        lo = "" if low is None else f"{'(' if low_open else '['}{_bound(low)}"
-        hi = "" if high is None else f"{_bound(high)}{')' if high_open else ']'}"
-        rule = f"in {lo or '(-inf'}, {hi or 'inf)'}"
-        raise ConfigError(f"{where} must be {rule}{' ' + unit if unit else ''}, got {_short(value)}")
-    return int(value) if integer else as_float
-
-
-def check_choice(where: str, value, choices):
-    if not isinstance(value, str) or value not in choices:
-        raise ConfigError(f"{where} must be one of {list(choices)}, got {_short(value)}")
-    return value
-
-
-def check_bool(where: str, value):
-    if not isinstance(value, bool):
-        raise ConfigError(f"{where} must be true or false, got {_short(value)}")
-    return value
-
-
-def check_mapping(where: str, value, known=None):
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"{where} must be a mapping, got {_short(value)}")
-    for key in value:
-        if not isinstance(key, str):
-            raise ConfigError(f"{where}: keys are strings, got {_short(key)}")
-        if known is not None and key not in known:
-            raise UnknownKeyError(f"unknown config key '{where}.{_short(key)[1:-1]}'; known keys: {sorted(known)}")
-    return value
-
-
-def is_list(value) -> bool:
-    return isinstance(value, Sequence) and not isinstance(value, (str, bytes))
-
-
 def merge_config(defaults: dict, overrides: dict | None, where: str = "env") -> dict:
     """Deep-merge ``overrides`` into a copy of ``defaults``; unknown keys are errors.
 
@@ -153,7 +90,7 @@ def merge_config(defaults: dict, overrides: dict | None, where: str = "env") -> 
     check_mapping(where, overrides)
     for key, value in overrides.items():
         if key not in defaults:
-            raise UnknownKeyError(f"unknown config key '{where}.{_short(key)[1:-1]}'; known keys: {sorted(defaults)}")
+            raise UnknownKeyError(f"unknown config key '{where}.{short(key)[1:-1]}'; known keys: {sorted(defaults)}")
         if isinstance(defaults[key], dict) and defaults[key] and isinstance(value, Mapping):
             out[key] = merge_config(defaults[key], value, f"{where}.{key}")
         else:
@@ -177,30 +114,30 @@ def _check_map_value(where: str, value):
         for i, item in enumerate(value):
             if not isinstance(item, (str, Path, Mapping)):
                 raise ConfigError(f"{where}[{i}] must be a map name, a .yaml path or 'procedural:<seed>', "
-                                  f"got {_short(item)}")
+                                  f"got {short(item)}")
         return
     raise ConfigError(f"{where} must be a map name, a .yaml path, 'procedural:<seed>' or a list of them, "
-                      f"got {_short(value)}")
+                      f"got {short(value)}")
 
 
 def check_actions(where: str, items) -> list[dict]:
     """The action list: 1..MAX_ACTIONS mappings {name, vx, wz, vz}, finite speeds, one axis each (§IV-C)."""
     if not is_list(items):
-        raise ConfigError(f"{where} must be a list of actions like [{{name: forward, vx: 0.8}}], got {_short(items)}")
+        raise ConfigError(f"{where} must be a list of actions like [{{name: forward, vx: 0.8}}], got {short(items)}")
     if not items:
         raise ConfigError(f"{where}: at least one action is needed")
     if len(items) > MAX_ACTIONS:
         raise ConfigError(f"{where}: at most {MAX_ACTIONS} actions, got {len(items)}")
     for i, item in enumerate(items):
         if not isinstance(item, Mapping):
-            raise ConfigError(f"{where}[{i}]: expected a mapping like {{name: forward, vx: 0.8}}, got {_short(item)}")
+            raise ConfigError(f"{where}[{i}]: expected a mapping like {{name: forward, vx: 0.8}}, got {short(item)}")
         unknown = [k for k in item if k not in ("name", "vx", "wz", "vz")]
         if unknown:
-            raise ConfigError(f"{where}[{i}]: unknown field(s) {_short(sorted(map(str, unknown)))} "
+            raise ConfigError(f"{where}[{i}]: unknown field(s) {short(sorted(map(str, unknown)))} "
                               "(known: name, vx, wz, vz)")
         if "name" in item and (not isinstance(item["name"], str) or not item["name"] or len(item["name"]) > 64):
             raise ConfigError(f"{where}[{i}].name must be a non-empty string of at most 64 characters, "
-                              f"got {_short(item['name'])}")
+                              f"got {short(item['name'])}")
         speeds = [check_number(f"{where}[{i}].{k}", item[k], low=-10.0, high=10.0, unit="m/s or rad/s")
                   for k in ("vx", "wz", "vz") if k in item]
         if sum(v != 0.0 for v in speeds) > 1:
@@ -221,7 +158,7 @@ def check_lidar(where: str, overrides) -> dict:
         if key.endswith("_deg") and key != "l45_half_angle_deg":
             if not is_list(value) or not 1 <= len(value) <= MAX_LIDAR_RAYS_PER_FAN:
                 raise ConfigError(f"{w} must be a list of 1 to {MAX_LIDAR_RAYS_PER_FAN} angles (deg), "
-                                  f"got {_short(value)}")
+                                  f"got {short(value)}")
             bound = 180.0 if "azimuth" in key else 90.0
             out[key] = [check_number(f"{w}[{i}]", v, low=-bound, high=bound, unit="deg") for i, v in enumerate(value)]
         elif key.endswith("_range"):
@@ -262,14 +199,14 @@ def validate_env_config(cfg: dict) -> dict:
     check_number(f"{w}.camera.max_range", cam["max_range"], low=0.0, high=MAX_RANGE, low_open=True, unit="m")
     cfg["lidar"] = check_lidar(f"{w}.lidar", cfg["lidar"] if cfg["lidar"] is not None else {})
     if not isinstance(cfg["reward"], str):
-        raise ConfigError(f"{w}.reward must be a reward name ('proposed' or 'baseline'), got {_short(cfg['reward'])}")
+        raise ConfigError(f"{w}.reward must be a reward name ('proposed' or 'baseline'), got {short(cfg['reward'])}")
     if cfg["reward_params"] is None:
         cfg["reward_params"] = {}
     check_mapping(f"{w}.reward_params", cfg["reward_params"])
     readings = cfg["reward_readings"]
     if readings is not None and not (is_list(readings) or isinstance(readings, Mapping)):
         raise ConfigError(f"{w}.reward_readings must be null, a list of reading names or a mapping "
-                          f"name -> params, got {_short(readings)}")
+                          f"name -> params, got {short(readings)}")
     check_bool(f"{w}.terminate_on_lidar", cfg["terminate_on_lidar"])
     check_bool(f"{w}.flight_only", cfg["flight_only"])
     if cfg["flight_only"] and cfg["terminate_on_lidar"]:
@@ -279,10 +216,10 @@ def validate_env_config(cfg: dict) -> dict:
     if idx is not None:
         if not is_list(idx) or not idx or len(idx) > 10_000:
             raise ConfigError(f"{w}.start_indices must be null or a non-empty list of start indices, "
-                              f"got {_short(idx)}")
+                              f"got {short(idx)}")
         for i, v in enumerate(idx):
             if isinstance(v, bool) or not isinstance(v, int):
-                raise ConfigError(f"{w}.start_indices[{i}] must be an integer, got {_short(v)}")
+                raise ConfigError(f"{w}.start_indices[{i}] must be an integer, got {short(v)}")
     noise = check_mapping(f"{w}.start_noise", cfg["start_noise"], DEFAULT_ENV_CONFIG["start_noise"])
     check_number(f"{w}.start_noise.xy", noise["xy"], low=0.0, high=10.0, unit="m")
     check_number(f"{w}.start_noise.z", noise["z"], low=0.0, high=10.0, unit="m")

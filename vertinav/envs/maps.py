@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import re
-import reprlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +46,28 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from vertinav.checks import short
+from vertinav.envs.map_limits import (  # noqa: F401 - the limits are part of this module's names
+    BAR_CLEARANCE,
+    DRONE_HALF_HEIGHT,
+    DRONE_RADIUS,
+    MAX_COORD,
+    MAX_FILE_BYTES,
+    MAX_LOOP_POINTS,
+    MAX_NAME,
+    MAX_OBSTACLES,
+    MAX_SIZE,
+    MAX_STARTS,
+    MIN_PASSAGE,
+    MIN_SEGMENT,
+    NAME_RE,
+    SEED_LIMIT,
+    TOUCH,
+    WALL_THICKNESS,
+    MapError,
+)
+from vertinav.envs.procedural import generate_map
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
 
@@ -68,44 +89,6 @@ OBSTACLE_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
 }
 PLACEMENT_FIELDS = ("pos", "s", "d")
 SIGNED_FIELDS = ("z", "yaw")  # any finite value; every other obstacle field is a size > 0
-
-# Limits on what a map may ask for (a map is data from anywhere: nothing unbounded).
-MAX_FILE_BYTES = 1 << 20  # 1 MiB; the shipped maps are under 2 kB
-MAX_LOOP_POINTS = 256
-MAX_OBSTACLES = 1000
-MAX_STARTS = 256
-MAX_COORD = 1.0e4  # m, |x|, |y| of any point, |s| of any placement
-MAX_SIZE = 100.0  # m, any one size: height, width, radius, length ...
-MAX_NAME = 100  # characters of a map's name
-MIN_SEGMENT = 0.01  # m, shortest corridor segment
-SEED_LIMIT = 2**32  # procedural seeds: 0 <= seed < SEED_LIMIT
-NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
-
-# Geometry shared with the world builder (world.py) and the drone (quadrotor.py).
-WALL_THICKNESS = 0.2  # m, corridor wall boxes
-TOUCH = 1e-3  # m: shapes may touch (overlap up to 1 mm, rounding of the YAML numbers)
-DRONE_HALF_HEIGHT = 0.045  # m, QuadrotorParams.body_size[2] (tests/test_maps.py pins it)
-DRONE_RADIUS = math.hypot(0.165, 0.165)  # m, half-diagonal of the 0.33 m hull: its footprint at any yaw
-BAR_CLEARANCE = 0.4  # m, the paper's vertical collision clearance (ProposedRewardConfig.vertical_clearance)
-MIN_PASSAGE = 2 * DRONE_HALF_HEIGHT + 2 * BAR_CLEARANCE  # 0.89 m: hull plus the clearance above and below
-
-
-class MapError(ValueError):
-    """A map file or map dictionary is malformed."""
-
-
-_short_repr = reprlib.Repr()
-_short_repr.maxstring = _short_repr.maxother = _short_repr.maxlong = 40
-_short_repr.maxlist = _short_repr.maxtuple = _short_repr.maxdict = 4
-_short_repr.maxlevel = 2
-
-
-def short(value: Any) -> str:
-    """``repr`` of a value cut to a short prefix: an error message never quotes a whole bad value."""
-    try:
-        return _short_repr.repr(value)
-    except ValueError:  # an int beyond Python's 4300-digit conversion limit
-        return f"<an integer of more than {4300} digits>"
 
 
 @dataclass
@@ -743,8 +726,6 @@ def load_map(name_or_path: str | Path | dict | MapSpec) -> MapSpec:
                        f"mapping; got {short(name_or_path)}")
     text = name_or_path
     if text.startswith("procedural:"):
-        from vertinav.envs.procedural import generate_map
-
         return parse_map(generate_map(parse_seed(text)), source=text)
     if text.lower().endswith((".yaml", ".yml")):
         return parse_map(read_map_file(text), source=text)

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from vertinav.envs.maps import MAX_OBSTACLES, MAX_SIZE, MAX_STARTS, SEED_LIMIT, WALL_THICKNESS, MapError, short
+from vertinav.checks import short
+from vertinav.envs.map_limits import MAX_OBSTACLES, MAX_SIZE, MAX_STARTS, SEED_LIMIT, WALL_THICKNESS, MapError
 
 # Bar templates shared with the shipped maps: a low bar stands on the floor
 # (0-1.35 m, climb over), a high bar hangs from the 3.0 m ceiling (1.15-3.0 m,

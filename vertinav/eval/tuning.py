@@ -15,6 +15,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from vertinav.checks import override_value
 from vertinav.eval.validation_table import validation_table
 
 __all__ = ["REWARDS", "CANDIDATES", "SEEDS", "TIE", "run_name", "overrides", "reward_recipe", "tuning_tables",
@@ -50,19 +51,11 @@ def run_name(reward: str, candidate: str, seed: int) -> str:
     return f"{reward}_{candidate}_s{int(seed)}"
 
 
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_value(x) for x in v) + "]"
-    return str(v)
-
-
 def overrides(candidate: str) -> list[str]:
     """The candidate's keys as command-line overrides of ``recipes/d3qn.py``, e.g. ``optim.updates_per_batch=8``."""
     if candidate not in CANDIDATES:
         raise ValueError(f"unknown candidate {candidate!r} (known: {', '.join(CANDIDATES)})")
-    return [f"{k}={_value(v)}" for k, v in CANDIDATES[candidate].items()]
+    return [f"{k}={override_value(v)}" for k, v in CANDIDATES[candidate].items()]
 
 
 def reward_recipe(reward: str) -> list[str]:
