@@ -17,6 +17,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from vertinav.policy import CheckpointError, load_checkpoint
+from vertinav.training import checkpoint
 from vertinav.training.checkpoint import TrainingError
 from vertinav.training.config import ConfigError
 from vertinav.training.replay import BufferDumpError
@@ -304,16 +305,29 @@ def test_fine_tuning_from_a_slim_policy_file(tmp_path):
 
 def test_checkpoints_come_by_wall_time_as_well_as_by_frames(tmp_path, monkeypatch):
     saved = []
-    real = RECIPE.save_atomic
+    real = checkpoint.save_atomic  # TrainState.save writes through it
 
     def counting(obj, path):
         saved.append(obj["counters"]["frames"])
         return real(obj, path)
 
-    monkeypatch.setattr(RECIPE, "save_atomic", counting)
+    monkeypatch.setattr(checkpoint, "save_atomic", counting)
     few = [*TINY, "collector.total_frames=64", "checkpoint.interval=1000", "checkpoint.snapshots=false"]
     train(tmp_path / "by_time", *few, "checkpoint.interval_minutes=1e-9")  # due after every batch
     assert saved == [16, 32, 48, 64]
     saved.clear()
     train(tmp_path / "at_end", *few, "checkpoint.interval_minutes=inf")
     assert saved == [64]
+
+
+# the keys of a training checkpoint of format vertinav-d3qn-1: a key added, dropped or renamed is a new format
+# (bump vertinav.policy.FORMAT and keep reading this one)
+CHECKPOINT_KEYS = {"format", "config", "model", "loss", "exploration", "optimizer", "target_updater", "counters", "rng",
+                   "env", "collector", "n_step", "window", "buffer", "maps"}
+
+
+def test_a_training_checkpoint_keeps_the_keys_of_its_format(reference):
+    ckpt = load_checkpoint(reference / "checkpoint.pt")
+    assert ckpt["format"] == "vertinav-d3qn-1" and set(ckpt) == CHECKPOINT_KEYS
+    assert set(ckpt["counters"]) == set(checkpoint.COUNTERS) and ckpt["buffer"]["dir"]
+    assert set(ckpt["window"]) >= {"return", "td", "loss"} and ckpt["env"] is not None

@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import contextlib
 import random
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -20,6 +23,8 @@ import torch
 from tensordict import TensorDict
 
 from vertinav.errors import TrainingError, describe_os_error
+from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
+from vertinav.training.replay import dump_buffer, load_buffer, prune_dumps
 
 
 # ------------------------------------------------------------------------------------------- RNG
@@ -644,3 +649,160 @@ def checkpoint_write(path):
         kept = "the previous checkpoint is unchanged" if Path(path).exists() else "no checkpoint was written"
         raise TrainingError(f"could not write checkpoint {path}: {describe_write_error(err, path)}; {kept} "
                             "(make room or fix the folder, then run the same command again to resume)") from err
+
+
+# ------------------------------------------------------------------------------ the training state
+def load_weights(module: torch.nn.Module, state: dict, what: str, path):
+    """``module.load_state_dict(state)``; a mismatch is a :class:`CheckpointError` naming the first one."""
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as err:  # torch lists every mismatch on its own line: the first one, and how many
+        lines = [ln.strip() for ln in str(err).splitlines()[1:] if ln.strip()] or [str(err)]
+        more = f" (and {len(lines) - 1} more)" if len(lines) > 1 else ""
+        raise CheckpointError(f"checkpoint {path}: {what} does not fit this config: {lines[0]}{more}") from err
+
+
+@dataclass
+class TrainState:
+    """What a training run saves and restores: one object, one :meth:`save`, one :meth:`resume`.
+
+    It holds the learner (online and target network in ``loss_module``, the exploration module,
+    Adam, the target updater), the replay buffer and its n-step window, the env and the collector
+    (the drones and the rollout), the counters, the logger's metrics window, and where the run
+    writes (``run``: a :class:`~vertinav.training.rundir.RunDir`). The checkpoint file keeps its
+    format (``vertinav.policy.FORMAT``, the keys of :meth:`state_dict`).
+
+    TorchRL's collector resets the env and takes the policy's weights when it is built, so a resume
+    comes in two steps around building it: :meth:`resume` (the learner, counters, window, buffer)
+    before, :meth:`resume_rollout` (drones, carrier, n-step window, then the RNG states) after.
+    """
+
+    cfg: Any
+    run: Any
+    env: Any
+    net: torch.nn.Module
+    loss_module: torch.nn.Module
+    exploration: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    target_updater: Any
+    buffer: Any
+    n_step: Any
+    window: dict
+    counters: dict = field(default_factory=lambda: dict.fromkeys(COUNTERS, 0))
+    collector: Any = None
+    remote: bool = False  # collectors in other processes: the drones' state is not saved
+    ckpt: dict | None = None
+    learn_from: int = -1  # frames collected before the first gradient step
+
+    def __post_init__(self):
+        if self.learn_from < 0:
+            self.learn_from = int(self.cfg.collector.init_random_frames)
+
+    # ------------------------------------------------------------------------------- resuming
+    def resume(self, ckpt: dict | None):
+        """The learner's part of ``ckpt`` (``RunDir.open``'s), each value checked before it is loaded;
+        ``None``: a fresh run, from ``checkpoint.init_from``'s weights if it names a file."""
+        self.ckpt = ckpt
+        if ckpt is None:
+            if self.cfg.checkpoint.init_from:
+                self._init_from(self.cfg.checkpoint.init_from)
+            return
+        path = self.run.checkpoint
+        check_learner_state(ckpt, path, net=self.net, loss_module=self.loss_module, exploration=self.exploration,
+                            optimizer=self.optimizer, target_updater=self.target_updater, window=self.window)
+        load_weights(self.loss_module, ckpt["loss"], "the loss module (online + target network)", path)
+        load_weights(self.exploration, ckpt["exploration"], "the exploration module", path)
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        load_plain_state(self.target_updater, ckpt.get("target_updater", {}))
+        self.counters.update(ckpt["counters"])
+        self.window = ckpt.get("window", self.window)
+        if ckpt.get("buffer"):  # only a dump this checkpoint names, checked against its hashes
+            load_buffer(self.buffer, self.run.path, ckpt["buffer"])
+        else:  # refill the empty buffer (with the current policy) before learning again
+            self.learn_from = self.counters["frames"] + int(self.cfg.collector.init_random_frames)
+
+    def _init_from(self, path):
+        """Fine-tuning: another run's weights (a training checkpoint's loss module, or a slim policy file's
+        online network, the target its copy); everything else starts fresh."""
+        src = load_checkpoint(path)
+        if "loss" in src:
+            load_weights(self.loss_module, src["loss"], "the loss module", path)
+        else:
+            load_weights(self.net, src["model"], "the network", path)
+            with warnings.catch_warnings():  # TorchRL warns that the updater was initialised: copy again, on purpose
+                warnings.simplefilter("ignore", UserWarning)
+                self.target_updater.init_()
+        check_finite(self.loss_module, f"checkpoint {path}")
+
+    def env_seed(self, seed: int) -> int:
+        """The train env's seed: a resume without the drones' states re-seeds it from its progress."""
+        return seed if self.ckpt is None or self.ckpt.get("env") else seed + self.counters["frames"]
+
+    def resume_rollout(self, collector, policy, device, remote: bool):
+        """After the collector is built (and before the loop): the drones, the collector's carrier and
+        frame stacks and the n-step window of the checkpoint, then its RNG states (last: building the
+        collector and the evaluation model draws from torch's generator)."""
+        self.collector, self.remote = collector, remote
+        ckpt = self.ckpt
+        if ckpt is None:
+            return
+        if not remote and ckpt.get("env") is not None:
+            check_rollout_state(ckpt, self.run.checkpoint, env=self.env, collector=collector, n_step=self.n_step,
+                                policy=policy, device=device)
+            load_env_state(self.env, ckpt["env"])
+            load_collector_state(collector, ckpt["collector"])
+            load_multistep_state(self.n_step, ckpt.get("n_step"))
+        set_rng_state(ckpt["rng"])
+
+    def describe_resume(self) -> str | None:
+        """One line for the user on how this run resumed (``None``: a fresh run)."""
+        ckpt = self.ckpt
+        if ckpt is None:
+            return None
+        how = ("exactly" if ckpt.get("env") else "new episodes: the drones of env.num_workers > 1 are not saved") \
+            if ckpt.get("buffer") else f"the replay buffer refills until {self.learn_from} frames"
+        return (f"resumed from {self.run.checkpoint} at {self.counters['frames']} frames, "
+                f"{self.counters['updates']} updates ({how})")
+
+    # --------------------------------------------------------------------------------- saving
+    def state_dict(self, buffer_dump: dict | None = None) -> dict:
+        """The checkpoint's content: plain tensors and numbers, the learner's on the CPU."""
+        from omegaconf import OmegaConf
+
+        remote = self.remote
+        return {
+            "format": FORMAT,
+            "config": OmegaConf.to_yaml(self.cfg, resolve=True),
+            "model": to_cpu(self.net.state_dict()),  # learner state on the CPU, whatever device trained it
+            "loss": to_cpu(self.loss_module.state_dict()),
+            "exploration": to_cpu(self.exploration.state_dict()),
+            "optimizer": to_cpu(self.optimizer.state_dict()),
+            "target_updater": plain_state(self.target_updater),
+            "counters": dict(self.counters),
+            "rng": rng_state(),
+            "env": None if remote else env_state(self.env),  # None for env.num_workers > 1 or remote collectors
+            "collector": None if remote else collector_state(self.collector),
+            "n_step": multistep_state(self.n_step),
+            "window": self.window,
+            "buffer": buffer_dump,
+            "maps": self.run.maps,  # the training maps' content hashes: a resume refuses a changed map file
+        }
+
+    def save(self, snapshot: bool = False):
+        """Write ``run.checkpoint`` atomically (and the buffer dump of ``checkpoint.save_buffer``), after
+        checking the weights are finite; a failed write is one :class:`TrainingError`, the previous file kept.
+        ``snapshot``: then a slim policy file of it in ``snapshots/`` (:meth:`snapshot`)."""
+        frames = self.counters["frames"]
+        check_finite(self.loss_module, f"weights at {frames} frames (nothing written)")
+        with checkpoint_write(self.run.checkpoint):  # a full disk: one line, the previous checkpoint kept
+            dump = dump_buffer(self.buffer, self.run.path, frames) if self.cfg.checkpoint.save_buffer else None
+            save_atomic(self.state_dict(dump), self.run.checkpoint)
+            prune_dumps(self.run.path, keep=dump and dump["dir"])  # the dumps older checkpoints named
+        if snapshot:
+            self.snapshot()
+
+    def snapshot(self):
+        """A slim policy file of the checkpoint just written, ``snapshots/frames_<frames>.pt``."""
+        path = self.run.snapshots / f"frames_{self.counters['frames']:07d}.pt"
+        with checkpoint_write(path):
+            export_policy(self.run.checkpoint, path)

@@ -73,6 +73,12 @@ class Progress:
         """Shown after the rates: e.g. ``ret="-12.3"``, ``eval="map_a 44.1 m @ 20000"``."""
         self.stats.update({k: str(v) for k, v in stats.items()})
 
+    def show(self, metrics: dict):
+        """The exploration rate and, when episodes ended since the last log line, their return and distance."""
+        self.set(eps=f"{metrics['eps']:.2f}")
+        if "episode_return" in metrics:
+            self.set(ret=f"{metrics['episode_return']:.1f}", td=f"{metrics['episode_travel_distance']:.1f} m")
+
     def write(self, text: str):
         self.bar.write(text, file=sys.stdout)
 
