@@ -38,7 +38,7 @@ def _pixels(*batch, seed=0):
 
 def _net(cfg, seed=0, **kw):
     torch.manual_seed(seed)
-    return make_q_network({**cfg, **SMALL}, num_actions=N_ACT, **kw)
+    return make_q_network({**cfg, **SMALL}, num_actions=N_ACT, **{"height": H, "width": W, **kw})
 
 
 # ----------------------------------------------------------------- temporal shift
@@ -162,16 +162,18 @@ def test_builds_and_output_shape(cfg):
 
 
 def test_default_config_is_paper_tsm():
+    """The paper's TSM network at the recipe's sizes (recipes/config/d3qn.yaml: channels, hidden, 24 x 32 frames;
+    tests/test_one_source.py holds the defaults to the recipe's)."""
     net = make_q_network()
     assert isinstance(net, TSMQNetwork)
     assert net.shift_mode == "forward" and net.shift1.fold_div == 5
-    assert net.channels == (16, 32, 32) and net.head.fc.out_features == 256
+    assert net.channels == (8, 16, 16) and net.head.fc.out_features == 128
     assert net.conv1.in_channels == 1
-    # 48x64 -> 24x32 -> 12x16 -> 6x8; all 6 frames' features are concatenated
-    assert net.head.fc.in_features == 6 * 32 * 6 * 8
+    # 24x32 -> 12x16 -> 6x8 -> 3x4; all 6 frames' features are concatenated
+    assert net.head.fc.in_features == 6 * 16 * 3 * 4
     stacked = make_q_network({"arch": "stacked"})
     assert stacked.conv1.in_channels == 6
-    assert stacked.head.fc.in_features == 32 * 6 * 8
+    assert stacked.head.fc.in_features == 16 * 3 * 4
     bi = make_q_network({"shift": "bidirectional"})
     assert bi.shift1.fold_div == 8 and bi.shift2.mode == "bidirectional"
     assert make_q_network({"fold_div": 4}).shift2.fold_div == 4
@@ -280,8 +282,8 @@ def test_uint8_float_equivalent_and_batch_dims(cfg):
 
 def test_input_scale():
     torch.manual_seed(0)
-    a = TSMQNetwork(N_ACT, **SMALL)
-    b = TSMQNetwork(N_ACT, **SMALL, input_scale=1.0)
+    a = TSMQNetwork(N_ACT, height=H, width=W, **SMALL)
+    b = TSMQNetwork(N_ACT, height=H, width=W, **SMALL, input_scale=1.0)
     b.load_state_dict(a.state_dict())
     pix = _pixels(2)
     torch.testing.assert_close(a(pix), b(pix.float() / 255.0))

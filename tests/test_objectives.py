@@ -207,7 +207,7 @@ def test_bad_arguments_raise():
 
 def test_end_to_end_with_tsm_network():
     torch.manual_seed(0)
-    net = make_q_network({"channels": (4, 8, 8), "hidden": 16}, num_actions=5)
+    net = make_q_network({"channels": (4, 8, 8), "hidden": 16}, num_actions=5, height=48, width=64)
     spec = OneHot(5)
     actor = make_qvalue_actor(net, spec)
     loss, updater = make_d3qn_loss(actor)

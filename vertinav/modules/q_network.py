@@ -204,9 +204,9 @@ class TSMQNetwork(_FramesQNetworkBase):
     Args:
         num_actions: size of the discrete action set.
         frames: ``T``, the number of stacked frames (paper: 6).
-        height, width: frame size (paper: 48 x 64).
-        channels: output channels of conv1..conv3.
-        hidden: width of the shared hidden layer of the head.
+        height, width: frame size (the recipe's 24 x 32: its 36 x 48 camera resized; the paper gives none).
+        channels: output channels of conv1..conv3 (the recipe's (8, 16, 16)).
+        hidden: width of the shared hidden layer of the head (the recipe's 128).
         shift: ``"forward"`` (paper: previous frame only),
             ``"bidirectional"`` (original TSM) or ``"none"`` (per-frame CNN
             without shift, an ablation).
@@ -224,10 +224,10 @@ class TSMQNetwork(_FramesQNetworkBase):
         self,
         num_actions: int,
         frames: int = 6,
-        height: int = 48,
-        width: int = 64,
-        channels: Sequence[int] = (16, 32, 32),
-        hidden: int = 256,
+        height: int = 24,
+        width: int = 32,
+        channels: Sequence[int] = (8, 16, 16),
+        hidden: int = 128,
         shift: str = "forward",
         fold_div: int | None = None,
         input_scale: float = 1.0 / 255.0,
@@ -291,10 +291,10 @@ class StackedFramesQNetwork(_FramesQNetworkBase):
         self,
         num_actions: int,
         frames: int = 6,
-        height: int = 48,
-        width: int = 64,
-        channels: Sequence[int] = (16, 32, 32),
-        hidden: int = 256,
+        height: int = 24,
+        width: int = 32,
+        channels: Sequence[int] = (8, 16, 16),
+        hidden: int = 128,
         input_scale: float = 1.0 / 255.0,
         norm: str = "none",
         geometry: str = "stride2",
@@ -329,8 +329,8 @@ def make_q_network(
     cfg: Mapping | None = None,
     num_actions: int = 10,
     frames: int = 6,
-    height: int = 48,
-    width: int = 64,
+    height: int = 24,
+    width: int = 32,
 ) -> nn.Module:
     """Build the Q network of §IV-A (Fig. 1, Eq. 4) or its ablation from a config.
 
@@ -340,8 +340,8 @@ def make_q_network(
       (:class:`StackedFramesQNetwork`);
     * ``shift``: ``"forward"`` (default) | ``"bidirectional"`` | ``"none"``;
       only for ``arch="tsm"`` (``"stacked"`` accepts only ``None``/``"none"``);
-    * ``channels``: three conv widths, default ``(16, 32, 32)``;
-    * ``hidden``: head hidden width, default 256;
+    * ``channels``: three conv widths, default ``(8, 16, 16)`` (the recipe's, recipes/config/d3qn.yaml);
+    * ``hidden``: head hidden width, default 128 (the recipe's);
     * ``fold_div``: the shift divisor ``s`` (``arch="tsm"`` only);
     * ``input_scale``: default ``1/255``;
     * ``norm``: ``"none"`` (default, the paper's network) or ``"layer"``: LayerNorm before every
