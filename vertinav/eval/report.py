@@ -4,6 +4,10 @@
   return axis per reward, the travel distance per training episode, the greedy evaluation's travel distance.
 * :func:`write_tuning`: the tuning protocol's tables and winners (``recipes/tables.py mode=tuning``).
 * :func:`write_json_md`: a table's ``NAME.json`` and ``NAME.md``.
+* ``recipes/evaluate.py``'s outputs: :func:`write_outputs` (table1.md, table1.json, summary.json,
+  trials.csv and the pictures of :func:`plot_results`), :func:`write_seed_tables`, and
+  :func:`check_outputs`, the guard that keeps every run but the named configs that own them out of the
+  committed results in ``docs/``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vertinav.eval.seed_table import read_trials
+from vertinav.eval.seed_table import (MAP_KEYS, PAPER_TABLE1, plot_seed_spread, read_trials, render_seed_table,
+                                      seed_table, table_rows, write_trials)
 from vertinav.eval.tuning import (CANDIDATES, REWARDS as TUNED_REWARDS, SEEDS, TIE, behaviour, render_behaviour,
                                   tuning_block, tuning_tables)
 from vertinav.eval.validation_table import render_validation_table, validation_table
@@ -182,3 +187,243 @@ def write_tuning(trials: list[str], out: Path, name: str, partial: bool) -> str:
     text = "\n".join(lines)
     write_json_md(out, name, data, text)
     return text
+
+
+# ------------------------------------------------------------------ the evaluation's outputs
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG_DIR = ROOT / "recipes" / "config"  # the evaluation configs
+DOCS = ROOT / "docs"  # committed documentation and results (tracked in git)
+# the named configs that own committed results, and the keys a run of them may override: those that change
+# neither the trials nor the tables
+COMMITTED_CONFIGS = ("table1", "table1_seeds")
+NEUTRAL_KEYS = ("jobs", "threads", "backend", "record")
+
+
+def _output_dirs(cfg: dict) -> dict:
+    """Every folder the evaluation writes into, by config key."""
+    dirs = {"out_dir": cfg.get("out_dir"), "seed_table.out_dir": (cfg.get("seed_table") or {}).get("out_dir")}
+    if int((cfg.get("record") or {}).get("trials", 0) or 0) > 0:
+        dirs["record.dir"] = (cfg.get("record") or {}).get("dir")
+    return {k: v for k, v in dirs.items() if isinstance(v, str) and v.strip()}
+
+
+def _inside(path: str, folder: Path) -> bool:
+    p, f = Path(path).resolve(), folder.resolve()
+    return p == f or f in p.parents
+
+
+def check_outputs(cfg: dict, config: Path, pristine: dict, no_generalisation: bool = False,
+                  config_dir: Path = CONFIG_DIR, docs: Path = DOCS):
+    """Refuse (``SystemExit`` naming the key) an output folder inside ``docs/`` unless the run is one of the
+    named configs that own the committed results (:data:`COMMITTED_CONFIGS`), as it stands.
+
+    ``config``: the config file the run composed; ``pristine``: that config composed without overrides. An
+    owner writes into ``docs/`` only where its own file says, and only with overrides of
+    :data:`NEUTRAL_KEYS` (no ``--quick``, ``--trials``, ``--maps`` or ``--no-generalisation``).
+    """
+    in_docs = {k: v for k, v in _output_dirs(cfg).items() if _inside(v, docs)}
+    if not in_docs:
+        return
+    where = ", ".join(f"{k}={v}" for k, v in in_docs.items())
+    owner = Path(config).resolve().parent == Path(config_dir).resolve() and Path(config).stem in COMMITTED_CONFIGS
+    if not owner:
+        raise SystemExit(f"evaluation config: {where} is inside docs/, which holds the committed results; only "
+                         f"the configs that own them write there (python recipes/evaluate.py --config-name "
+                         f"{' / '.join(COMMITTED_CONFIGS)}); give another out_dir (default: runs/eval/<date_time>)")
+    own = {k: v for k, v in _output_dirs(pristine).items() if _inside(v, docs)}
+    for key, value in in_docs.items():
+        if key not in own or Path(own[key]).resolve() != Path(value).resolve():
+            raise SystemExit(f"evaluation config: {key}={value} is inside docs/; --config-name {Path(config).stem} "
+                             f"writes into docs/ only {', '.join(f'{k}={v}' for k, v in own.items())}")
+    changed = sorted(k for k in set(cfg) | set(pristine) if k not in NEUTRAL_KEYS and k not in in_docs
+                     and k not in ("out_dir", "seed_table") and cfg.get(k) != pristine.get(k))
+    st, st0 = dict(cfg.get("seed_table") or {}), dict(pristine.get("seed_table") or {})
+    if "seed_table.out_dir" not in in_docs:
+        st.pop("out_dir", None), st0.pop("out_dir", None)
+    if st != st0:
+        changed.append("seed_table")
+    if no_generalisation and cfg.get("generalisation"):
+        changed.append("--no-generalisation")
+    if changed:
+        raise SystemExit(f"evaluation config: --config-name {Path(config).stem} writes the committed results in "
+                         f"docs/ as the config stands, but this run changes {', '.join(changed)}; write a changed "
+                         "protocol elsewhere (out_dir=runs/eval/NAME)")
+
+
+def picture_name(map_name: str) -> str:
+    """A file-name part for a map given by name, ``procedural:<seed>`` or a path to a YAML file."""
+    if map_name.endswith((".yaml", ".yml")):
+        map_name = Path(map_name).stem
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in map_name)
+
+
+def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
+    """With ``seed_table`` set: Table I over seeds (vertinav/eval/seed_table.py) from the methods named
+    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``, with the trial rows it read as ``<name>_trials.csv``;
+    the generalisation maps as ``<name>_generalisation``.
+
+    They go to ``seed_table.out_dir`` when it is set (``recipes/config/table1_seeds.yaml``: docs/results, while
+    the trials and per-method tables stay in the run's ``out_dir``), else beside the other outputs."""
+    st = cfg.get("seed_table")
+    if not st:
+        return
+    if st.get("out_dir"):
+        out = Path(st["out_dir"])
+        out.mkdir(parents=True, exist_ok=True)
+    name = st.get("name") or "table1_seeds"
+    groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
+    protocol = {k: cfg.get(k) for k in ("maps", "trials", "flight_time_cap", "seed", "start_noise", "epsilon")}
+    for suffix, part in (("", [r for r in rows if r["map"] in cfg["maps"]]),
+                         ("_generalisation", [r for r in rows if r["map"] not in cfg["maps"]])):
+        if not part:
+            continue
+        gen = {"maps": sorted({r["map"] for r in part}), "trials": (cfg.get("generalisation") or {}).get(
+            "trials", cfg["trials"])} if suffix else {}
+        table = seed_table(part, groups, protocol={**protocol, **gen})
+        (out / f"{name}{suffix}.json").write_text(json.dumps(table, indent=1))
+        (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
+        plot_seed_spread(table, out / f"{name}{suffix}.png")
+        write_trials(out / f"{name}{suffix}_trials.csv", table_rows(part, groups))
+
+
+def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
+    table = {MAP_KEYS[m]: {k: {kk: vv for kk, vv in v.items() if kk in ("td_mean", "td_std", "t_mean", "t_std",
+                                                                         "trials")}
+                           for k, v in summary[m].items() if k != "proposed_vs_baseline"}
+             for m in summary if m in MAP_KEYS}
+    (out / "table1.json").write_text(json.dumps(table, indent=2))
+    (out / "summary.json").write_text(json.dumps({"summary": summary, "elapsed_s": elapsed,
+                                                  "config": cfg}, indent=2, default=str))
+    write_trials(out / "trials.csv", rows)
+    lines = ["| Map | Method | TD (m) ours | T (s) ours | TD (m) paper | T (s) paper | collisions "
+             "| net progress (m) | bars crossed |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for m in summary:
+        for method, s in summary[m].items():
+            if method == "proposed_vs_baseline":
+                continue
+            paper = PAPER_TABLE1.get(m, {}).get(method)
+            p_td, p_t = (f"{paper[0]:.2f}", f"{paper[1]:.2f}") if paper else ("-", "-")
+            lines.append(f"| {MAP_KEYS.get(m, m)} | {method} | {s['td_mean']:.2f} +- {s['td_std']:.2f} | "
+                         f"{s['t_mean']:.1f} +- {s['t_std']:.1f} | {p_td} | {p_t} | {s['collisions']}/{s['trials']} | "
+                         f"{s['net_progress_mean']:.1f} | {s['bars_crossed_mean']:.1f} |")
+    lines += ["", "| Map | Proposed/Baseline TD ratio (ours) | paper | Welch t-test p | Mann-Whitney p |",
+              "|---|---|---|---|---|"]
+    for m in summary:
+        c = summary[m].get("proposed_vs_baseline")
+        if c:
+            paper = PAPER_TABLE1.get(m)
+            pr = f"{paper['proposed'][0] / paper['baseline'][0]:.2f}" if paper else "-"
+            lines.append(f"| {MAP_KEYS.get(m, m)} | {c['td_ratio']:.2f} | {pr} | {c['welch_t_p']:.2g} | "
+                         f"{c['mann_whitney_p']:.2g} |")
+    (out / "table1.md").write_text("\n".join(lines) + "\n")
+    plot_results(out, summary, rows, paths_by_map)
+
+
+METHOD_COLORS = {"random": "0.6", "baseline": "tab:orange", "proposed": "tab:blue"}
+OTHER_COLORS = ["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:red"]
+
+
+def method_colors(methods) -> dict:
+    """A colour for each of any number of methods: random, baseline and proposed keep theirs; the others take
+    :data:`OTHER_COLORS` while they last, else evenly spaced colours of the ``turbo`` colormap (one each)."""
+    methods = list(dict.fromkeys(methods))
+    others = [m for m in methods if m not in METHOD_COLORS]
+    if len(others) <= len(OTHER_COLORS):
+        palette = OTHER_COLORS[:len(others)]
+    else:
+        import matplotlib
+
+        palette = [tuple(float(c) for c in rgba) for rgba in
+                   matplotlib.colormaps["turbo"](np.linspace(0.05, 0.95, len(others)))]
+    colors = dict(zip(others, palette))
+    return {m: METHOD_COLORS.get(m) or colors[m] for m in methods}
+
+
+def _arc_length(corridor, xy: np.ndarray, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length along the circuit of every ``every``-th point (and the indices used)."""
+    idx = np.arange(0, len(xy), every)
+    return np.array([corridor.project(xy[i])[0] for i in idx]), idx
+
+
+def plot_results(out, summary, rows, paths_by_map):
+    """Per map: the flown trials from above and from the side (altitude along the circuit, the bars
+    drawn), starts and crashes marked; and the TD distributions as box plots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    from vertinav.envs.mapviz import plot_map
+    from vertinav.envs.maps import load_map
+
+    ends = {(r["map"], r["method"], r["trial"]): r["end"] for r in rows}
+    for m, by_method in paths_by_map.items():
+        colors = method_colors(by_method)
+        spec = load_map(m)
+        fig, (top, side) = plt.subplots(2, 1, figsize=(10, 9.5), gridspec_kw={"height_ratios": [2.2, 1]})
+        plot_map(spec, top, show_starts=False, title=f"{m}: every trial from above (colour = method)")
+        for method, paths in by_method.items():
+            c = colors[method]
+            for k, p in enumerate(paths):
+                top.plot(p[:, 0], p[:, 1], color=c, lw=0.7, alpha=0.55, label=method if k == 0 else None)
+                top.plot(p[0, 0], p[0, 1], "o", ms=3, color=c)
+                if ends.get((m, method, k)) == "collision":
+                    top.plot(p[-1, 0], p[-1, 1], "x", ms=6, mew=1.5, color="red")
+        handles, labels = top.get_legend_handles_labels()
+        handles += [Line2D([], [], ls="", marker="o", color="k", ms=3), Line2D([], [], ls="", marker="x", color="red")]
+        labels += ["start", "collision"]
+        top.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+        # side view: altitude against the arc length along the circuit; bars as the height they block
+        length = spec.corridor.length
+        for ob in spec.obstacles:
+            if ob.kind != "bar":
+                continue
+            s_bar = spec.corridor.project(np.asarray(ob.xy))[0]
+            below, above = spec.bar_gaps(ob)
+            low = ob.params["z"] < spec.height / 2
+            side.add_patch(Rectangle((s_bar - ob.params["depth"], below), 2 * ob.params["depth"],
+                                     spec.height - above - below, color="tab:red" if low else "tab:purple",
+                                     alpha=0.6, lw=0))
+        for method, paths in by_method.items():
+            c = colors[method]
+            for k, p in enumerate(paths):
+                s_arc, idx = _arc_length(spec.corridor, p[:, :2], every=2)
+                z = p[idx, 2].astype(float)
+                wrap = np.flatnonzero(np.abs(np.diff(s_arc)) > length / 2) + 1  # a lap: break the line
+                side.plot(np.insert(s_arc, wrap, np.nan), np.insert(z, wrap, np.nan), color=c, lw=0.8, alpha=0.6)
+                if ends.get((m, method, k)) == "collision":
+                    side.plot(spec.corridor.project(p[-1, :2])[0], p[-1, 2], "x", ms=6, mew=1.5, color="red")
+        side.set_xlim(0, length)
+        side.set_ylim(0, spec.height)
+        side.set_xlabel("arc length along the circuit (m)")
+        side.set_ylabel("altitude z (m)")
+        side.set_title("from the side: altitude along the circuit (red: low bars to climb over, "
+                       "purple: high bars to duck under)", fontsize=9)
+        side.legend([Patch(color=colors[k]) for k in by_method], list(by_method), loc="upper left",
+                    bbox_to_anchor=(1.01, 1.0), fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / f"trajectories_{picture_name(m)}.png", dpi=100)
+        plt.close(fig)
+    maps = list(summary)
+    fig, axes = plt.subplots(1, len(maps), figsize=(3.2 * len(maps) + 1.6, 3.8), squeeze=False)
+    for ax, m in zip(axes[0], maps):
+        methods = [k for k in summary[m] if k != "proposed_vs_baseline"]
+        data = [[r["travel_distance"] for r in rows if r["map"] == m and r["method"] == k] for k in methods]
+        box = ax.boxplot(data, tick_labels=methods, showmeans=True, patch_artist=True)
+        for patch, k in zip(box["boxes"], methods):
+            patch.set_facecolor(method_colors(methods)[k])
+            patch.set_alpha(0.5)
+        ax.set_title(m, fontsize=9)
+        ax.set_ylabel("travel distance TD (m)")
+        ax.tick_params(axis="x", labelsize=7)
+    axes[0][-1].legend([Line2D([], [], color="tab:orange"), Line2D([], [], ls="", marker="^", color="tab:green"),
+                        Patch(facecolor="0.8", edgecolor="k"), Line2D([], [], color="k"),
+                        Line2D([], [], ls="", marker="o", mfc="none", color="k")],
+                       ["median", "mean", "middle half of the trials", "whiskers: trials within 1.5 box heights", "outlier trial"],
+                       loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "td_distributions.png", dpi=100)
+    plt.close(fig)
