@@ -7,23 +7,29 @@ from functools import partial
 from torchrl.envs import CatFrames, Compose, EnvBase, ParallelEnv, SerialEnv, TransformedEnv
 
 from vertinav.envs.config import (
-    MAX_CAMERA_SIDE,
     ConfigError,
     check_bool,
     check_choice,
     check_mapping,
     check_number,
     env_config,
-    is_list,
     merge_config,
 )
 from vertinav.envs.drone_env import DroneNavEnv
-from vertinav.envs.transforms import DepthNoise, DepthToImage
+from vertinav.envs.transforms import (
+    DEPTH_MODES,
+    MAX_DEPTH,
+    MIN_DEPTH,
+    DepthNoise,
+    DepthToImage,
+    check_depth_range,
+    check_image_size,
+)
 
 DEFAULT_PIPELINE = {
     "env": {},  # simulator settings, see vertinav.envs.config.DEFAULT_ENV_CONFIG
     "frames": 6,  # §IV-A: a sequence of six observations
-    "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
+    "image": {"mode": DEPTH_MODES[0], "min_depth": MIN_DEPTH, "max_depth": MAX_DEPTH, "size": None},  # DepthToImage
     "depth_noise": None,  # a dict of DepthNoise arguments turns the noise model on
     "num_envs": None,  # drones flown in one DroneNavEnv: None -> one drone, batch []; N -> batch [N]
     "num_workers": 1,  # > 1: that many processes (ParallelEnv) or SerialEnv copies, each with num_envs drones
@@ -38,20 +44,13 @@ DEPTH_NOISE_KEYS = ("scale_error", "edge_blur", "edge_threshold", "noise_std", "
 
 
 def check_image(where: str, image) -> dict:
-    """The DepthToImage settings: mode, 0 <= min_depth < max_depth (finite), size null or [h, w] in pixels."""
+    """The DepthToImage settings, checked by the transform's own rules (without building one), for a
+    config that is read but not built (a checkpoint's): mode, the depth range, size null or [h, w]."""
     check_mapping(where, image, DEFAULT_PIPELINE["image"])
-    check_choice(f"{where}.mode", image["mode"], ("scale", "invert"))
-    lo = check_number(f"{where}.min_depth", image["min_depth"], low=0.0, high=1000.0, unit="m")
-    hi = check_number(f"{where}.max_depth", image["max_depth"], low=0.0, high=1000.0, low_open=True, unit="m")
-    if not lo < hi:
-        raise ConfigError(f"{where} needs min_depth < max_depth, got {lo:g} and {hi:g}")
-    size = image["size"]
-    if size is not None:
-        if not is_list(size) or len(size) != 2:
-            raise ConfigError(f"{where}.size must be null or [height, width], got {size!r:.60}")
-        size = [check_number(f"{where}.size[{i}]", v, low=1, high=MAX_CAMERA_SIDE, integer=True, unit="pixels")
-                for i, v in enumerate(size)]
-    return {"mode": image["mode"], "min_depth": lo, "max_depth": hi, "size": size}
+    check_choice(f"{where}.mode", image["mode"], DEPTH_MODES)
+    lo, hi = check_depth_range(where, image["min_depth"], image["max_depth"])
+    size = check_image_size(f"{where}.size", image["size"])
+    return {"mode": image["mode"], "min_depth": lo, "max_depth": hi, "size": None if size is None else list(size)}
 
 
 def check_depth_noise(where: str, noise) -> dict | None:
@@ -75,11 +74,9 @@ def check_depth_noise(where: str, noise) -> dict | None:
 
 
 def check_pipeline(cfg: dict) -> dict:
-    """Check every key of a merged ``make_env`` config (``ConfigError`` names it); the simulator's keys too."""
+    """Check the keys of a merged ``make_env`` config besides the transforms' (``ConfigError`` names the key);
+    the simulator's keys too. The transforms check theirs as :func:`make_transforms` builds them."""
     w = "make_env"
-    cfg["frames"] = check_number(f"{w}.frames", cfg["frames"], low=1, high=MAX_FRAMES, integer=True)
-    cfg["image"] = check_image(f"{w}.image", cfg["image"])
-    cfg["depth_noise"] = check_depth_noise(f"{w}.depth_noise", cfg["depth_noise"])
     if cfg["num_envs"] is not None:
         cfg["num_envs"] = check_number(f"{w}.num_envs", cfg["num_envs"], low=1, high=MAX_DRONES, integer=True)
     cfg["num_workers"] = check_number(f"{w}.num_workers", cfg["num_workers"], low=1, high=MAX_WORKERS, integer=True)
@@ -98,18 +95,16 @@ def make_base_env(env_cfg: dict | None = None, num_envs: int | None = None, num_
 
 
 def make_transforms(cfg: dict) -> Compose:
-    """DepthNoise (optional), DepthToImage and CatFrames from a ``make_env`` config (checked first)."""
+    """DepthNoise (optional), DepthToImage and CatFrames from a ``make_env`` config, each key checked once:
+    ``frames`` and ``depth_noise`` here, ``image`` by :class:`DepthToImage` (its rules, this config's names)."""
     cfg = merge_config(DEFAULT_PIPELINE, cfg, where="make_env")
-    cfg["frames"] = check_number("make_env.frames", cfg["frames"], low=1, high=MAX_FRAMES, integer=True)
-    cfg["image"] = check_image("make_env.image", cfg["image"])
-    cfg["depth_noise"] = check_depth_noise("make_env.depth_noise", cfg["depth_noise"])
-    transforms = []
-    if cfg["depth_noise"]:
-        transforms.append(DepthNoise(**cfg["depth_noise"]))
-    image = cfg["image"]
-    transforms.append(DepthToImage(min_depth=image["min_depth"], max_depth=image["max_depth"], mode=image["mode"],
-                                   size=image["size"]))
-    transforms.append(CatFrames(N=int(cfg["frames"]), dim=-3, in_keys=["pixels"]))
+    frames = check_number("make_env.frames", cfg["frames"], low=1, high=MAX_FRAMES, integer=True)
+    image = check_mapping("make_env.image", cfg["image"], DEFAULT_PIPELINE["image"])
+    image = DepthToImage(min_depth=image["min_depth"], max_depth=image["max_depth"], mode=image["mode"],
+                         size=image["size"], where="make_env.image")
+    noise = check_depth_noise("make_env.depth_noise", cfg["depth_noise"])
+    transforms = [DepthNoise(**noise)] if noise else []
+    transforms += [image, CatFrames(N=frames, dim=-3, in_keys=["pixels"])]
     return Compose(*transforms)
 
 
@@ -119,6 +114,8 @@ def make_env(cfg: dict | None = None) -> TransformedEnv:
     ``cfg`` follows ``DEFAULT_PIPELINE``; an unknown key or a bad value raises ``ConfigError``
     naming it (unknown keys: ``UnknownKeyError``, also a ``KeyError``) before anything is built.
     """
-    cfg = check_pipeline(merge_config(DEFAULT_PIPELINE, cfg, where="make_env"))
+    cfg = merge_config(DEFAULT_PIPELINE, cfg, where="make_env")
+    transforms = make_transforms(cfg)  # checks frames, image and depth_noise; builds nothing costly
+    cfg = check_pipeline(cfg)
     base = make_base_env(cfg["env"], cfg["num_envs"], int(cfg["num_workers"]), bool(cfg["parallel"]))
-    return TransformedEnv(base, make_transforms(cfg))
+    return TransformedEnv(base, transforms)

@@ -12,7 +12,40 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
 
-from vertinav.envs.config import MAX_CAMERA_SIDE, ConfigError, check_number, is_list
+from vertinav.envs.config import MAX_CAMERA_SIDE, ConfigError, check_choice, check_number, is_list, short
+
+#: ``DepthToImage`` modes: ``scale`` (near dark) or ``invert`` (near bright, disparity-like)
+DEPTH_MODES = ("scale", "invert")
+#: the depth range (m) mapped to 0..255 unless a config says otherwise: the recipe's, the camera's 6 m range
+MIN_DEPTH, MAX_DEPTH = 0.1, 6.0
+MAX_DEPTH_LIMIT = 1000.0  # m, the largest depth either end of the range may be
+
+
+def check_depth_range(where: str, min_depth, max_depth) -> tuple[float, float]:
+    """``(min_depth, max_depth)`` as floats, or ``ConfigError``: finite, ``0 <= min_depth < max_depth <= 1000`` m.
+
+    The one check of the depth range: :class:`DepthToImage` applies it, and the configs that build
+    one (``make_env``'s ``image``, the training recipe's ``env.image``) call it with their key names.
+    """
+    lo = check_number(f"{where}.min_depth", min_depth, low=0.0, high=MAX_DEPTH_LIMIT, unit="m")
+    hi = check_number(f"{where}.max_depth", max_depth, low=0.0, high=MAX_DEPTH_LIMIT, low_open=True, unit="m")
+    if not lo < hi:
+        raise ConfigError(f"{where}.max_depth={short(hi)}: must be > {where}.min_depth ({short(lo)}): the depth range "
+                          "needs min_depth < max_depth")
+    return lo, hi
+
+
+def check_image_size(where: str, size, null: str = "null") -> tuple[int, int] | None:
+    """``None`` or ``(height, width)`` in pixels, each in ``[1, MAX_CAMERA_SIDE]``, or ``ConfigError``.
+
+    ``null``: how the message names no size (``null`` in a config, ``None`` in Python)."""
+    if size is None:
+        return None
+    if not is_list(size) or len(size) != 2:
+        pair = "[height, width]" if null == "null" else "(height, width)"
+        raise ConfigError(f"{where} must be {null} or {pair}, got {size!r:.60}")
+    return tuple(check_number(f"{where}[{i}]", v, low=1, high=MAX_CAMERA_SIDE, integer=True, unit="pixels")
+                 for i, v in enumerate(size))
 
 
 class DepthToImage(Transform):
@@ -25,20 +58,15 @@ class DepthToImage(Transform):
     replay buffer small (see docs/training.md).
     """
 
-    def __init__(self, in_key="depth", out_key="pixels", min_depth: float = 0.1, max_depth: float = 6.0,
-                 mode: str = "scale", size: tuple[int, int] | None = None):
+    def __init__(self, in_key="depth", out_key="pixels", min_depth: float = MIN_DEPTH, max_depth: float = MAX_DEPTH,
+                 mode: str = "scale", size: tuple[int, int] | None = None, where: str | None = None):
         super().__init__(in_keys=[in_key], out_keys=[out_key])
-        if not isinstance(mode, str) or mode not in ("scale", "invert"):
-            raise ConfigError(f"DepthToImage mode must be 'scale' or 'invert', got {mode!r:.60}")
-        min_depth = check_number("DepthToImage min_depth", min_depth, low=0.0, high=1000.0, unit="m")
-        max_depth = check_number("DepthToImage max_depth", max_depth, low=0.0, high=1000.0, unit="m")
-        if not 0 <= min_depth < max_depth:
-            raise ConfigError(f"DepthToImage needs 0 <= min_depth < max_depth, got {min_depth}, {max_depth}")
-        if size is not None:
-            if not is_list(size) or len(size) != 2:
-                raise ConfigError(f"DepthToImage size must be None or (height, width), got {size!r:.60}")
-            size = tuple(check_number(f"DepthToImage size[{i}]", v, low=1, high=MAX_CAMERA_SIDE, integer=True,
-                                      unit="pixels") for i, v in enumerate(size))
+        # where: the config section errors name (make_env passes ``make_env.image``); None: the arguments
+        null = "None" if where is None else "null"
+        where = "DepthToImage" if where is None else where
+        check_choice(f"{where}.mode", mode, DEPTH_MODES)
+        min_depth, max_depth = check_depth_range(where, min_depth, max_depth)
+        size = check_image_size(f"{where}.size", size, null=null)
         self.min_depth, self.max_depth, self.mode = float(min_depth), float(max_depth), mode
         self.size = size
 

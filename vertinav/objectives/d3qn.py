@@ -18,9 +18,11 @@ from __future__ import annotations
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import ValueEstimators
 
-__all__ = ["make_d3qn_loss", "TARGET_UPDATES"]
+__all__ = ["make_d3qn_loss", "TARGET_UPDATES", "LOSS_FUNCTIONS"]
 
 TARGET_UPDATES = ("soft", "hard")
+#: the TD distances TorchRL's ``DQNLoss`` takes (``distance_loss``): Huber, squared, absolute
+LOSS_FUNCTIONS = ("smooth_l1", "l2", "l1")
 
 
 def make_d3qn_loss(
@@ -68,6 +70,8 @@ def make_d3qn_loss(
         raise ValueError(
             f"target_update must be one of {TARGET_UPDATES}, got {target_update!r}"
         )
+    if loss_function not in LOSS_FUNCTIONS:
+        raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
     if double_dqn and not delay_value:
         raise ValueError("double_dqn=True requires delay_value=True (a target network)")
     if not 0.0 <= float(gamma) <= 1.0:

@@ -19,7 +19,7 @@ from vertinav.modules import make_egreedy, make_q_network, make_qvalue_actor
 from vertinav.objectives import make_d3qn_loss
 from vertinav.objectives.direct import LOSS_IMPLS, DirectDQNLoss
 from vertinav.training.augment import RandomShift
-from vertinav.training.config import ConfigError
+from vertinav.training.errors import ConfigError
 
 
 def to_dict(cfg) -> dict:

@@ -53,9 +53,11 @@ STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("nex
 # what the recipe's loop reads of a batch: the stored keys and the logged episode ends and reward terms (a remote
 # collector sends back only these: the raw depth, Lidar and pose would cost their deserialisation every batch)
 READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance"), ("next", "reward_terms")]
+# the collector's own settings: the training schema (training/config.py) takes its allowed backends and its
+# defaults of the Ray keys from here
 BACKENDS = ("local", "ray")
-RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1,
-                "num_gpus": 0, "memory": None}
+RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1.0,
+                "num_gpus": 0.0, "memory": None}
 
 
 def collector_settings(collector_cfg) -> dict:

@@ -18,155 +18,198 @@ import math
 import re
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, get_args, get_origin, get_type_hints
+from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
 
-try:  # one error type for the library's configs: the simulator's, where it has one, and the recipe's
-    from vertinav.envs.config import ConfigError as _ConfigBase
-except ImportError:
-    _ConfigBase = ValueError
+from vertinav.checks import Check, above, at_least, interval, is_list, one_of, optional, short
+from vertinav.checks import ConfigError as BaseConfigError
+from vertinav.envs.transforms import DEPTH_MODES, MAX_DEPTH_LIMIT, check_depth_range
+from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS
+from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES
+from vertinav.objectives.direct import LOSS_IMPLS
+from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, collector_settings
+from vertinav.training.errors import ConfigError
+
+__all__ = ["ConfigError", "TrainConfig", "RESUMABLE_KEYS", "RULES", "check_config_name", "check_overrides",
+           "schema_defaults", "schema_keys", "training_differences", "validate"]
 
 
-class ConfigError(_ConfigBase):
-    """A setting of the training recipe is missing, of the wrong type or out of range; the message names it."""
+def _meta(doc: str, check: Check | None, rule: str) -> dict:
+    return {"doc": doc, "rule": rule or (check.rule if check is not None else ""), "check": check}
 
 
-def _key(doc: str, rule: str = "") -> Any:
-    """A schema field without a value of its own (the recipe yaml gives it), with its documentation."""
-    return field(default="???", metadata={"doc": doc, "rule": rule})
+def _key(doc: str, check: Check | None = None, rule: str = "") -> Any:
+    """A schema field without a value of its own (the recipe yaml gives it), with its documentation.
+
+    ``check``: the field's own rule (:mod:`vertinav.checks`: ``one_of``, ``at_least``, ...); :func:`validate`
+    applies it and ``--help`` prints its words. ``rule``: other words (a rule :func:`validate` checks across
+    keys, or one another module owns); given with a ``check``, they replace its words.
+    """
+    return field(default="???", metadata=_meta(doc, check, rule))
 
 
-def _opt(default: Any, doc: str, rule: str = "") -> Any:
+def _opt(default: Any, doc: str, check: Check | None = None, rule: str = "") -> Any:
     """A schema field with a default of its own: a key that configs from before it existed may lack."""
-    return field(default=default, metadata={"doc": doc, "rule": rule})
+    return field(default=default, metadata=_meta(doc, check, rule))
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _ints_at_least_1(n: int, words: str) -> Check:
+    return Check(lambda v: is_list(v) and len(v) == n and all(_is_num(x) and x >= 1 for x in v), words)
+
+
+def _is_validation_map(name) -> bool:
+    from vertinav.eval.splits import check_validation_maps
+
+    try:
+        check_validation_maps([str(name)])
+    except ValueError:
+        return False
+    return True
+
+
+_DEVICE = Check(lambda v: isinstance(v, str) and re.fullmatch(r"cpu|cuda(:[0-9]+)?", v) is not None,
+                "'cpu', 'cuda' or 'cuda:N', a device this machine has")
 
 
 # ----------------------------------------------------------------------------------------- schema
 @dataclass
 class ImageConfig:
     mode: str = _key("depth -> uint8: 'scale' (near dark) or 'invert' (near bright, disparity-like)",
-                     "'scale' or 'invert'")
-    min_depth: float = _key("depth clipped below this (m)", ">= 0")
-    max_depth: float = _key("depth clipped above this (m)", "> min_depth")
+                     one_of(DEPTH_MODES))
+    # the depth range is DepthToImage's: checked by its check_depth_range (validate calls it), in its words
+    min_depth: float = _key("depth clipped below this (m)", rule=f"in [0, {MAX_DEPTH_LIMIT:g}]")
+    max_depth: float = _key("depth clipped above this (m)", rule=f"> min_depth, at most {MAX_DEPTH_LIMIT:g}")
     size: Optional[List[int]] = _key("[height, width] the depth image is resized to; null: the camera's size",
-                                     "null or two integers >= 1")
+                                     Check(lambda v: v is None or _ints_at_least_1(2, "")(v),
+                                           "null or two integers >= 1"))
 
 
 @dataclass
 class EnvConfig:
-    frames: int = _key("depth frames stacked into one observation (paper: 6)", ">= 1")
+    frames: int = _key("depth frames stacked into one observation (paper: 6)", at_least(1))
     image: ImageConfig = field(default_factory=ImageConfig)
     depth_noise: Optional[Dict[str, Any]] = _key(
-        "DepthNoise arguments (monocular-estimator-like depth); null: exact depth", "null or a mapping")
-    num_envs: Optional[int] = _key("drones flown side by side in one env; null: one drone", "null or >= 1")
-    num_workers: int = _key("> 1: that many env processes, each with num_envs drones", ">= 1")
+        "DepthNoise arguments (monocular-estimator-like depth); null: exact depth", rule="null or a mapping")
+    num_envs: Optional[int] = _key("drones flown side by side in one env; null: one drone", optional(at_least(1)))
+    num_workers: int = _key("> 1: that many env processes, each with num_envs drones", at_least(1))
     parallel: bool = _key("num_workers > 1 in processes (ParallelEnv) or in this one (SerialEnv)")
     env: Dict[str, Any] = _key("the simulator's settings (vertinav/envs/config.py), checked by the simulator")
 
 
 @dataclass
 class NetworkConfig:
-    arch: str = _key("'tsm' (temporal shift, paper Fig. 1) or 'stacked' (frames as channels)", "'tsm' or 'stacked'")
+    arch: str = _key("'tsm' (temporal shift, paper Fig. 1) or 'stacked' (frames as channels)", one_of(ARCHS))
     shift: str = _key("temporal shift: 'forward' (paper), 'bidirectional' or 'none'",
-                      "'forward', 'bidirectional' or 'none' ('none' with arch=stacked)")
-    channels: List[int] = _key("widths of the three conv layers", "three integers >= 1")
-    hidden: int = _key("width of the dueling head's hidden layer", ">= 1")
-    norm: str = _opt("none", "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
-                     "'none' or 'layer'")
-    geometry: str = _opt("stride2", "the convolutions' kernels and strides: 'stride2' (5x5, 3x3, 3x3, each stride 2) "
-                                    "or 'patch4' (4x4 stride-4 patches, 3x3, 3x3 stride 2)", "'stride2' or 'patch4'")
+                      one_of(SHIFTS, "'none' with arch=stacked"))
+    channels: List[int] = _key("widths of the three conv layers", _ints_at_least_1(3, "three integers >= 1"))
+    hidden: int = _key("width of the dueling head's hidden layer", at_least(1))
+    norm: str = _opt(NORMS[0], "'none' (paper) or 'layer': LayerNorm before every ReLU (PQN, Gallici et al. 2024)",
+                     one_of(NORMS))
+    geometry: str = _opt(next(iter(GEOMETRIES)), "the convolutions' kernels and strides: 'stride2' (5x5, 3x3, 3x3, "
+                         "each stride 2) or 'patch4' (4x4 stride-4 patches, 3x3, 3x3 stride 2)", one_of(GEOMETRIES))
 
 
 @dataclass
 class LossConfig:
-    gamma: float = _key("discount factor", "in [0, 1]")
-    tau: float = _key("soft target update factor (Eq. 6)", "in (0, 1]")
+    gamma: float = _key("discount factor", interval(0, 1))
+    tau: float = _key("soft target update factor (Eq. 6)", interval(0, 1, low_open=True))
     target_update: str = _key("'soft' (Eq. 6, every step) or 'hard' (copy every hard_update_period)",
-                              "'soft' or 'hard'")
-    hard_update_period: int = _key("gradient steps between hard target copies", ">= 1")
-    loss_function: str = _key("TD loss: 'smooth_l1' (Huber), 'l2' or 'l1'", "'smooth_l1', 'l2' or 'l1'")
-    n_steps: int = _key("n-step returns (1: the paper's one-step target, Eq. 5)", ">= 1")
-    impl: str = _opt("torchrl", "what computes the loss: 'torchrl' (TorchRL's DQNLoss) or 'direct' (the same loss "
-                                "from the tensors, vertinav.objectives.direct; equal to 1e-6)", "'torchrl' or 'direct'")
+                              one_of(TARGET_UPDATES))
+    hard_update_period: int = _key("gradient steps between hard target copies", at_least(1))
+    loss_function: str = _key("TD loss: 'smooth_l1' (Huber), 'l2' or 'l1'", one_of(LOSS_FUNCTIONS))
+    n_steps: int = _key("n-step returns (1: the paper's one-step target, Eq. 5)", at_least(1))
+    impl: str = _opt(LOSS_IMPLS[0], "what computes the loss: 'torchrl' (TorchRL's DQNLoss) or 'direct' (the same "
+                     "loss from the tensors, vertinav.objectives.direct; equal to 1e-6)", one_of(LOSS_IMPLS))
 
 
 @dataclass
 class OptimConfig:
-    lr: float = _key("Adam learning rate", "> 0 and finite")
-    max_grad_norm: float = _key("gradient norm clip", "> 0")
-    batch_size: int = _key("transitions per gradient step", ">= 1")
-    updates_per_batch: int = _key("gradient steps per collected batch", ">= 1")
+    lr: float = _key("Adam learning rate", above(0, finite=True))
+    max_grad_norm: float = _key("gradient norm clip", above(0))
+    batch_size: int = _key("transitions per gradient step", at_least(1))
+    updates_per_batch: int = _key("gradient steps per collected batch", at_least(1))
     reset_interval: int = _opt(0, "gradient steps between shrink-and-perturb resets of the online network (BBF); "
-                                  "0: none", ">= 0")
+                                  "0: none", at_least(0))
     reset_shrink: float = _opt(0.5, "the resets' shrink factor a: theta <- a theta + (1 - a) fresh init (0: full reset)",
-                               "in [0, 1]")
+                               interval(0, 1))
 
 
 @dataclass
 class AugmentConfig:
     random_shift: int = _opt(0, "DrQ random shift of each sampled depth stack, up to this many pixels each way; "
-                                "0: none", ">= 0")
+                                "0: none", at_least(0))
 
 
 @dataclass
 class CollectorConfig:
-    total_frames: int = _key("frames (drone steps) of the whole run", ">= 1")
-    frames_per_batch: int = _key("frames collected between learning phases",
-                                 ">= 1, a multiple of the drones (env.num_envs x env.num_workers)")
-    init_random_frames: int = _key("frames of random actions before the first gradient step", ">= 0")
-    eps_init: float = _key("epsilon at the start of the annealing", "in [0, 1]")
-    eps_end: float = _key("epsilon after annealing_frames", "in [0, 1]")
-    annealing_frames: int = _key("frames over which epsilon anneals linearly", ">= 1")
-    backend: str = _opt("local", "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray "
-                                 "(docs/scale-out.md)", "'local' or 'ray'")
-    num_collectors: int = _opt(2, "remote collectors (backend ray)", ">= 1")
-    sync: bool = _opt(True, "backend ray: every batch holds an equal share of each collector (needed by n-step returns)")
-    prefetch: bool = _opt(False, "backend ray, sync: collect the next batch while the learner learns from this one "
-                                 "(each batch with the weights of one batch earlier; docs/scale-out.md)")
-    weight_update_interval: int = _opt(1, "backend ray: batches a collector collects with one set of the learner's "
-                                          "weights", ">= 1")
-    num_cpus: float = _opt(1.0, "backend ray: CPUs reserved per collector", ">= 0")
-    num_gpus: float = _opt(0.0, "backend ray: GPUs reserved per collector", ">= 0")
-    memory: Optional[int] = _opt(None, "backend ray: bytes reserved per collector; null: no reservation")
+    total_frames: int = _key("frames (drone steps) of the whole run", at_least(1))
+    frames_per_batch: int = _key("frames collected between learning phases", at_least(1),
+                                 rule=">= 1, a multiple of the drones (env.num_envs x env.num_workers)")
+    init_random_frames: int = _key("frames of random actions before the first gradient step", at_least(0))
+    eps_init: float = _key("epsilon at the start of the annealing", interval(0, 1))
+    eps_end: float = _key("epsilon after annealing_frames", interval(0, 1))
+    annealing_frames: int = _key("frames over which epsilon anneals linearly", at_least(1))
+    backend: str = _opt(BACKENDS[0], "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray "
+                                     "(docs/scale-out.md)", one_of(BACKENDS))
+    # the Ray keys: their defaults are the collectors' own (vertinav.training.collectors.RAY_DEFAULTS)
+    num_collectors: int = _opt(RAY_DEFAULTS["num_collectors"], "remote collectors (backend ray)", at_least(1))
+    sync: bool = _opt(RAY_DEFAULTS["sync"], "backend ray: every batch holds an equal share of each collector (needed "
+                      "by n-step returns)")
+    prefetch: bool = _opt(RAY_DEFAULTS["prefetch"], "backend ray, sync: collect the next batch while the learner "
+                          "learns from this one (each batch with the weights of one batch earlier; docs/scale-out.md)")
+    weight_update_interval: int = _opt(RAY_DEFAULTS["weight_update_interval"], "backend ray: batches a collector "
+                                       "collects with one set of the learner's weights", at_least(1))
+    num_cpus: float = _opt(RAY_DEFAULTS["num_cpus"], "backend ray: CPUs reserved per collector", at_least(0))
+    num_gpus: float = _opt(RAY_DEFAULTS["num_gpus"], "backend ray: GPUs reserved per collector", at_least(0))
+    memory: Optional[int] = _opt(RAY_DEFAULTS["memory"], "backend ray: bytes reserved per collector; null: no "
+                                 "reservation")
 
 
 @dataclass
 class BufferConfig:
-    size: int = _key("replay buffer capacity (transitions)", ">= optim.batch_size")
+    size: int = _key("replay buffer capacity (transitions)", at_least(1), rule=">= optim.batch_size")
 
 
 @dataclass
 class LoggerConfig:
-    backend: str = _key("'csv' (run_dir/logs/scalars/*.csv) or 'tensorboard'", "'csv' or 'tensorboard'")
-    log_interval: int = _key("frames between logged scalars", ">= 1")
-    eval_interval: int = _key("frames between greedy evaluations; 0: none", ">= 0")
+    backend: str = _key("'csv' (run_dir/logs/scalars/*.csv) or 'tensorboard'", one_of(("csv", "tensorboard")))
+    log_interval: int = _key("frames between logged scalars", at_least(1))
+    eval_interval: int = _key("frames between greedy evaluations; 0: none", at_least(0))
     eval_map: str = _key("map of the greedy evaluation (a validation map: neither the training maze nor a test map)",
-                         "a map name or path, not a test, generalisation or training map")
-    eval_episodes: int = _key("greedy trials per evaluation", ">= 1")
-    eval_max_steps: int = _key("step cap of an evaluation trial", ">= 1")
+                         Check(lambda v: bool(v) and _is_validation_map(v),
+                               "a map name or path, not a test, generalisation or training map"))
+    eval_episodes: int = _key("greedy trials per evaluation", at_least(1))
+    eval_max_steps: int = _key("step cap of an evaluation trial", at_least(1))
 
 
 @dataclass
 class CheckpointConfig:
-    interval: int = _key("frames between checkpoints (and snapshots)", ">= 1")
-    interval_minutes: float = _key("minutes between checkpoints besides the frame interval; inf: none", "> 0")
+    interval: int = _key("frames between checkpoints (and snapshots)", at_least(1))
+    interval_minutes: float = _key("minutes between checkpoints besides the frame interval; inf: none", above(0))
     snapshots: bool = _key("keep slim weights of every frame interval in run_dir/snapshots")
     save_buffer: bool = _key("also dump the replay buffer with each checkpoint (exact resume; large)")
     resume: bool = _key("continue from run_dir/checkpoint.pt when it exists")
     overwrite: bool = _key("with resume=false: delete the run's checkpoint, snapshots and logs and start over")
     init_from: Optional[str] = _key("start from another checkpoint's weights (fine-tuning); null: none",
-                                    "null or a checkpoint file")
+                                    rule="null or a checkpoint file")
 
 
 @dataclass
 class TrainConfig:
-    name: str = _key("the run's name: run_dir is runs/<name>", "a non-empty name without '..'")
-    seed: int = _key("seed of weights, exploration, replay sampling and the env", "in [0, 2^31)")
-    threads: int = _key("torch threads of the learner", ">= 1")
+    name: str = _key("the run's name: run_dir is runs/<name>",
+                     Check(lambda v: bool(v) and ".." not in Path(v).parts and not Path(v).is_absolute(),
+                           "a non-empty name without '..'"))
+    seed: int = _key("seed of weights, exploration, replay sampling and the env",
+                     Check(lambda v: _is_num(v) and 0 <= v < 2**31, "in [0, 2^31)"))
+    threads: int = _key("torch threads of the learner", at_least(1))
     device: str = _opt("cpu", "where the learner and the policy's inference run; env stepping stays on the CPU "
-                       "cores (docs/training.md, 'On a GPU')", "'cpu', 'cuda' or 'cuda:N', a device this machine has")
+                       "cores (docs/training.md, 'On a GPU')", _DEVICE)
     env: EnvConfig = field(default_factory=EnvConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -176,7 +219,8 @@ class TrainConfig:
     buffer: BufferConfig = field(default_factory=BufferConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
-    run_dir: str = _key("where the run writes (checkpoint, snapshots, logs, config)", "a non-empty path")
+    run_dir: str = _key("where the run writes (checkpoint, snapshots, logs, config)",
+                        Check(lambda v: bool(v), "a non-empty path"))
 
 
 SCHEMA_GROUP, SCHEMA_NAME = "schema", "d3qn"
@@ -297,99 +341,13 @@ def check_overrides(overrides: list[str]) -> None:
 
 
 # ------------------------------------------------------------------------------------ range rules
-def _num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _gt(lo) -> Callable:
-    return lambda v: _num(v) and v > lo
-
-
-def _ge(lo) -> Callable:
-    return lambda v: _num(v) and v >= lo
-
-
-def _unit(v) -> bool:
-    return _num(v) and 0.0 <= v <= 1.0
-
-
-def _one_of(*choices) -> Callable:
-    return lambda v: v in choices
-
-
-RULES: dict[str, Callable[[Any], bool]] = {
-    "seed": lambda v: _num(v) and 0 <= v < 2**31,
-    "threads": _ge(1),
-    "device": lambda v: isinstance(v, str) and re.fullmatch(r"cpu|cuda(:[0-9]+)?", v) is not None,
-    "env.frames": _ge(1),
-    "env.image.mode": _one_of("scale", "invert"),
-    "env.image.min_depth": lambda v: _num(v) and math.isfinite(v) and v >= 0,
-    "env.image.size": lambda v: v is None or (len(v) == 2 and all(_num(x) and x >= 1 for x in v)),
-    "env.num_envs": lambda v: v is None or _ge(1)(v),
-    "env.num_workers": _ge(1),
-    "network.arch": _one_of("tsm", "stacked"),
-    "network.shift": _one_of("forward", "bidirectional", "none"),
-    "network.channels": lambda v: len(v) == 3 and all(_num(x) and x >= 1 for x in v),
-    "network.hidden": _ge(1),
-    "network.norm": _one_of("none", "layer"),
-    "network.geometry": _one_of("stride2", "patch4"),
-    "loss.gamma": _unit,
-    "loss.tau": lambda v: _num(v) and 0.0 < v <= 1.0,
-    "loss.target_update": _one_of("soft", "hard"),
-    "loss.hard_update_period": _ge(1),
-    "loss.loss_function": _one_of("smooth_l1", "l2", "l1"),
-    "loss.n_steps": _ge(1),
-    "loss.impl": _one_of("torchrl", "direct"),
-    "optim.lr": lambda v: _num(v) and math.isfinite(v) and v > 0,
-    "optim.max_grad_norm": _gt(0),
-    "optim.batch_size": _ge(1),
-    "optim.updates_per_batch": _ge(1),
-    "optim.reset_interval": _ge(0),
-    "optim.reset_shrink": _unit,
-    "augment.random_shift": _ge(0),
-    "collector.total_frames": _ge(1),
-    "collector.frames_per_batch": _ge(1),
-    "collector.init_random_frames": _ge(0),
-    "collector.eps_init": _unit,
-    "collector.eps_end": _unit,
-    "collector.annealing_frames": _ge(1),
-    "collector.backend": _one_of("local", "ray"),
-    "collector.num_collectors": _ge(1),
-    "collector.weight_update_interval": _ge(1),
-    "collector.num_cpus": _ge(0),
-    "collector.num_gpus": _ge(0),
-    "buffer.size": _ge(1),
-    "logger.backend": _one_of("csv", "tensorboard"),
-    "logger.log_interval": _ge(1),
-    "logger.eval_interval": _ge(0),
-    "logger.eval_map": lambda v: bool(v) and _is_validation_map(v),
-    "logger.eval_episodes": _ge(1),
-    "logger.eval_max_steps": _ge(1),
-    "checkpoint.interval": _ge(1),
-    "checkpoint.interval_minutes": _gt(0),
-    "name": lambda v: bool(v) and ".." not in Path(v).parts and not Path(v).is_absolute(),
-    "run_dir": lambda v: bool(v),
-}
-
-
-def _is_validation_map(name) -> bool:
-    from vertinav.eval.splits import check_validation_maps
-
-    try:
-        check_validation_maps([str(name)])
-    except ValueError:
-        return False
-    return True
+#: the schema's own rules, by dotted key: the ``check`` of each field that has one
+RULES: dict[str, Check] = {key: meta["check"] for key, (_, meta) in schema_keys().items() if meta.get("check")}
 
 
 def _clip(text: str, n: int = 60) -> str:
     """At most ``n`` characters of what the user typed (a long value is not echoed whole)."""
     return text if len(text) <= n else text[: n - 3] + "..."
-
-
-def _short(value) -> str:
-    text = repr(value) if isinstance(value, str) else str(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def validate(cfg) -> None:
@@ -418,21 +376,18 @@ def validate(cfg) -> None:
         raise ConfigError("\n".join(errors))
     for key, ok in RULES.items():
         value = get(key)
-        try:
-            good = ok(value)
-        except TypeError:
-            good = False
-        if not good:
-            errors.append(f"{key}={_short(value)}: must be {keys[key][1]['rule']}")
+        if not ok(value):
+            errors.append(f"{key}={short(value)}: must be {keys[key][1]['rule']}")
 
     def check(good: bool, message: str):
         if not good:
             errors.append(message)
 
     image, env = plain["env"]["image"], plain["env"]
-    if _num(image["min_depth"]) and _num(image["max_depth"]):
-        check(image["max_depth"] > image["min_depth"] and math.isfinite(image["max_depth"]),
-              f"env.image.max_depth={image['max_depth']}: must be > env.image.min_depth ({image['min_depth']})")
+    try:  # the transform's own rule of the depth range
+        check_depth_range("env.image", image["min_depth"], image["max_depth"])
+    except BaseConfigError as err:
+        errors.append(str(err))
     flight_only = (env.get("env") or {}).get("flight_only") if isinstance(env.get("env"), dict) else None
     check(not flight_only, f"env.env.flight_only={flight_only!r}: evaluation's simulator "
                            "(no Lidar read, every reward 0) cannot train; leave it false")
@@ -440,17 +395,15 @@ def validate(cfg) -> None:
     check(not (net["arch"] == "stacked" and net["shift"] != "none"),
           f"network.shift={net['shift']!r}: must be 'none' with network.arch='stacked' (no temporal shift)")
     batch, size = plain["optim"]["batch_size"], plain["buffer"]["size"]
-    if _num(batch) and _num(size) and batch >= 1 and size >= 1:
+    if _is_num(batch) and _is_num(size) and batch >= 1 and size >= 1:
         check(size >= batch, f"buffer.size={size}: must be >= optim.batch_size ({batch})")
-    drones = (env["num_envs"] or 1) * env["num_workers"] if _ge(1)(env["num_workers"]) and \
-        (env["num_envs"] is None or _ge(1)(env["num_envs"])) else None
+    drones = (env["num_envs"] or 1) * env["num_workers"] if RULES["env.num_workers"](env["num_workers"]) and \
+        RULES["env.num_envs"](env["num_envs"]) else None
     fpb = plain["collector"]["frames_per_batch"]
-    if drones and _ge(1)(fpb):
+    if drones and RULES["collector.frames_per_batch"](fpb):
         check(fpb % drones == 0, f"collector.frames_per_batch={fpb}: must be a multiple of the drones flown "
                                  f"(env.num_envs x env.num_workers = {drones})")
     errors += _device_errors(plain)
-    from vertinav.training.collectors import collector_settings
-
     try:  # the backend's own rules (Ray keys, prefetch), before the envs are built
         collector_settings(plain["collector"])
     except ValueError as err:
@@ -496,7 +449,7 @@ def _memory_errors(plain: dict) -> list[str]:
     camera = {**sim_config.DEFAULT_ENV_CONFIG["camera"], **((env.get("env") or {}).get("camera") or {})}
     h, w = env["image"]["size"] or (camera.get("height"), camera.get("width"))
     side = getattr(sim_config, "MAX_CAMERA_SIDE", math.inf)
-    if not (_num(h) and _num(w)) or max(h, w) > side:
+    if not (_is_num(h) and _is_num(w)) or max(h, w) > side:
         return []  # the simulator names a bad or oversized camera
     per_transition = 2 * int(env["frames"]) * int(h) * int(w)  # uint8 observation and next observation
     need = per_transition * int(plain["buffer"]["size"])
@@ -547,7 +500,7 @@ def training_differences(saved: dict, now: dict) -> list[str]:
     unset = object()
 
     def show(value):
-        return "<unset>" if value is unset else _short(value)
+        return "<unset>" if value is unset else short(value)
 
     diffs = []
     for key in sorted(set(a) | set(b)):
