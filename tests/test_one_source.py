@@ -1,0 +1,254 @@
+"""One home per setting: the training schema against the modules it configures, and no import circles.
+
+The schema (``vertinav/training/config.py``) and the recipe (``recipes/config/d3qn.yaml``) configure the
+network (``TSMQNetwork``), the loss (``make_d3qn_loss``), the depth transform (``DepthToImage``), the
+env factory (``make_env``'s ``DEFAULT_PIPELINE``) and the collectors. A default or an allowed value
+written in two places drifts apart; these tests fail when one does.
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+from dataclasses import fields, is_dataclass
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from vertinav.envs.factory import DEFAULT_PIPELINE
+from vertinav.envs.transforms import DEPTH_MODES, MAX_DEPTH, MIN_DEPTH, DepthToImage
+from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS, StackedFramesQNetwork, TSMQNetwork
+from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES, make_d3qn_loss
+from vertinav.objectives.direct import LOSS_IMPLS
+from vertinav.training import config
+from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# schema key -> the allowed values as the module that acts on them defines them
+OWNED_CHOICES = {
+    "env.image.mode": DEPTH_MODES,
+    "network.arch": ARCHS,
+    "network.shift": SHIFTS,
+    "network.norm": NORMS,
+    "network.geometry": tuple(GEOMETRIES),
+    "loss.target_update": TARGET_UPDATES,
+    "loss.loss_function": LOSS_FUNCTIONS,
+    "loss.impl": LOSS_IMPLS,
+    "collector.backend": BACKENDS,
+}
+# choices no other module of the library defines: TorchRL's logger names, which the schema alone lists
+SCHEMA_CHOICES = {"logger.backend"}
+
+# schema section -> the callables whose keyword arguments are that section's keys
+CONFIGURED = {
+    "network": (TSMQNetwork, StackedFramesQNetwork),
+    "loss": (make_d3qn_loss,),
+    "env.image": (DepthToImage,),
+}
+# arguments whose library default is deliberately not the recipe's value, and why
+NOT_THE_RECIPES = {
+    # None: no resize, the camera's own size (the library's env flies any camera); the recipe resizes its
+    # 36 x 48 camera to 24 x 32, and the network's default frame size is that (checked below)
+    "env.image.size",
+}
+
+
+def _recipe() -> dict:
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
+        return OmegaConf.to_container(compose("d3qn"), resolve=True)
+
+
+def _get(tree: dict, key: str):
+    for part in key.split("."):
+        tree = tree[part]
+    return tree
+
+
+def _defaults(fn) -> dict:
+    return {name: p.default for name, p in inspect.signature(fn).parameters.items()
+            if p.default is not inspect.Parameter.empty}
+
+
+def _same(a, b) -> bool:
+    """Equal values; a list equals a tuple of the same items, a bool only the same bool (not 0 or 1)."""
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    return a == b
+
+
+def test_every_choice_of_the_schema_comes_from_the_module_that_owns_it():
+    with_choices = {k for k, (_, meta) in config.schema_keys().items()
+                    if meta.get("check") is not None and meta["check"].choices is not None}
+    assert with_choices == set(OWNED_CHOICES) | SCHEMA_CHOICES
+    for key, owned in OWNED_CHOICES.items():
+        check = config.RULES[key]
+        assert check.choices == tuple(owned), key
+        for value in owned:  # the rule text of --help names every allowed value
+            assert repr(value) in config.schema_keys()[key][1]["rule"], (key, value)
+        assert not check("not-" + owned[0]), key
+
+
+def test_the_schema_defaults_are_the_modules_defaults():
+    """A key with a default of its own in the schema (``_opt``) has the default of the argument it sets."""
+    own = config.schema_defaults()
+    for section, callables in CONFIGURED.items():
+        for fn in callables:
+            for name, default in _defaults(fn).items():
+                if f"{section}.{name}" in own:
+                    assert _same(own[f"{section}.{name}"], default), (section, name, fn)
+    for key, default in RAY_DEFAULTS.items():
+        assert _same(own[f"collector.{key}"], default), key
+    assert own["collector.backend"] == BACKENDS[0] and own["loss.impl"] == LOSS_IMPLS[0]
+
+
+def test_the_recipe_is_the_modules_defaults():
+    """The recipe sets what the library does by default: a module built without arguments is the recipe's."""
+    recipe = _recipe()
+    checked = []
+    for section, callables in CONFIGURED.items():
+        values = _get(recipe, section)
+        for fn in callables:
+            defaults = _defaults(fn)
+            for name, value in values.items():
+                if name in defaults and f"{section}.{name}" not in NOT_THE_RECIPES:
+                    assert _same(value, defaults[name]), (section, name, fn, value, defaults[name])
+                    checked.append(f"{section}.{name}")
+    assert {"network.channels", "network.hidden", "network.shift", "network.norm", "loss.gamma", "loss.tau",
+            "loss.target_update", "loss.hard_update_period", "loss.loss_function", "env.image.min_depth",
+            "env.image.max_depth", "env.image.mode"} <= set(checked)
+    # the network's frame size and stack are the image the recipe's pipeline makes
+    net = _defaults(TSMQNetwork)
+    assert [net["height"], net["width"]] == recipe["env"]["image"]["size"]
+    assert net["frames"] == recipe["env"]["frames"] == DEFAULT_PIPELINE["frames"]
+    assert _defaults(StackedFramesQNetwork)["frames"] == net["frames"]
+    # the depth range has one default, the transform's, which the env factory takes
+    assert (recipe["env"]["image"]["min_depth"], recipe["env"]["image"]["max_depth"]) == (MIN_DEPTH, MAX_DEPTH)
+    image = DEFAULT_PIPELINE["image"]
+    assert (image["min_depth"], image["max_depth"], image["mode"]) == (MIN_DEPTH, MAX_DEPTH,
+                                                                      _defaults(DepthToImage)["mode"])
+
+
+def test_the_schema_has_the_env_factorys_keys():
+    """``env`` of the schema is ``make_env``'s config: the same keys, the image's too."""
+    def names(cls):
+        assert is_dataclass(cls)
+        return {f.name for f in fields(cls)}
+
+    assert names(config.EnvConfig) == set(DEFAULT_PIPELINE)
+    assert names(config.ImageConfig) == set(DEFAULT_PIPELINE["image"])
+
+
+# ------------------------------------------------------------------------------------- import circles
+PACKAGE = ROOT / "vertinav"
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+        (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _imports(tree: ast.AST, module: str, is_package: bool, known: set[str], top_level_only: bool):
+    """The library modules ``module`` imports: ``from a.b import c`` is ``a.b.c`` where that is a module, else
+    ``a.b``; relative imports are resolved; ``if TYPE_CHECKING:`` blocks are left out (never run)."""
+    out = set()
+
+    def target(name: str) -> str | None:
+        while name and name not in known:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    def visit(node, nested: bool):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and _is_type_checking(child):
+                continue
+            inner = nested or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+            if top_level_only and inner:
+                continue
+            if isinstance(child, ast.Import):
+                out.update(t for t in (target(a.name) for a in child.names) if t)
+            elif isinstance(child, ast.ImportFrom):
+                if child.level:
+                    base = module if is_package else module.rpartition(".")[0]
+                    for _ in range(child.level - 1):
+                        base = base.rpartition(".")[0]
+                    base = f"{base}.{child.module}" if child.module else base
+                else:
+                    base = child.module or ""
+                for a in child.names:
+                    t = target(f"{base}.{a.name}") or target(base)
+                    if t:
+                        out.add(t)
+            visit(child, inner)
+
+    visit(tree, False)
+    out.discard(module)
+    return out
+
+
+def import_graph(top_level_only: bool = False) -> dict[str, set[str]]:
+    files = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    known = set(files)
+    return {name: _imports(ast.parse(path.read_text()), name, path.name == "__init__.py", known, top_level_only)
+            for name, path in files.items()}
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def strong(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return sorted(found)
+
+
+def test_the_circle_finder_finds_a_circle():
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert circles({"a": {"b"}, "b": set()}) == []
+    src = "from . import b\ndef f():\n    from .c import x\n"
+    known = {"p", "p.a", "p.b", "p.c"}
+    assert _imports(ast.parse(src), "p.a", False, known, False) == {"p.b", "p.c"}
+    assert _imports(ast.parse(src), "p.a", False, known, True) == {"p.b"}
+
+
+def test_no_import_circles_at_module_level():
+    """What runs at import: no two modules of vertinav/ need each other loaded first."""
+    assert circles(import_graph(top_level_only=True)) == []
+
+
+def test_no_import_circles_counting_function_level_imports():
+    """A circle closed by an import inside a function is still two modules that need each other (the
+    import only runs later): the picture counts it too, so this test does."""
+    assert circles(import_graph()) == []
