@@ -435,8 +435,8 @@ def test_a_read_only_run_dir_is_one_line_fresh_and_on_resume(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------- every recipe
-RECIPES = ["sweep", "export_policy", "seed_table", "validation_table", "plot_training", "make_pictures",
-           "learning_curves"]
+RECIPES = ["sweep", "export_policy", "tables", "plots", "make_pictures"]
+HYDRA_RECIPES = ("tables", "plots")  # @hydra.main: the error comes from the task, after the typed config
 
 
 @pytest.mark.parametrize("name", RECIPES)
@@ -452,10 +452,13 @@ def test_every_recipe_ends_os_errors_and_ctrl_c_in_one_line(name, error, status,
         raise error
 
     module = load_script(f"recipes/{name}.py")
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", fail)
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", fail)
+    if name not in HYDRA_RECIPES:
+        monkeypatch.setattr(argparse.ArgumentParser, "parse_args", fail)
+        monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", fail)
     if name == "sweep":
         monkeypatch.setattr(module, "parse_args", fail)
+    if name in HYDRA_RECIPES:
+        monkeypatch.setattr(module, "validate", fail)
     with pytest.raises(SystemExit) as exit_:
         module.main([])
     assert exit_.value.code == status
