@@ -1,6 +1,6 @@
 """Pictures for the README and docs: every map from above, and depth frames.
 
-    python recipes/make_pictures.py [--out runs/pictures]   # --out docs/images refreshes the committed ones
+    python recipes/make_pictures.py [out=runs/pictures]   # out=docs/images refreshes the committed ones
 
 Depth frames are taken in the training maze at start poses in front of a low
 bar and a high bar, at the default resolution and at 128x160; with
@@ -9,8 +9,10 @@ bar and a high bar, at the default resolution and at 128x160; with
 
 from __future__ import annotations
 
-import argparse
+import sys
 from pathlib import Path
+
+import hydra
 
 import matplotlib
 
@@ -20,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from vertinav.cli import one_line_errors  # noqa: E402
 from vertinav.envs import NavSimulator  # noqa: E402
 from vertinav.envs.mapviz import save_map_picture  # noqa: E402
+from vertinav.eval.config import ConfigError, check_command_line, validate  # noqa: E402
 
 
 def depth_figure(out: Path):
@@ -59,18 +62,8 @@ def rgb_figure(out: Path):
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
-    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
-    with one_line_errors("make_pictures"):
-        return run(argv)
-
-
-def run(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="runs/pictures", help="folder (docs/images: the committed pictures)")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
+def run(cfg: dict) -> int:
+    out = Path(cfg["out"])
     out.mkdir(parents=True, exist_ok=True)
     for name in ("train", "map_a", "map_b", "map_c", "procedural:7"):
         save_map_picture(name, str(out / f"map_{name.replace(':', '_')}.png"))
@@ -80,5 +73,24 @@ def run(argv=None) -> int:
     return 0
 
 
+CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe also runs loaded as a file
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="make_pictures", version_base="1.3")
+def hydra_main(cfg) -> None:
+    """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
+    one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
+    with one_line_errors("make_pictures", extra=(ConfigError,)):
+        run(validate("make_pictures", cfg))
+
+
+def main(argv=None) -> None:
+    """``argv``: the overrides (default: ``sys.argv[1:]``); a bad key or value ends in one line."""
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    check_command_line("make_pictures", sys.argv[1:])  # unknown key ("did you mean"), wrong type: before Hydra
+    hydra_main()
+
+
 if __name__ == "__main__":
-    main()  # errors end the process with their own status
+    main()

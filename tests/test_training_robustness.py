@@ -436,7 +436,7 @@ def test_a_read_only_run_dir_is_one_line_fresh_and_on_resume(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------- every recipe
 RECIPES = ["sweep", "export_policy", "tables", "plots", "make_pictures"]
-HYDRA_RECIPES = ("tables", "plots")  # @hydra.main: the error comes from the task, after the typed config
+HYDRA_RECIPES = ("tables", "plots", "make_pictures")  # @hydra.main: the error comes from the task, after the typed config
 
 
 @pytest.mark.parametrize("name", RECIPES)
@@ -468,7 +468,7 @@ def test_every_recipe_ends_os_errors_and_ctrl_c_in_one_line(name, error, status,
 def test_a_recipe_writing_under_a_file_is_one_line(tmp_path, capsys):
     (tmp_path / "file").write_text("")
     with pytest.raises(SystemExit) as exit_:
-        load_script("recipes/make_pictures.py").main(["--out", str(tmp_path / "file" / "pictures")])
+        load_script("recipes/make_pictures.py").main([f"out={tmp_path / 'file' / 'pictures'}"])
     assert exit_.value.code == 2
     assert capsys.readouterr().err == f"error: not a directory: {tmp_path / 'file' / 'pictures'}\n"
 

@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 from vertinav.checks import Check, ConfigError, at_least, one_of
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
-           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "SCHEMAS"]
+           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
 REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
@@ -276,6 +276,13 @@ class PlotsConfig:
     labels: Optional[List[str]] = setting(None, "runs: a legend label per run; null: reward and seed")
 
 
+@dataclass
+class PicturesConfig:
+    out: str = setting("runs/pictures", "the folder the pictures go to (docs/images: the committed pictures)")
+
+
+register("make_pictures", PicturesConfig,
+         "Pictures for the README and docs: python recipes/make_pictures.py [out=DIR]")
 register("tables", TablesConfig,
          "Tables from flown trials: python recipes/tables.py mode=MODE inputs=[TRIALS.csv,...] out=DIR [KEY=VALUE ...]",
          ["Modes: validation (vertinav/eval/validation_table.py; needs candidates), tuning (vertinav/eval/tuning.py),",
