@@ -184,7 +184,11 @@ def summarise(values) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from vertinav.eval.config import SCHEMAS, check_overrides, help_text
+    from vertinav.eval.config import ConfigError as KeyError_
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=help_text("evaluate", hydra=False))  # every key, its type and rule
     ap.add_argument("--config", default=None, help="an evaluation config file (default: recipes/config/evaluate.yaml)")
     ap.add_argument("--config-name", default=None, help="an evaluation config in recipes/config, e.g. table1")
     ap.add_argument("--quick", action="store_true", help="2 trials per map and method, 60 s cap, no recordings")
@@ -199,6 +203,11 @@ def main(argv=None):
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
                        "- evaluate\n" in p.read_text() or "\nrole: " in p.read_text())
         raise SystemExit(f"no evaluation config {args.config_name!r} in {CONFIG_DIR}; known: {known}")
+    if config.resolve().parent == CONFIG_DIR.resolve():  # a named config: its keys are the schema's
+        try:  # a mistyped key gets "did you mean"
+            check_overrides(SCHEMAS["evaluate"][0], overrides, "evaluate", types=False)  # check_config: values
+        except KeyError_ as err:
+            raise SystemExit(f"evaluation config: {err}") from None
     short = {}  # the short forms go first: an explicit override (generalisation.trials=2) still wins
     if args.quick:
         short.update(QUICK)

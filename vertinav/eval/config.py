@@ -24,7 +24,8 @@ from omegaconf import OmegaConf
 from vertinav.checks import Check, ConfigError, at_least, one_of
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
-           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "SCHEMAS"]
+           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
+           "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
 REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
@@ -107,11 +108,11 @@ def _clip(text: str, n: int = 60) -> str:
 
 
 # ---------------------------------------------------------------------------------- the command line
-def check_overrides(cls, overrides: list[str], prog: str) -> None:
+def check_overrides(cls, overrides: list[str], prog: str, types: bool = True) -> None:
     """Command-line overrides against ``cls``, before Hydra composes anything.
 
-    A key the schema does not have is a :class:`ConfigError` with "did you mean"; a value of the wrong
-    type names the key and its type. Keys under a free-form mapping and ``hydra.*`` pass through.
+    A key the schema does not have is a :class:`ConfigError` with "did you mean"; with ``types``, a value of
+    the wrong type names the key and its type. Keys under a free-form mapping and ``hydra.*`` pass through.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf.errors import OmegaConfBaseException
@@ -133,7 +134,7 @@ def check_overrides(cls, overrides: list[str], prog: str) -> None:
             what = "adds a key nothing reads" if o.is_add() or o.is_force_add() else "is not a setting of this recipe"
             raise ConfigError(f"'{_clip(o.input_line)}': {_clip(key)} {what}{suggest(cls, key)}; "
                               f"`python recipes/{prog}.py --help` lists every key")
-        if o.is_sweep_override():
+        if o.is_sweep_override() or not types:
             continue
         value = o.value()
         if isinstance(value, str) and "${" in value:
@@ -215,15 +216,19 @@ def expand_inputs(items) -> list[str]:
 
 
 # --------------------------------------------------------------------------------------------- help
-def help_text(name: str) -> str:
-    """``--help`` of a recipe: usage, then every key with its meaning, type and rule, then notes."""
+def help_text(name: str, hydra: bool = True) -> str:
+    """``--help`` of a recipe: usage, then every key with its meaning, type and rule, then notes.
+
+    ``hydra``: Hydra's help template (with the composed config and Hydra's flags); else plain text."""
     cls, usage, notes = SCHEMAS[name]
     lines = [usage, "", "Settings (KEY=VALUE; lists as [a,b], mappings as {k: v}):"]
     for key, (tp, meta) in schema_keys(cls).items():
         rule = f", {meta['rule']}" if meta.get("rule") else ""
         lines.append(f"    {key:<20} {meta['doc']} ({type_name(tp)}{rule})")
-    lines += ["", *notes, "Errors show one line; HYDRA_FULL_ERROR=1 shows the traceback.",
-              "", "Composed config (with your overrides):", "", "$CONFIG", "Hydra flags:", "$FLAGS_HELP"]
+    lines += ["", *notes, "Errors show one line; HYDRA_FULL_ERROR=1 shows the traceback."]
+    if not hydra:
+        return "\n".join(lines)
+    lines += ["", "Composed config (with your overrides):", "", "$CONFIG", "Hydra flags:", "$FLAGS_HELP"]
     return "\n".join(ln.replace("$", "$$") if not ln.startswith("$") else ln for ln in lines)
 
 
@@ -281,6 +286,43 @@ class PicturesConfig:
     out: str = setting("runs/pictures", "the folder the pictures go to (docs/images: the committed pictures)")
 
 
+_ANY_MAP = Optional[Dict[str, Any]]
+
+
+@dataclass
+class EvalConfig:
+    """recipes/evaluate.py's settings (recipes/config/evaluate.yaml and the configs that extend it).
+
+    evaluate.py checks ranges and the rules across keys itself (``check_config``); this schema gives the
+    keys, their types and their words to ``--help`` and "did you mean"."""
+    role: str = setting(REQUIRED, "test: any map; validation: refuses test maps, the training maze and "
+                        "generalisation maps", rule="'test' or 'validation'")
+    seed: int = setting(REQUIRED, "seed of the start poses and perturbations", rule="in [0, 2**32 - 1]")
+    trials: int = setting(REQUIRED, "trials per map and method", rule=">= 1")
+    maps: List[str] = setting(REQUIRED, "the maps flown: names, procedural:<seed> or map files")
+    flight_time_cap: float = setting(REQUIRED, "s of simulated flight a trial may last", rule="> 0")
+    start_noise: Dict[str, Any] = setting(REQUIRED, "trial-to-trial perturbation of the start poses {xy, z, yaw_deg}")
+    methods: Dict[str, Any] = setting(REQUIRED, "name: policy file or null (the random policy); "
+                                      "+methods.NAME=FILE adds one")
+    generalisation: _ANY_MAP = setting(None, "{seeds: [...], trials: N}: procedural maps never trained on; null: none")
+    out_dir: str = setting(REQUIRED, "where the tables, trials.csv and pictures go", rule="not inside docs/ "
+                           "(but for --config-name table1 / table1_seeds)")
+    record: Dict[str, Any] = setting(REQUIRED, "{dir, trials}: MCAP recordings of the first trials")
+    epsilon: float = setting(REQUIRED, "agents act epsilon-greedy (0: greedy)", rule="in [0, 1]")
+    depth_noise: _ANY_MAP = setting(None, "DepthNoise arguments: fly on estimator-like depth; null: none")
+    disturbance: _ANY_MAP = setting(None, "in-flight air disturbance {force_std, time_constant}; null: none")
+    threads: int = setting(REQUIRED, "torch threads when jobs = 1", rule=">= 1")
+    jobs: int = setting(REQUIRED, "(map, method) jobs flown in parallel processes", rule=">= 1")
+    seed_table: _ANY_MAP = setting(None, "{name, groups: {ROW: GROUP}, out_dir}: Table I over seeds of the methods "
+                                   "named <group>_s<seed>; null: none")
+    backend: str = setting(REQUIRED, "local: processes of this machine; ray: each job a Ray task",
+                           rule="'local' or 'ray'")
+
+
+register("evaluate", EvalConfig,
+         "Table I: python recipes/evaluate.py [--quick] [--trials N] [--maps A,B] [--no-generalisation] "
+         "[--config-name NAME | --config FILE] [KEY=VALUE ...]",
+         ["--config-name: evaluate (default), validation, table1, table1_seeds (recipes/config).", ""])
 register("make_pictures", PicturesConfig,
          "Pictures for the README and docs: python recipes/make_pictures.py [out=DIR]")
 register("tables", TablesConfig,
