@@ -16,7 +16,7 @@ Before any of that the folder is locked (``train.lock``, :class:`vertinav.traini
 until :meth:`RunDir.close`: a second run on the same ``run_dir`` is refused with the pid of the one
 that trains there. A resume also refuses a training map whose content changed since the checkpoint
 was written: the checkpoint stores a hash of each map of ``env.env.map`` (``maps``,
-:func:`vertinav.training.checkpoint.map_hashes`); a checkpoint without one has nothing to compare.
+:func:`map_hashes`); a checkpoint without one has nothing to compare.
 """
 
 from __future__ import annotations
@@ -29,12 +29,61 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from vertinav.policy import CheckpointError, load_checkpoint
-from vertinav.training.checkpoint import changed_maps, map_file, map_hashes
 from vertinav.training.config import ConfigError, training_differences
 from vertinav.training.lock import FolderLock
 from vertinav.training.replay import prune_dumps
+from vertinav.training.resume_checks import _error, _kind
 
 TRAINING_KEYS = ("loss", "optimizer", "exploration", "counters", "rng")
+
+
+# ---------------------------------------------------------------------------------------- maps
+def map_hashes(env_cfg) -> dict[str, str]:
+    """``{map as the config names it: SHA-256 of its content}`` for every training map of ``env.env.map``.
+
+    The content is the map's YAML data (a file's, by name or path) or the generated map of
+    ``procedural:<seed>``, hashed as canonical JSON: an edit of the world changes it, a comment does not.
+    """
+    import hashlib
+    import json
+
+    from vertinav.envs.maps import MAPS_DIR, NAME_RE, parse_seed, read_map_file
+
+    value = env_cfg.get("map", "train") if hasattr(env_cfg, "get") else env_cfg
+    names = [value] if isinstance(value, str) else list(value or [])
+    out = {}
+    for name in map(str, names):
+        if name.startswith("procedural:"):
+            from vertinav.envs.procedural import generate_map
+
+            data = generate_map(parse_seed(name))
+        elif name.lower().endswith((".yaml", ".yml")):
+            data = read_map_file(name)
+        elif NAME_RE.fullmatch(name) and (MAPS_DIR / f"{name}.yaml").is_file():
+            data = read_map_file(MAPS_DIR / f"{name}.yaml")
+        else:
+            continue  # an unknown map: building the env names it
+        text = json.dumps(data, sort_keys=True, default=str, separators=(",", ":"))
+        out[name] = hashlib.sha256(text.encode()).hexdigest()
+    return out
+
+
+def map_file(name: str) -> str:
+    """Where a map of ``env.env.map`` is read from (its name for ``procedural:<seed>``)."""
+    from vertinav.envs.maps import MAPS_DIR
+
+    if name.startswith("procedural:") or name.lower().endswith((".yaml", ".yml")):
+        return name
+    return str(MAPS_DIR / f"{name}.yaml")
+
+
+def changed_maps(saved, now: dict[str, str], path) -> list[str]:
+    """The maps of ``now`` whose content differs from the hashes ``saved`` in the checkpoint (none saved: none)."""
+    if saved is None:
+        return []  # a checkpoint from before maps were hashed: nothing to compare
+    if not isinstance(saved, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in saved.items()):
+        raise _error(path, "maps", f"{_kind(saved)} where this run needs {{map: sha256}}")
+    return [name for name, digest in now.items() if name in saved and saved[name] != digest]
 
 
 def _write_atomic(path: Path, text: str):
