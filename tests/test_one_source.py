@@ -23,7 +23,7 @@ from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS, Stacked
 from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES, make_d3qn_loss
 from vertinav.objectives.direct import LOSS_IMPLS
 from vertinav.training import config
-from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS
+from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, RAY_RULES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -103,6 +103,8 @@ def test_the_schema_defaults_are_the_modules_defaults():
                     assert _same(own[f"{section}.{name}"], default), (section, name, fn)
     for key, default in RAY_DEFAULTS.items():
         assert _same(own[f"collector.{key}"], default), key
+    for key, rule in RAY_RULES.items():  # the Ray keys' ranges: the collectors' own checks, not copies
+        assert config.RULES[f"collector.{key}"] is rule, key
     assert own["collector.backend"] == BACKENDS[0] and own["loss.impl"] == LOSS_IMPLS[0]
 
 

@@ -47,6 +47,8 @@ from collections.abc import Callable
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from vertinav.checks import at_least
+
 # what the recipe stores of a batch in its replay buffer
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
                ("next", "truncated")]
@@ -58,6 +60,9 @@ READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance
 BACKENDS = ("local", "ray")
 RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1.0,
                 "num_gpus": 0.0, "memory": None}
+# the Ray keys' ranges: collector_settings applies them, and the schema takes them as its fields' checks
+RAY_RULES = {"num_collectors": at_least(1), "weight_update_interval": at_least(1), "num_cpus": at_least(0),
+             "num_gpus": at_least(0)}
 
 
 def collector_settings(collector_cfg) -> dict:
@@ -77,8 +82,8 @@ def collector_settings(collector_cfg) -> dict:
                          "steps its env in this process, between learning phases)")
     if c["backend"] == "ray":
         for key in ("num_collectors", "weight_update_interval"):
-            if isinstance(c[key], bool) or not isinstance(c[key], int) or c[key] < 1:
-                raise ValueError(f"collector.{key}={c[key]!r}: must be an integer >= 1")
+            if not isinstance(c[key], int) or not RAY_RULES[key](c[key]):
+                raise ValueError(f"collector.{key}={c[key]!r}: must be an integer {RAY_RULES[key].rule}")
         for key in ("sync", "prefetch"):
             if not isinstance(c[key], bool):
                 raise ValueError(f"collector.{key}={c[key]!r}: must be true or false")
@@ -86,8 +91,8 @@ def collector_settings(collector_cfg) -> dict:
             raise ValueError("collector.prefetch=true needs collector.sync=true (asynchronous collectors collect "
                              "ahead already)")
         for key in ("num_cpus", "num_gpus"):
-            if not isinstance(c[key], (int, float)) or isinstance(c[key], bool) or c[key] < 0:
-                raise ValueError(f"collector.{key}={c[key]!r}: must be a number >= 0")
+            if not RAY_RULES[key](c[key]):
+                raise ValueError(f"collector.{key}={c[key]!r}: must be a number {RAY_RULES[key].rule}")
         if c["sync"] and int(c["frames_per_batch"]) % int(c["num_collectors"]):
             raise ValueError(f"collector.frames_per_batch={c['frames_per_batch']} must be a multiple of "
                              f"collector.num_collectors={c['num_collectors']} with collector.sync=true "

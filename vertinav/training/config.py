@@ -29,7 +29,7 @@ from vertinav.envs.transforms import DEPTH_MODES, MAX_DEPTH_LIMIT, check_depth_r
 from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS
 from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES
 from vertinav.objectives.direct import LOSS_IMPLS
-from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, collector_settings
+from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, RAY_RULES, collector_settings
 from vertinav.training.errors import ConfigError
 
 __all__ = ["ConfigError", "TrainConfig", "RESUMABLE_KEYS", "RULES", "check_config_name", "check_overrides",
@@ -157,16 +157,20 @@ class CollectorConfig:
     annealing_frames: int = _key("frames over which epsilon anneals linearly", at_least(1))
     backend: str = _opt(BACKENDS[0], "'local': TorchRL's Collector in this process; 'ray': remote collectors on Ray "
                                      "(docs/scale-out.md)", one_of(BACKENDS))
-    # the Ray keys: their defaults are the collectors' own (vertinav.training.collectors.RAY_DEFAULTS)
-    num_collectors: int = _opt(RAY_DEFAULTS["num_collectors"], "remote collectors (backend ray)", at_least(1))
+    # the Ray keys: their defaults and ranges are the collectors' own (training.collectors RAY_DEFAULTS, RAY_RULES)
+    num_collectors: int = _opt(RAY_DEFAULTS["num_collectors"], "remote collectors (backend ray)",
+                               RAY_RULES["num_collectors"])
     sync: bool = _opt(RAY_DEFAULTS["sync"], "backend ray: every batch holds an equal share of each collector (needed "
                       "by n-step returns)")
     prefetch: bool = _opt(RAY_DEFAULTS["prefetch"], "backend ray, sync: collect the next batch while the learner "
                           "learns from this one (each batch with the weights of one batch earlier; docs/scale-out.md)")
     weight_update_interval: int = _opt(RAY_DEFAULTS["weight_update_interval"], "backend ray: batches a collector "
-                                       "collects with one set of the learner's weights", at_least(1))
-    num_cpus: float = _opt(RAY_DEFAULTS["num_cpus"], "backend ray: CPUs reserved per collector", at_least(0))
-    num_gpus: float = _opt(RAY_DEFAULTS["num_gpus"], "backend ray: GPUs reserved per collector", at_least(0))
+                                       "collects with one set of the learner's weights",
+                                       RAY_RULES["weight_update_interval"])
+    num_cpus: float = _opt(RAY_DEFAULTS["num_cpus"], "backend ray: CPUs reserved per collector",
+                           RAY_RULES["num_cpus"])
+    num_gpus: float = _opt(RAY_DEFAULTS["num_gpus"], "backend ray: GPUs reserved per collector",
+                           RAY_RULES["num_gpus"])
     memory: Optional[int] = _opt(RAY_DEFAULTS["memory"], "backend ray: bytes reserved per collector; null: no "
                                  "reservation")
 
