@@ -19,10 +19,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from vertinav.cli import one_line_errors  # noqa: E402
 from vertinav.envs import NavSimulator  # noqa: E402
 from vertinav.envs.mapviz import save_map_picture  # noqa: E402
-from vertinav.eval.config import ConfigError, check_command_line, validate  # noqa: E402
+from vertinav.eval.config import check_command_line, run_task, validate  # noqa: E402
 
 
 def depth_figure(out: Path):
@@ -80,8 +79,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe 
 def hydra_main(cfg) -> None:
     """Bad input, the file system (read-only, full disk, a name too long, not a folder) and Ctrl-C end in
     one line and a non-zero exit status (:func:`vertinav.cli.one_line_errors`), never a traceback."""
-    with one_line_errors("make_pictures", extra=(ConfigError,)):
-        run(validate("make_pictures", cfg))
+    run_task("make_pictures", run, cfg, validate)
 
 
 def main(argv=None) -> None:

@@ -32,8 +32,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from vertinav.cli import one_line_errors
-from vertinav.eval.config import ConfigError, check_command_line, expand_inputs, validate
+from vertinav.eval.config import ConfigError, check_command_line, expand_inputs, run_task, validate
 
 RUNS_OUT = "docs/images/learning_curves.png"  # mode=runs without out: the README's picture
 
@@ -88,10 +87,11 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="plots", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
-    with one_line_errors("plots", extra=(ConfigError,)):  # the library's errors and the file system's as one line
-        plain = validate("plots", cfg)
+    def task(plain: dict) -> None:
         plain["inputs"] = expand_inputs(plain["inputs"])
         (curves if plain["mode"] == "curves" else runs)(plain)
+
+    run_task("plots", task, cfg, validate)  # the library's errors and the file system's as one line
 
 
 def main(argv=None) -> None:

@@ -43,8 +43,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from vertinav.cli import one_line_errors
-from vertinav.eval.config import ConfigError, check_command_line, expand_inputs, validate
+from vertinav.eval.config import check_command_line, expand_inputs, run_task, validate
 
 NAMES = {"validation": "validation", "tuning": "tuning", "seeds": "table1_seeds", "final": "table1"}
 
@@ -141,9 +140,8 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="tables", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
-    with one_line_errors("tables", extra=(ConfigError,)):  # the library's errors and the file system's as one line
-        plain = validate("tables", cfg)
-        run({**plain, "inputs": expand_inputs(plain["inputs"])})
+    # the library's errors and the file system's as one line (vertinav.cli.one_line_errors)
+    run_task("tables", lambda plain: run({**plain, "inputs": expand_inputs(plain["inputs"])}), cfg, validate)
 
 
 def main(argv=None) -> None:

@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 from vertinav.checks import Check, ConfigError, at_least, one_of
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
-           "check_command_line", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
+           "check_command_line", "run_task", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
            "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
@@ -173,6 +173,28 @@ def check_command_line(name: str, argv: list[str]) -> None:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         fail(str(err))
+
+
+def run_task(prog: str, task, cfg, check=None) -> None:
+    """``task(check(prog, cfg))`` (``check``: :func:`validate`) inside :func:`vertinav.cli.one_line_errors`; a :class:`ConfigError` or a
+    ``SystemExit`` of the task ends the process after leaving it, without its late import of the library's
+    error types (torch, the simulator), so that a refused command ends at once."""
+    from vertinav.cli import fail, one_line_errors
+
+    outcome = None
+    with one_line_errors(prog, extra=(ConfigError,)):
+        try:
+            task((check or validate)(prog, cfg))
+        except SystemExit as stop:
+            outcome = stop
+        except ConfigError as err:
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            outcome = err
+    if isinstance(outcome, SystemExit):
+        raise outcome
+    if outcome is not None:
+        fail(str(outcome))
 
 
 def validate(name: str, cfg) -> dict:
