@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vertinav.checks import override_value
 from vertinav.eval.seed_table import bootstrap_ratio_ci, write_trials
 from vertinav.training.lock import FolderLock
 
@@ -39,7 +40,6 @@ STOP_GRACE_S = 120  # a stopped sweep waits this long for each training run to w
 RECIPE_KEY = "recipe"  # a grid key that picks the training config instead of overriding a key
 STOP_FILE = "sweep_stop"  # written into a run folder by a stopped sweep: the run checkpoints and exits
 _SAFE = re.compile(r"[^A-Za-z0-9._+-]+")
-_PLAIN = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
 
 class SweepError(ValueError):
@@ -58,25 +58,6 @@ class Run:
     total_frames: int = 0     # collector.total_frames of the composed config
     frames: int | None = None  # frames of its checkpoint when the sweep starts (None: none)
     grid_point: dict = field(default_factory=dict)
-
-
-def override_value(value) -> str:
-    """A Python value in Hydra's override grammar (``[a,b]``, ``{k:v}``, quoted strings)."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        if _PLAIN.match(value) and value not in ("null", "true", "false"):
-            return value
-        return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(override_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ",".join(f"{k}:{override_value(v)}" for k, v in value.items()) + "}"
-    raise SweepError(f"grid value {value!r}: not a number, string, list or mapping")
 
 
 def resolved_value(value):
