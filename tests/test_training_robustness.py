@@ -465,6 +465,37 @@ def test_every_recipe_ends_os_errors_and_ctrl_c_in_one_line(name, error, status,
     assert capsys.readouterr().err.splitlines() == [line.format(name=name)]
 
 
+def test_one_line_errors_imports_the_library_only_for_a_library_error():
+    """A refused command (SystemExit), an OSError or a bug's TypeError pass the wrapper without importing
+    the library's error types (torch, the simulator); a library error is still one line."""
+    code = """
+import sys
+from vertinav.cli import one_line_errors
+for exc, want in ((SystemExit(3), 3), (OSError(28, "No space left on device", "out/x"), 2)):
+    try:
+        with one_line_errors("x"):
+            raise exc
+    except SystemExit as stop:
+        assert stop.code == want, (exc, stop.code)
+try:
+    with one_line_errors("x"):
+        raise TypeError("a bug")
+except TypeError:
+    pass
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("torch", "mujoco") or m.startswith("vertinav.training"))
+assert not loaded, loaded
+from vertinav.checks import ConfigError
+try:
+    with one_line_errors("x"):
+        raise ConfigError("bad key")
+except SystemExit as stop:
+    assert stop.code == 2
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == ["error: no space left on device: out/x", "error: bad key"]
+
+
 def test_a_recipe_writing_under_a_file_is_one_line(tmp_path, capsys):
     (tmp_path / "file").write_text("")
     with pytest.raises(SystemExit) as exit_:
