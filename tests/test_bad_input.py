@@ -675,7 +675,7 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/learner_micro.py", ["--rounds", "-2"], None),
     ("benchmarks/learner_grouped.py", ["--seeds", "1"], None),
     ("benchmarks/train_throughput.py", ["--frames", "0"], "--frames"),
-    ("benchmarks/train_throughput.py", ["env.frames=0"], r"train_throughput: env.frames=0: must be >= 1"),
+    ("benchmarks/train_throughput.py", ["env.frames=0"], r"train_throughput: env.frames=0: must be in \[1, 64\]"),
     ("benchmarks/train_throughput.py", ["--here", "network.geometry=patch4"], "--here applies with --against only"),
     ("benchmarks/recipe_throughput.py", ["--frames", "100"], None),
     ("benchmarks/recipe_throughput.py", ["--variant", "no name"], None),

@@ -254,3 +254,77 @@ def test_no_import_circles_counting_function_level_imports():
     """A circle closed by an import inside a function is still two modules that need each other (the
     import only runs later): the picture counts it too, so this test does."""
     assert circles(import_graph()) == []
+
+
+# ------------------------------------------------------------------ one check, one constant, per setting
+def _bad_depth_noise_values():
+    return {"scale_error": 1.5, "edge_blur": 4, "edge_threshold": -1.0, "noise_std": float("nan"),
+            "hole_prob": 2.0, "hole_value": -1.0, "seed": "x"}
+
+
+def test_depth_noise_is_checked_by_the_transform_alone():
+    """``make_env``'s ``depth_noise`` keys are DepthNoise's arguments, and each bad value is refused by
+    DepthNoise itself, in the config's names: the factory holds no range of its own."""
+    from vertinav.envs import factory
+    from vertinav.envs.transforms import DepthNoise
+
+    args = [k for k in inspect.signature(DepthNoise).parameters if k not in ("in_key", "where")]
+    assert list(factory.DEPTH_NOISE_KEYS) == args
+    assert set(_bad_depth_noise_values()) == set(args)
+    assert not hasattr(factory, "check_depth_noise")
+    where = "make_env.depth_noise"
+    for key, bad in _bad_depth_noise_values().items():
+        with pytest.raises(ValueError) as own:
+            DepthNoise(**{key: bad}, where=where)
+        with pytest.raises(ValueError) as built:
+            factory.make_transforms({"depth_noise": {key: bad}})
+        assert str(built.value) == str(own.value) and str(own.value).startswith(f"{where}.{key} "), key
+
+
+def test_the_frame_stack_limit_has_one_home():
+    """The schema's rule for ``env.frames``, the factory's and the policy file's are ``MAX_FRAMES``."""
+    from vertinav.checks import number_rule
+    from vertinav.envs.factory import MAX_FRAMES, make_transforms
+
+    rule = config.RULES["env.frames"]
+    assert rule.rule == number_rule(1, MAX_FRAMES)
+    assert rule(1) and rule(MAX_FRAMES) and not rule(0) and not rule(MAX_FRAMES + 1)
+    with pytest.raises(ValueError, match=rf"make_env\.frames must be {number_rule(1, MAX_FRAMES)}".replace("[", r"\[")):
+        make_transforms({"frames": MAX_FRAMES + 1})
+    load = next(n for n in ast.walk(ast.parse((ROOT / "vertinav" / "policy.py").read_text()))
+                if isinstance(n, ast.FunctionDef) and n.name == "load_q_network")
+    names = {n.id for n in ast.walk(load) if isinstance(n, ast.Name)}
+    numbers = {n.value for n in ast.walk(load) if isinstance(n, ast.Constant) and type(n.value) is int}
+    assert "MAX_FRAMES" in names and MAX_FRAMES not in numbers
+
+
+# a depth limit that is a display choice, not the pipeline's range: the video's colour scale
+DEPTH_DISPLAY = {("vertinav/eval/video.py", "write_trial_video")}
+
+
+def test_the_depth_range_defaults_are_the_transforms_constants():
+    """No module but ``vertinav/envs/transforms.py`` writes a number as the default of a ``min_depth`` /
+    ``max_depth`` argument or of ``<config>.get("min_depth" | "max_depth", ...)``: they take MIN_DEPTH /
+    MAX_DEPTH."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = str(path.relative_to(ROOT))
+        if rel == "vertinav/envs/transforms.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and (rel, node.name) not in DEPTH_DISPLAY:
+                a = node.args
+                pos = a.posonlyargs + a.args
+                pairs = list(zip(pos[len(pos) - len(a.defaults):], a.defaults))
+                pairs += [(k, d) for k, d in zip(a.kwonlyargs, a.kw_defaults) if d is not None]
+                found += [f"{rel}:{node.lineno} {arg.arg}={d.value}" for arg, d in pairs
+                          if arg.arg in ("min_depth", "max_depth") and isinstance(d, ast.Constant)]
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get"
+                    and len(node.args) == 2 and isinstance(node.args[0], ast.Constant)
+                    and node.args[0].value in ("min_depth", "max_depth") and isinstance(node.args[1], ast.Constant)):
+                found.append(f"{rel}:{node.lineno} get({node.args[0].value!r}, {node.args[1].value})")
+    assert found == []
+    from vertinav.deploy.depth_estimation import OnnxDepthEstimator
+
+    est = _defaults(OnnxDepthEstimator)
+    assert (est["min_depth"], est["max_depth"]) == (MIN_DEPTH, MAX_DEPTH)

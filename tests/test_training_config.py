@@ -62,7 +62,7 @@ def test_the_studies_recipes_compose_on_the_schema(name):
     ("optim.batch_size=-1", "optim.batch_size=-1: must be >= 1"),
     ("buffer.size=0", "buffer.size=0: must be >= optim.batch_size"),
     ("buffer.size=16", "buffer.size=16: must be >= optim.batch_size (32)"),
-    ("env.frames=0", "env.frames=0: must be >= 1"),
+    ("env.frames=0", "env.frames=0: must be in [1, 64]"),
     ("loss.n_steps=0", "loss.n_steps=0: must be >= 1"),
     ("collector.eps_init=2", "collector.eps_init=2.0: must be in [0, 1]"),
     ("collector.eps_end=-1", "collector.eps_end=-1.0: must be in [0, 1]"),
@@ -99,7 +99,7 @@ def test_every_broken_rule_is_listed_one_per_line():
     cfg = compose_recipe("smoke", ["optim.lr=inf", "env.frames=0", "loss.n_steps=0"])
     with pytest.raises(ConfigError) as err:
         validate(cfg)
-    assert str(err.value).splitlines() == ["env.frames=0: must be >= 1", "loss.n_steps=0: must be >= 1",
+    assert str(err.value).splitlines() == ["env.frames=0: must be in [1, 64]", "loss.n_steps=0: must be >= 1",
                                            "optim.lr=inf: must be > 0 and finite"]
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import torch
 
-from vertinav.checks import short
+from vertinav.checks import check_number, short
 
 FORMAT = "vertinav-d3qn-1"
 HASH_KEY = "content_sha256"
@@ -282,7 +282,7 @@ def load_q_network(path: str | Path):
     deployment needs to turn depth frames into the network's input.
     """
     from vertinav.envs.config import ConfigError, env_config
-    from vertinav.envs.factory import DEFAULT_PIPELINE, check_image
+    from vertinav.envs.factory import DEFAULT_PIPELINE, MAX_FRAMES, check_image
     from vertinav.modules import make_q_network
 
     ckpt = load_checkpoint(path)
@@ -290,9 +290,8 @@ def load_q_network(path: str | Path):
     try:
         sim = env_config(cfg["env"].get("env") or {})
         image = check_image("env.image", {**DEFAULT_PIPELINE["image"], **(cfg["env"].get("image") or {})})
-        frames = cfg["env"].get("frames", 6)
-        if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= 64:
-            raise ConfigError(f"env.frames must be an integer in [1, 64], got {short(frames)}")
+        frames = check_number("env.frames", cfg["env"].get("frames", DEFAULT_PIPELINE["frames"]), low=1,
+                              high=MAX_FRAMES, integer=True)
     except ConfigError as err:
         raise CheckpointError(f"checkpoint {path}: its config: {err}") from None
     size = image["size"] or (sim["camera"]["height"], sim["camera"]["width"])

@@ -30,6 +30,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
+from vertinav.envs.transforms import MAX_DEPTH, MIN_DEPTH
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 OUTPUT_MODES = ("relative_inverse", "metric")
@@ -80,7 +82,8 @@ class OnnxDepthEstimator:
     """
 
     def __init__(self, model_path, input_size: tuple[int, int] = (256, 256), output: str = "relative_inverse",
-                 scale: float = 1.0, shift: float = 0.0, min_depth: float = 0.1, max_depth: float = 6.0,
+                 scale: float = 1.0, shift: float = 0.0, min_depth: float = MIN_DEPTH,
+                 max_depth: float = MAX_DEPTH,
                  mean: Sequence[float] = IMAGENET_MEAN, std: Sequence[float] = IMAGENET_STD,
                  output_size: tuple[int, int] | None = None, threads: int | None = None):
         try:

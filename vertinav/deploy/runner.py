@@ -65,7 +65,7 @@ import numpy as np
 import torch
 
 from vertinav.deploy.envelope import PAPER_ENVELOPE, EnvelopeAction, SafetyEnvelope, Twist, Velocity, to_twist
-from vertinav.envs.transforms import DepthToImage
+from vertinav.envs.transforms import MAX_DEPTH, MIN_DEPTH, DepthToImage
 
 OK, HOVER, LAND = "ok", "hover", "land"
 MAX_STAMP = float(2 ** 32)  # ROS 1 time: uint32 seconds
@@ -213,8 +213,8 @@ class PolicyRunner:
         if len(self.input_shape) != 2 or min(self.input_shape) < 1:
             raise ValueError(f"input_shape must be (H, W), got {input_shape!r}")
         image = info.get("image", {})
-        self.min_depth = float(image.get("min_depth", 0.1))
-        self.to_image = DepthToImage(min_depth=self.min_depth, max_depth=image.get("max_depth", 6.0),
+        self.min_depth = float(image.get("min_depth", MIN_DEPTH))
+        self.to_image = DepthToImage(min_depth=self.min_depth, max_depth=image.get("max_depth", MAX_DEPTH),
                                      mode=image.get("mode", "scale"), size=(self.height, self.width))
         self.actions: list[EnvelopeAction] = self.envelope.map_actions(info["actions"])
         self.envelope.check_twist_scale(self.actions, **self.twist_scale)  # rule 1, before any flight

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
 from functools import partial
 
 from torchrl.envs import CatFrames, Compose, EnvBase, ParallelEnv, SerialEnv, TransformedEnv
 
 from vertinav.envs.config import (
-    ConfigError,
     check_bool,
     check_choice,
     check_mapping,
@@ -40,7 +40,8 @@ DEFAULT_PIPELINE = {
 MAX_FRAMES = 64  # frames stacked
 MAX_DRONES = 1024  # num_envs
 MAX_WORKERS = 64  # num_workers
-DEPTH_NOISE_KEYS = ("scale_error", "edge_blur", "edge_threshold", "noise_std", "hole_prob", "hole_value", "seed")
+# DepthNoise's arguments, read from its signature (the transform owns them)
+DEPTH_NOISE_KEYS = tuple(k for k in inspect.signature(DepthNoise).parameters if k not in ("in_key", "where"))
 
 
 def check_image(where: str, image) -> dict:
@@ -53,24 +54,15 @@ def check_image(where: str, image) -> dict:
     return {"mode": image["mode"], "min_depth": lo, "max_depth": hi, "size": None if size is None else list(size)}
 
 
-def check_depth_noise(where: str, noise) -> dict | None:
-    """DepthNoise arguments: null (off) or a mapping of its known keys, each in range."""
+def depth_noise(where: str, noise) -> DepthNoise | None:
+    """The DepthNoise transform of a config: null or {} (off) or a mapping of its arguments, each checked once,
+    by :class:`DepthNoise` itself (its rules, this config's names)."""
     if noise is None or noise is False:
         return None
     check_mapping(where, noise, DEPTH_NOISE_KEYS)
-    out = dict(noise)
-    for key, (lo, hi) in {"scale_error": (0.0, 0.99), "edge_threshold": (0.0, 1000.0), "noise_std": (0.0, 10.0),
-                          "hole_prob": (0.0, 1.0), "hole_value": (0.0, 1000.0)}.items():
-        if key in noise:
-            out[key] = check_number(f"{where}.{key}", noise[key], low=lo, high=hi)
-    if "edge_blur" in noise:
-        blur = out["edge_blur"] = check_number(f"{where}.edge_blur", noise["edge_blur"], low=0, high=101,
-                                               integer=True)
-        if blur and blur % 2 == 0:
-            raise ConfigError(f"{where}.edge_blur must be 0 (off) or odd (an OpenCV kernel size), got {blur}")
-    if noise.get("seed") is not None:
-        out["seed"] = check_number(f"{where}.seed", noise["seed"], low=0, high=2**63 - 1, integer=True)
-    return out
+    if not noise:  # {}: off, as it has always been read here
+        return None
+    return DepthNoise(**dict(noise), where=where)
 
 
 def check_pipeline(cfg: dict) -> dict:
@@ -96,14 +88,15 @@ def make_base_env(env_cfg: dict | None = None, num_envs: int | None = None, num_
 
 def make_transforms(cfg: dict) -> Compose:
     """DepthNoise (optional), DepthToImage and CatFrames from a ``make_env`` config, each key checked once:
-    ``frames`` and ``depth_noise`` here, ``image`` by :class:`DepthToImage` (its rules, this config's names)."""
+    ``frames`` here, ``image`` by :class:`DepthToImage` and ``depth_noise`` by :class:`DepthNoise` (their rules,
+    this config's names)."""
     cfg = merge_config(DEFAULT_PIPELINE, cfg, where="make_env")
     frames = check_number("make_env.frames", cfg["frames"], low=1, high=MAX_FRAMES, integer=True)
     image = check_mapping("make_env.image", cfg["image"], DEFAULT_PIPELINE["image"])
     image = DepthToImage(min_depth=image["min_depth"], max_depth=image["max_depth"], mode=image["mode"],
                          size=image["size"], where="make_env.image")
-    noise = check_depth_noise("make_env.depth_noise", cfg["depth_noise"])
-    transforms = [DepthNoise(**noise)] if noise else []
+    noise = depth_noise("make_env.depth_noise", cfg["depth_noise"])
+    transforms = [noise] if noise is not None else []
     transforms += [image, CatFrames(N=frames, dim=-3, in_keys=["pixels"])]
     return Compose(*transforms)
 

@@ -102,18 +102,24 @@ class DepthNoise(Transform):
     """
 
     def __init__(self, in_key="depth", scale_error: float = 0.15, edge_blur: int = 5, edge_threshold: float = 0.5,
-                 noise_std: float = 0.03, hole_prob: float = 0.01, hole_value: float = 0.0, seed: int | None = None):
+                 noise_std: float = 0.03, hole_prob: float = 0.01, hole_value: float = 0.0, seed: int | None = None,
+                 where: str | None = None):
         super().__init__(in_keys=[in_key], out_keys=[in_key])
-        scale_error = check_number("DepthNoise scale_error", scale_error, low=0.0, high=0.99)
-        edge_blur = check_number("DepthNoise edge_blur", edge_blur, low=0, high=101, integer=True)
+        # the one check of these arguments; where: the config section errors name (make_env passes
+        # ``make_env.depth_noise``); None: the arguments, as ``DepthNoise <name>``
+        def name(key: str) -> str:
+            return f"DepthNoise {key}" if where is None else f"{where}.{key}"
+
+        scale_error = check_number(name("scale_error"), scale_error, low=0.0, high=0.99)
+        edge_blur = check_number(name("edge_blur"), edge_blur, low=0, high=101, integer=True)
         if edge_blur and edge_blur % 2 == 0:
-            raise ConfigError(f"DepthNoise edge_blur must be odd (an OpenCV kernel size), got {edge_blur}")
-        edge_threshold = check_number("DepthNoise edge_threshold", edge_threshold, low=0.0, high=1000.0)
-        noise_std = check_number("DepthNoise noise_std", noise_std, low=0.0, high=10.0)
-        hole_prob = check_number("DepthNoise hole_prob", hole_prob, low=0.0, high=1.0)
-        hole_value = check_number("DepthNoise hole_value", hole_value, low=0.0, high=1000.0, unit="m")
+            raise ConfigError(f"{name('edge_blur')} must be 0 (off) or odd (an OpenCV kernel size), got {edge_blur}")
+        edge_threshold = check_number(name("edge_threshold"), edge_threshold, low=0.0, high=1000.0)
+        noise_std = check_number(name("noise_std"), noise_std, low=0.0, high=10.0)
+        hole_prob = check_number(name("hole_prob"), hole_prob, low=0.0, high=1.0)
+        hole_value = check_number(name("hole_value"), hole_value, low=0.0, high=1000.0, unit="m")
         if seed is not None:
-            seed = check_number("DepthNoise seed", seed, low=0, high=2**63 - 1, integer=True)
+            seed = check_number(name("seed"), seed, low=0, high=2**63 - 1, integer=True)
         self.scale_error, self.edge_blur, self.edge_threshold = scale_error, edge_blur, edge_threshold
         self.noise_std, self.hole_prob, self.hole_value = noise_std, hole_prob, hole_value
         self.rng = np.random.default_rng(seed)

@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from vertinav.checks import Check, above, at_least, interval, is_list, one_of, optional, short
 from vertinav.checks import ConfigError as BaseConfigError
+from vertinav.envs.factory import MAX_FRAMES
 from vertinav.envs.transforms import DEPTH_MODES, MAX_DEPTH_LIMIT, check_depth_range
 from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS
 from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES
@@ -92,7 +93,7 @@ class ImageConfig:
 
 @dataclass
 class EnvConfig:
-    frames: int = _key("depth frames stacked into one observation (paper: 6)", at_least(1))
+    frames: int = _key("depth frames stacked into one observation (paper: 6)", interval(1, MAX_FRAMES))
     image: ImageConfig = field(default_factory=ImageConfig)
     depth_noise: Optional[Dict[str, Any]] = _key(
         "DepthNoise arguments (monocular-estimator-like depth); null: exact depth", rule="null or a mapping")
