@@ -146,7 +146,7 @@ def test_a_truncated_file_is_refused(policy_file, tmp_path, fraction):
 def test_a_file_without_a_hash_is_refused_with_the_way_out(tmp_path):
     old = tmp_path / "old.pt"
     torch.save(_policy(), old)  # as files were written before they carried a hash
-    with pytest.raises(CheckpointError, match=r"no content hash.*recipes/export_policy.py .*old.pt NEW.pt --rehash"):
+    with pytest.raises(CheckpointError, match=r"no content hash.*recipes/export_policy.py mode=rehash src=.*old.pt dst=NEW.pt"):
         load_checkpoint(old)
     with pytest.raises(CheckpointError, match="no content hash"):
         load_q_network(old)
@@ -165,12 +165,14 @@ def _export_policy_script(monkeypatch, *argv):
 def test_rehash_from_the_command_line(tmp_path, monkeypatch, capsys):
     old = tmp_path / "old.pt"
     torch.save(_policy(), old)
-    _export_policy_script(monkeypatch, old, tmp_path / "n.pt", "--rehash")
+    _export_policy_script(monkeypatch, "mode=rehash", f"src={old}", f"dst={tmp_path / 'n.pt'}")
     assert "wrote" in capsys.readouterr().out
     assert _equal(load_checkpoint(tmp_path / "n.pt"), _policy())
-    with pytest.raises(SystemExit) as err:  # one message (Python prints it), not a traceback
-        _export_policy_script(monkeypatch, old, "--describe")
-    assert isinstance(err.value.code, str) and "--rehash" in err.value.code
+    with pytest.raises(SystemExit) as err:  # one message, not a traceback
+        _export_policy_script(monkeypatch, "mode=describe", f"src={old}")
+    lines = capsys.readouterr().err.splitlines()
+    assert err.value.code == 2 and len(lines) == 1 and lines[0].startswith("error: ")
+    assert "mode=rehash" in lines[0]
 
 
 def test_an_edited_hash_is_refused(tmp_path):

@@ -165,7 +165,7 @@ def test_describe_policy_names_reward_readings_and_input():
     assert "reward: proposed" in text and "clearance_gating" in text and "weight: 0.1" in text
     assert "6 frames of 36 x 48 depth" in text and "10 actions" in text
     out = subprocess.run([sys.executable, str(ROOT / "recipes" / "export_policy.py"),
-                          str(ROOT / "checkpoints" / "d3qn_baseline.pt"), "--describe"],
+                          "mode=describe", f"src={ROOT / 'checkpoints' / 'd3qn_baseline.pt'}"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "reward: baseline, readings: []" in out.stdout
 

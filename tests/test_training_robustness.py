@@ -436,7 +436,7 @@ def test_a_read_only_run_dir_is_one_line_fresh_and_on_resume(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------- every recipe
 RECIPES = ["sweep", "export_policy", "tables", "plots", "make_pictures"]
-HYDRA_RECIPES = ("tables", "plots", "make_pictures")  # @hydra.main: the error comes from the task, after the typed config
+HYDRA_RECIPES = ("export_policy", "tables", "plots", "make_pictures")  # @hydra.main: the error comes from the task, after the typed config
 
 
 @pytest.mark.parametrize("name", RECIPES)

@@ -16,7 +16,7 @@ the full checkpoint adds target network, optimizer and RNG states) and ``content
 - **Safe**: files are read with ``weights_only=True``: loading never runs code from the file.
 
 A file without ``content_sha256`` (written before files carried one) is refused with the
-command that rewrites it: ``python recipes/export_policy.py OLD.pt NEW.pt --rehash``.
+command that rewrites it: ``python recipes/export_policy.py mode=rehash src=OLD.pt dst=NEW.pt``.
 """
 
 from __future__ import annotations
@@ -215,7 +215,7 @@ def load_checkpoint(path: str | Path, allow_unhashed: bool = False) -> dict:
     """Read a policy file or checkpoint (``weights_only``), verify its content hash and finite weights.
 
     Returns the dict without ``content_sha256``. ``allow_unhashed`` accepts a file written
-    before files carried a hash (for ``recipes/export_policy.py --rehash`` only).
+    before files carried a hash (for ``recipes/export_policy.py mode=rehash`` only).
     """
     path = Path(path)
     if not path.exists():
@@ -235,7 +235,7 @@ def load_checkpoint(path: str | Path, allow_unhashed: bool = False) -> dict:
         if not allow_unhashed:
             raise CheckpointError(f"checkpoint {path} carries no content hash (it was written before policy files "
                                   f"had one) and cannot be checked for damage; if you trust it, rewrite it with "
-                                  f"one: python recipes/export_policy.py {path} NEW.pt --rehash")
+                                  f"one: python recipes/export_policy.py mode=rehash src={path} dst=NEW.pt")
     elif not isinstance(stored, str) or content_hash(ckpt) != stored:
         raise CheckpointError(f"checkpoint {path} is corrupt: its content does not match the hash stored in it "
                               "(the file was damaged or changed after it was written)")

@@ -25,6 +25,7 @@ from vertinav.checks import Check, ConfigError, at_least, one_of
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
            "check_command_line", "run_task", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
+           "ExportPolicyConfig",
            "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
@@ -308,6 +309,19 @@ class PicturesConfig:
     out: str = setting("runs/pictures", "the folder the pictures go to (docs/images: the committed pictures)")
 
 
+EXPORT_MODES = ("export", "describe", "rehash")
+
+
+@dataclass
+class ExportPolicyConfig:
+    mode: str = setting("export", "export: a training checkpoint -> a slim policy file; describe: print what a file "
+                        "holds, write nothing; rehash: copy a file written before policy files carried a content "
+                        "hash, every key kept, with one (only a file you trust)", one_of(EXPORT_MODES))
+    src: str = setting(REQUIRED, "the checkpoint (export) or policy file (describe, rehash) read")
+    dst: Optional[str] = setting(None, "the policy file written; null only with mode=describe")
+    note: str = setting("", "export: a note the policy file carries")
+
+
 _ANY_MAP = Optional[Dict[str, Any]]
 
 
@@ -347,6 +361,9 @@ register("evaluate", EvalConfig,
          ["--config-name: evaluate (default), validation, table1, table1_seeds (recipes/config).", ""])
 register("make_pictures", PicturesConfig,
          "Pictures for the README and docs: python recipes/make_pictures.py [out=DIR]")
+register("export_policy", ExportPolicyConfig,
+         "Policy files: python recipes/export_policy.py [mode=export|describe|rehash] src=FILE [dst=FILE] [note=TEXT]",
+         ["The policy file (vertinav/policy.py) is what evaluation and deployment read.", ""])
 register("tables", TablesConfig,
          "Tables from flown trials: python recipes/tables.py mode=MODE inputs=[TRIALS.csv,...] out=DIR [KEY=VALUE ...]",
          ["Modes: validation (vertinav/eval/validation_table.py; needs candidates), tuning (vertinav/eval/tuning.py),",
