@@ -4,7 +4,8 @@
     python recipes/sweep.py --config-name smoke 'seeds=[0,1]' sweep_dir=runs/sweep_smoke
     python recipes/sweep.py 'seeds=[0,1,2,3]' 'grid={recipe: [d3qn, baseline]}' evaluation.trials=12
     python recipes/sweep.py --config-name smoke 'seeds=[0,1]' 'grid={optim.lr: [1e-4, 2.5e-4], loss.n_steps: [1, 3]}'
-    python recipes/sweep.py --config-name smoke address=auto ...        # join a running Ray cluster
+    python recipes/sweep.py --config-name smoke address=auto ...        # join this machine's `ray start` cluster
+    python recipes/sweep.py --config-name smoke address=HEAD_IP:6379 ... # join that Ray cluster (docs/scale-out.md)
 
 RECIPE is a config of the training recipe (recipes/config: d3qn, baseline, smoke, ...; with
 ``--config-dir studies/config`` also those). The sweep keys are those of
@@ -84,6 +85,8 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    import vertinav.eval.config  # noqa: F401  (registers the schema of sweep.yaml's evaluation: evaluate.yaml's)
+
     if extra_dir:  # as recipes/d3qn.py --config-dir DIR: the recipes of DIR and of recipes/config are both found
         if (Path(config_dir) / f"{name}.yaml").exists():
             beside = CONFIG_DIR                                   # DIR's recipe, whose defaults name recipes/config's
@@ -129,9 +132,11 @@ def prepare(argv: list[str]):
     """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
     from omegaconf import OmegaConf
 
+    import vertinav.eval.config  # noqa: F401  registers schema/evaluate, the type of sweep.yaml's evaluate@evaluation
     from vertinav.envs.maps import MapError, load_map
     from vertinav.eval.splits import check_role
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
+    from vertinav.distributed.cluster import ray_init_args
     from vertinav.distributed.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
 
     name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
@@ -188,18 +193,16 @@ def prepare(argv: list[str]):
         check_role(ev.get("role", "test"), (m for m, _ in maps))
     except ValueError as err:
         raise SystemExit(f"evaluation.role={ev.get('role', 'test')!s:.20}: {err}") from None
-    ray_init = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
-    if s["address"]:
-        ray_init["address"] = s["address"]
-    elif os.environ.get("RAY_ADDRESS"):
-        pass  # ray.init joins the cluster RAY_ADDRESS names
-    else:  # a new Ray on this machine, even where `ray start` left one running
-        ray_init["address"] = "local"
-    if ray_init.get("address") == "local":
-        if s["ray"]["num_cpus"]:
-            ray_init["num_cpus"] = int(s["ray"]["num_cpus"])
-        if s["ray"]["worker_niceness"] is not None:  # read by the raylet that ray.init starts
-            os.environ["RAY_worker_niceness"] = str(int(s["ray"]["worker_niceness"]))
+    # address null: the cluster of RAY_ADDRESS, or a new Ray on this machine, even where `ray start` left one running
+    local = {"include_dashboard": bool(s["ray"]["include_dashboard"])}
+    if s["ray"]["num_cpus"]:
+        local["num_cpus"] = int(s["ray"]["num_cpus"])
+    try:
+        ray_init = ray_init_args(s["address"], "address", **local)
+    except ValueError as err:
+        raise SystemExit(str(err)) from None
+    if ray_init["address"] == "local" and s["ray"]["worker_niceness"] is not None:  # read by the raylet ray.init starts
+        os.environ["RAY_worker_niceness"] = str(int(s["ray"]["worker_niceness"]))
     cmd = [sys.executable, str(RECIPES / "d3qn.py"), *(["--config-dir", config_dir] if config_dir else [])]
     settings = SweepSettings(recipe_cmd=cmd, train_overrides=train_ovr, sweep_dir=str(sweep_dir),
                              num_cpus=s["resources"]["num_cpus"], num_gpus=s["resources"]["num_gpus"],

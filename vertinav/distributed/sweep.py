@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from vertinav.checks import override_value
+from vertinav.distributed.cluster import ray_init_args
 from vertinav.eval.seed_table import bootstrap_ratio_ci, write_trials
 from vertinav.training.lock import FolderLock
 
@@ -228,8 +229,8 @@ def train_task(run: dict, recipe_cmd: list[str], train_overrides: list[str], eve
     run_dir.mkdir(parents=True, exist_ok=True)
     log = run_dir / "train.log"
     start_frames = checkpoint_frames(run_dir) or 0
-    node = ray.util.get_node_ip_address()
-    report({"event": "start", "name": run["name"], "frames": start_frames, "node": node})
+    node, node_id = ray.util.get_node_ip_address(), ray.get_runtime_context().get_node_id()
+    report({"event": "start", "name": run["name"], "frames": start_frames, "node": node, "node_id": node_id})
     cmd = [*recipe_cmd, "--config-name", run["recipe"], *train_overrides, *run["overrides"]]
     ckpt = run_dir / "checkpoint.pt"
     stop_file = run_dir / STOP_FILE
@@ -265,7 +266,8 @@ def train_task(run: dict, recipe_cmd: list[str], train_overrides: list[str], eve
     stop_file.unlink(missing_ok=True)
     frames = checkpoint_frames(run_dir)
     return {"name": run["name"], "rc": proc.returncode, "frames": frames, "start_frames": start_frames,
-            "seconds": time.perf_counter() - t0, "log": str(log), "stopped": stopping}
+            "seconds": time.perf_counter() - t0, "log": str(log), "stopped": stopping, "node": node,
+            "node_id": node_id}
 
 
 def evaluate_task(name: str, checkpoint: str, map_name: str, trials: int, eval_cfg: dict) -> dict:
@@ -283,12 +285,13 @@ def evaluate_task(name: str, checkpoint: str, map_name: str, trials: int, eval_c
 def ray_imap_unordered(fn, items, num_cpus: float = 1, ray_init: dict | None = None):
     """``fn(item)`` for every item as Ray tasks; yields each result as its task ends.
 
-    Starts Ray with ``ray_init`` (``ray.init()`` joins ``RAY_ADDRESS`` when set) unless it runs.
+    Starts Ray with ``ray_init`` unless it runs; without ``ray_init``: the cluster of ``RAY_ADDRESS``, or a new
+    local Ray (``vertinav.distributed.cluster.ray_init_args``), never a ``ray start`` cluster it was not given.
     """
     import ray
 
     if not ray.is_initialized():
-        ray.init(**(ray_init or {}))
+        ray.init(**(ray_init or ray_init_args(None)))
     task = ray.remote(num_cpus=num_cpus)(fn)
     pending = [task.remote(item) for item in items]
     while pending:
@@ -399,7 +402,7 @@ class SweepSettings:
     pair: list | None = None
     bootstrap_samples: int = 10000
     bootstrap_seed: int = 0
-    ray_init: dict = field(default_factory=dict)
+    ray_init: dict = field(default_factory=ray_init_args)  # ray.init's arguments (cluster.ray_init_args)
     table_name: str = "sweep"     # the outputs' file names in sweep_dir
 
 
@@ -441,6 +444,7 @@ def _run_sweep(runs: list[Run], s: SweepSettings, write) -> tuple[int, dict]:
     pending: dict = {}   # ref -> ("train", name) | ("eval", name, map)
     left_maps: dict[str, set] = {}
     done, failed = 0, []
+    nodes: dict[str, dict] = {}  # run name -> the Ray node it trained on: {"ip", "id"}
     bar = tqdm.tqdm(total=len(runs), desc="sweep", unit="run", dynamic_ncols=True)
 
     def say(line: str):
@@ -489,7 +493,7 @@ def _run_sweep(runs: list[Run], s: SweepSettings, write) -> tuple[int, dict]:
                 for e in ctx["events"].get_nowait_batch(ctx["events"].qsize()):
                     if e["event"] == "start":
                         how = f"resumes from {e['frames']} frames" if e["frames"] else "starts"
-                        say(f"[start] {e['name']}: {how} on {e['node']}")
+                        say(f"[start] {e['name']}: {how} on {e['node']} (node {e['node_id'][:12]})")
                     else:
                         say(f"[checkpoint] {e['name']}: {e['frames']}/{by_name[e['name']].total_frames} frames")
             except Empty:
@@ -504,6 +508,7 @@ def _run_sweep(runs: list[Run], s: SweepSettings, write) -> tuple[int, dict]:
                     say(f"[failed] {run.name}: {what[0]} task: {str(err).splitlines()[0]}")
                     continue
                 if what[0] == "train":
+                    nodes[run.name] = {"ip": out["node"], "id": out["node_id"]}
                     if out["rc"] != 0 or out["frames"] is None or out["frames"] < run.total_frames:
                         failed.append(run.name)
                         say(f"[failed] {run.name}: training exited {out['rc']} at {out['frames']} frames"
@@ -545,6 +550,6 @@ def _run_sweep(runs: list[Run], s: SweepSettings, write) -> tuple[int, dict]:
     evaluated = {k: v for k, v in trials.items() if k[0] not in failed}
     table = sweep_table(runs, evaluated, s.metric, s.pair, s.bootstrap_samples, s.bootstrap_seed)
     plan = {"recipe_cmd": s.recipe_cmd, "train_overrides": s.train_overrides,
-            "runs": [asdict(r) for r in runs], "evaluation": settings, "failed": failed}
+            "runs": [asdict(r) for r in runs], "evaluation": settings, "failed": failed, "nodes": nodes}
     write_outputs(sweep_dir, table, evaluated, plan, s.table_name)
     return done, table

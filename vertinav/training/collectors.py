@@ -33,6 +33,11 @@ Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
     recipe does, it is the number of batches a collector collects with one set of weights).
 ``num_cpus``, ``num_gpus``, ``memory``
     Ray resources reserved per remote collector (``memory`` in bytes; null: no reservation).
+``address``
+    the Ray the collectors run on, when Ray is not running in this process yet: null (the default):
+    the cluster of ``RAY_ADDRESS``, or a new local Ray of this process's own (``address="local"``),
+    never a ``ray start`` cluster it was not given; ``auto``, ``HOST:PORT``, ``ray://HOST:PORT``:
+    join that cluster (``vertinav.distributed.cluster``).
 
 Weights travel through Ray's object store (TorchRL's ``RayWeightUpdater``): TorchRL's default
 ``RayWeightSyncScheme`` sends them over a gloo process group, which refuses tensors that are
@@ -47,7 +52,8 @@ from collections.abc import Callable
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from vertinav.checks import at_least
+from vertinav.checks import at_least, optional
+from vertinav.distributed.cluster import ADDRESS, ray_init_args
 
 # what the recipe stores of a batch in its replay buffer
 STORED_KEYS = ["pixels", "action", ("next", "pixels"), ("next", "reward"), ("next", "done"), ("next", "terminated"),
@@ -59,10 +65,10 @@ READ_KEYS = [*STORED_KEYS, ("next", "episode_reward"), ("next", "travel_distance
 # defaults of the Ray keys from here
 BACKENDS = ("local", "ray")
 RAY_DEFAULTS = {"num_collectors": 2, "sync": True, "prefetch": False, "weight_update_interval": 1, "num_cpus": 1.0,
-                "num_gpus": 0.0, "memory": None}
+                "num_gpus": 0.0, "memory": None, "address": None}
 # the Ray keys' ranges: collector_settings applies them, and the schema takes them as its fields' checks
 RAY_RULES = {"num_collectors": at_least(1), "weight_update_interval": at_least(1), "num_cpus": at_least(0),
-             "num_gpus": at_least(0)}
+             "num_gpus": at_least(0), "address": optional(ADDRESS)}
 
 
 def collector_settings(collector_cfg) -> dict:
@@ -93,6 +99,8 @@ def collector_settings(collector_cfg) -> dict:
         for key in ("num_cpus", "num_gpus"):
             if not RAY_RULES[key](c[key]):
                 raise ValueError(f"collector.{key}={c[key]!r}: must be a number {RAY_RULES[key].rule}")
+        if not RAY_RULES["address"](c["address"]):
+            raise ValueError(f"collector.address={c['address']!r}: must be {RAY_RULES['address'].rule}")
         if c["sync"] and int(c["frames_per_batch"]) % int(c["num_collectors"]):
             raise ValueError(f"collector.frames_per_batch={c['frames_per_batch']} must be a multiple of "
                              f"collector.num_collectors={c['num_collectors']} with collector.sync=true "
@@ -129,9 +137,10 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     updates. ``seed``: seeds the collector's envs (remote collectors get consecutive seeds) and,
     for Ray, each remote collector's torch generator (its epsilon-greedy draws) with
     ``seed + 1000003 * (i + 1)``; None leaves them as they are. ``ray_init_config``: ``ray.init`` arguments, used only if
-    Ray is not running yet (TorchRL starts it then). ``policy_device``: where ``policy`` lives (the recipe's
-    ``device``); the local collector steps the env on the CPU, moves each observation there for the policy
-    and stores the batch on the CPU. The Ray collectors act on CPU policies only. ``keys``: the entries a remote
+    Ray is not running yet (TorchRL starts it then); None: those of ``collector.address`` (``ray_init_args``: by
+    default the cluster of ``RAY_ADDRESS`` or a new local Ray, never a plain ``ray.init()``). ``policy_device``:
+    where ``policy`` lives (the recipe's ``device``); the local collector steps the env on the CPU, moves each
+    observation there for the policy and stores the batch on the CPU. The Ray collectors act on CPU policies only. ``keys``: the entries a remote
     collector sends back (``TensorDict.select``; a nested key brings its whole sub-tree), None: every entry; the
     local collector's batches stay whole (nothing is serialised).
     """
@@ -199,7 +208,8 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
                              functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k
                                                                      for k in keys])},
         "remote_configs": remote,
-        "ray_init_config": dict(ray_init_config or {}),
+        "ray_init_config": dict(ray_init_config) if ray_init_config is not None else
+        ray_init_args(c["address"], "collector.address"),
         "weight_updater": placeholder,
         "max_weight_update_interval": -1,  # no pushes of its own: the learner's calls push
         "postproc": _flatten_collectors if c["sync"] else None,

@@ -174,6 +174,9 @@ class CollectorConfig:
                            RAY_RULES["num_gpus"])
     memory: Optional[int] = _opt(RAY_DEFAULTS["memory"], "backend ray: bytes reserved per collector; null: no "
                                  "reservation")
+    address: Optional[str] = _opt(RAY_DEFAULTS["address"], "backend ray: the Ray cluster the collectors run on; null: "
+                                  "the cluster of RAY_ADDRESS, or a Ray of the run's own (docs/scale-out.md)",
+                                  RAY_RULES["address"])
 
 
 @dataclass
@@ -239,10 +242,11 @@ def register() -> None:
 
 
 # Keys a resumed run may change: they steer logging, the run's length, checkpointing, the CPU
-# threads and what computes the loss (loss.impl: the same loss to float rounding), not what is learned
-# from a given frame. A resume that changes any other key is refused.
-RESUMABLE_KEYS = ("name", "run_dir", "threads", "device", "logger", "collector.total_frames", "checkpoint",
-                  "loss.impl")
+# threads, the Ray cluster the collectors run on (collector.address) and what computes the loss
+# (loss.impl: the same loss to float rounding), not what is learned from a given frame. A resume
+# that changes any other key is refused.
+RESUMABLE_KEYS = ("name", "run_dir", "threads", "device", "logger", "collector.total_frames", "collector.address",
+                  "checkpoint", "loss.impl")
 
 
 # ------------------------------------------------------------------------------------- the schema's keys
