@@ -1,7 +1,8 @@
 """The recipe's ``device`` key: checked up front everywhere; on a CUDA machine the smoke recipe trains there.
 
 The GPU tests run only where ``torch.cuda.is_available()``; the checks of the key run everywhere (the
-CUDA queries are replaced, so a GPU machine runs them the same way).
+CUDA queries are replaced, so a GPU machine runs them the same way), and so does the check that the
+learning phase makes every tensor on the learner's device (the CPU part of issue 52's item 4).
 """
 
 from __future__ import annotations
@@ -88,6 +89,40 @@ def test_the_benchmark_refuses_cuda_without_it_in_one_line():
     assert out.stderr.strip().splitlines() == [
         "train_throughput: device='cuda': this machine has no CUDA device (torch.cuda.is_available() is False); "
         "use device=cpu"]
+
+
+def test_a_tensor_made_without_a_device_is_caught_when_the_default_device_is_meta():
+    """The check the next test relies on: a tensor made without a device lands on the default device."""
+    learner = torch.ones(3)  # the learner's device
+    with torch.device("meta"):
+        assert torch.ones(3).device.type == "meta" and torch.ones(3, device=learner.device).device.type == "cpu"
+        with pytest.raises(RuntimeError, match="device"):
+            torch.ones(3) + learner  # what device=cuda would do with a CPU tensor made without a device
+
+
+@pytest.mark.parametrize("impl", ["torchrl", "direct"])
+def test_the_learning_phase_makes_every_tensor_on_the_learners_device(tmp_path, monkeypatch, impl):
+    """What device=cuda relies on, run on the CPU: every tensor of the recipe's learning phase (replay
+    sampling, n-step targets, the loss, the gradient clip, Adam, the target update, the random shift,
+    shrink-and-perturb) is made on the device of the tensors it comes from or on the ``device`` argument,
+    none on the default device. The default device is ``meta`` during each learning phase of a CPU run:
+    a tensor made there without a device would be a meta tensor, and mixing it with the learner's raises."""
+    recipe = load_script("recipes/d3qn.py")
+    real, phases = recipe.learn, []
+
+    def learn_with_meta_default(state, loss_fn, device, *args):
+        assert device == torch.device("cpu")
+        with torch.device("meta"):
+            phases.append(device)
+            return real(state, loss_fn, device, *args)
+    monkeypatch.setattr(recipe, "learn", learn_with_meta_default)
+    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
+        cfg = compose("smoke", overrides=[f"run_dir={tmp_path}", "logger.eval_interval=0", "collector.total_frames=128",
+                                          f"loss.impl={impl}", "augment.random_shift=2", "optim.reset_interval=2"])
+    counters = recipe.main(cfg)
+    assert counters["frames"] == 128 and counters["updates"] == len(phases) * cfg.optim.updates_per_batch > 0
+    q = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["model"]
+    assert all(t.device.type == "cpu" and torch.isfinite(t).all() for t in q.values())
 
 
 @pytest.mark.skipif(not CUDA, reason="needs a CUDA device")
