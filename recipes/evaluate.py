@@ -1,13 +1,18 @@
 """Reproduce Table I (paper §V-B): TD and T of random / baseline / proposed on maps A, B, C.
 
-    python recipes/evaluate.py [--quick] [--trials N] [--maps map_a,path/to/map.yaml] [--no-generalisation]
-                               [--config-name NAME | --config F] [Hydra overrides: key=value, +key=value ...]
+    python recipes/evaluate.py [--config-name NAME] [KEY=VALUE ...]
+    python recipes/evaluate.py quick=true 'maps=[map_a]' generalisation=null      # a quick look
+    python recipes/evaluate.py --config-name validation '+methods.mine=runs/d3qn_proposed/checkpoint.pt'
+    python recipes/evaluate.py --help                                           # every key, its type and rule
 
-The settings are ``recipes/config/evaluate.yaml``, composed by Hydra: overrides use the
-training recipe's syntax (``out_dir=runs/eval/mine``, ``methods.baseline=null``,
-``+methods.proposed_s1=runs/s1/checkpoint.pt``). ``--trials`` and ``--maps`` are short
-forms (``--trials`` sets the generalisation maps' trials too); ``--quick`` flies 2 trials per
-map and method to a 60 s cap and records no video (it prints what it cuts).
+``@hydra.main`` over ``recipes/config/evaluate.yaml`` (``--config-name``: validation, table1, table1_seeds, or
+a config of ``--config-dir DIR``), typed by ``EvalConfig`` (``vertinav/eval/config.py``): a mistyped key gets
+"did you mean", a value of the wrong type or out of its range names the key and its rule, before anything
+flies. Overrides use Hydra's syntax (``out_dir=runs/eval/mine``, ``methods.baseline=null``,
+``+methods.proposed_s1=runs/s1/checkpoint.pt``, ``'~methods' '+methods={a: a.pt}'``). ``quick=true`` flies
+2 trials per map and method to a 60 s cap and records nothing, where the command line does not set those
+keys (it prints what it cuts); ``trials`` is the maps' trials, ``generalisation.trials`` the generalisation
+maps', ``generalisation=null`` flies none.
 Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
 grows as each job ends. The committed tables in ``docs/results/`` are rewritten only by the
 named configs that own them, as they stand: ``python recipes/evaluate.py --config-name table1`` (the
@@ -23,49 +28,49 @@ agents trained in different envs are refused, naming the keys, and the random po
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
 6-frame depth stack only; the Lidars feed no policy. A trial ends at the first
-real contact or at the flight-time cap. The 35 trials of one map fly side by
+real contact or at the flight-time cap. The trials of one map fly side by
 side in one batched ``DroneNavEnv`` so the network runs once per step for all.
-Outputs (``out_dir``): table1.md, table1.json, trials.csv, pictures.
+Outputs (``out_dir``): table1.md, table1.json, summary.json, trials.csv, pictures
+(``vertinav/eval/report.py``).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 import multiprocessing
 import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+import hydra
 import torch
 import tqdm
-from scipy import stats
 
-from vertinav.envs.config import ConfigError, check_number
+from vertinav.envs.config import ConfigError
 from vertinav.envs.disturbance import AirDisturbance
 from vertinav.envs.maps import MapError, load_map
 from vertinav.envs.factory import DEFAULT_PIPELINE
+from vertinav.eval.config import EvalConfig, call_hydra, check_overrides, check_values, keep_outcome
 from vertinav.eval.protocol import evaluate_job, flight_differences, policy_flight
 from vertinav.eval.protocol import trial_env  # noqa: F401  (trial_env: for tests and users)
 from vertinav.eval.seed_table import check_rows, split_method, write_trials
 from vertinav.eval.report import (COMMITTED_CONFIGS, NEUTRAL_KEYS, check_outputs, method_colors,  # noqa: F401
-                                  picture_name, plot_results, write_outputs, write_seed_tables)
+                                  picture_name, plot_results, summarise, summary_table, write_outputs,
+                                  write_seed_tables)
 from vertinav.eval.splits import check_role
 from vertinav.policy import CheckpointError, load_q_network
 
-CONFIG_DIR = Path(__file__).resolve().parent / "config"
+CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe also runs loaded as a file
 CONFIG = CONFIG_DIR / "evaluate.yaml"
 DOCS = CONFIG_DIR.parent.parent / "docs"  # committed documentation and results (tracked in git)
-QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0, "record.trials": 0}  # what --quick flies
+QUICK = {"trials": 2, "generalisation.trials": 2, "flight_time_cap": 60.0, "record.trials": 0}  # what quick=true flies
 
 
 def load_config(path, overrides) -> dict:
-    """The evaluation config at ``path`` composed by Hydra with ``overrides``, as a plain dict.
+    """The evaluation config at ``path`` composed by Hydra with ``overrides``, as a plain dict (the recipe's
+    own composition, without running it). A config outside recipes/config finds recipes/config's too.
 
-    Hydra's struct mode names an unknown key (``+key=value`` adds one, e.g. a method).
+    Hydra's struct mode names an unknown key (``+key=value`` adds one, e.g. a method): ``SystemExit``.
     """
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
@@ -75,39 +80,24 @@ def load_config(path, overrides) -> dict:
     path = Path(path).resolve()
     if not path.is_file():
         raise SystemExit(f"evaluation config {path} does not exist")
+    overrides = list(overrides)
+    if path.parent != CONFIG_DIR.resolve():
+        overrides.append(f"hydra.searchpath=[file://{CONFIG_DIR}]")
     try:
         with initialize_config_dir(str(path.parent), version_base="1.3"):
-            cfg = compose(path.stem, overrides=list(overrides))
+            cfg = compose(path.stem, overrides=overrides)
+        return OmegaConf.to_container(cfg, resolve=True)
     except (HydraException, OmegaConfBaseException) as err:
-        raise SystemExit(f"evaluation config: {err}") from None
-    return OmegaConf.to_container(cfg, resolve=True)
+        raise SystemExit(f"evaluation config: {' '.join(str(err).split())}") from None
 
 
-def check_config(cfg: dict):
-    """The evaluation settings' types and ranges, before anything flies (``SystemExit`` naming the key)."""
+def check_config(cfg: dict) -> dict:
+    """The evaluation settings (a composed config as a dict), before anything flies: every key's rule
+    (``EvalConfig``'s checks), then the rules across keys; a broken one is a ``SystemExit`` naming the key."""
     try:
-        check_number("trials", cfg["trials"], low=1, high=100_000, integer=True)
-        check_number("flight_time_cap", cfg["flight_time_cap"], low=0.0, high=1e6, low_open=True, unit="s")
-        check_number("seed", cfg["seed"], low=0, high=2**32 - 1, integer=True)
-        check_number("epsilon", cfg.get("epsilon") or 0.0, low=0.0, high=1.0)
-        check_number("threads", cfg["threads"], low=1, high=256, integer=True)
-        check_number("jobs", cfg["jobs"], low=1, high=256, integer=True)
-        rec = cfg.get("record") or {}
-        check_number("record.trials", rec.get("trials", 0), low=0, high=100_000, integer=True)
-        if rec.get("trials", 0) and not (isinstance(rec.get("dir"), str) and rec["dir"].strip()):
-            raise ConfigError(f"record.dir={rec.get('dir')!r}: record.trials={rec['trials']} needs the folder the "
-                              "recordings go to (a non-empty path)")
-        gen = cfg.get("generalisation")
-        if gen:
-            check_number("generalisation.trials", gen["trials"], low=1, high=100_000, integer=True)
-            if not isinstance(gen["seeds"], list):
-                raise ConfigError(f"generalisation.seeds must be a list of seeds, got {gen['seeds']!r:.60}")
+        check_values("evaluate", cfg)
     except ConfigError as err:
         raise SystemExit(f"evaluation config: {err}") from None
-    if not isinstance(cfg["maps"], list) or not cfg["maps"] or not all(isinstance(m, str) and m for m in cfg["maps"]):
-        raise SystemExit(f"evaluation config: maps must be a non-empty list of map names, got {cfg['maps']!r:.80}")
-    if not isinstance(cfg["methods"], dict) or not cfg["methods"]:
-        raise SystemExit("evaluation config: methods must name at least one method (name: checkpoint or null)")
     st = cfg.get("seed_table")
     if st is not None:
         shape = ("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, proposed: "
@@ -132,6 +122,27 @@ def check_config(cfg: dict):
         check_role(cfg.get("role", "test"), flown)
     except ValueError as err:
         raise SystemExit(f"evaluation config (role: {cfg.get('role', 'test')!s:.20}): {err}") from None
+    return cfg
+
+
+def apply_quick(cfg: dict, given: set[str]) -> dict:
+    """With ``quick``: :data:`QUICK`'s values for the keys the command line (``given``) does not set; the
+    generalisation maps' trials only where the config flies them. Prints what it cuts."""
+    if not cfg.get("quick"):
+        return cfg
+    applied = []
+    for key, value in QUICK.items():
+        head, _, leaf = key.partition(".")
+        if key in given or (leaf and (head in given or not isinstance(cfg.get(head), dict))):
+            continue
+        if leaf:
+            cfg[head] = {**cfg[head], leaf: value}
+        else:
+            cfg[key] = value
+        applied.append(f"{key}={value}")
+    if applied:
+        print("quick look: " + ", ".join(applied) + " (quick=false flies the config's protocol)", flush=True)
+    return cfg
 
 
 def agents_flight(infos: dict) -> dict:
@@ -175,58 +186,12 @@ def _worker_pool(n: int):
         signal.signal(signal.SIGINT, previous)
 
 
-def summarise(values) -> dict:
-    v = np.asarray(values, float)
-    n = len(v)
-    sd = float(v.std(ddof=1)) if n > 1 else 0.0
-    half = float(stats.t.ppf(0.975, n - 1) * sd / math.sqrt(n)) if n > 1 else 0.0
-    return {"mean": float(v.mean()), "std": sd, "ci95": [float(v.mean()) - half, float(v.mean()) + half]}
+def fly(cfg: dict, config: Path, pristine: dict) -> dict:
+    """Fly a checked config (:func:`check_config`): every (map, method) job, then the tables and pictures.
 
-
-def main(argv=None):
-    from vertinav.eval.config import SCHEMAS, check_overrides, help_text
-    from vertinav.eval.config import ConfigError as KeyError_
-
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=help_text("evaluate", hydra=False))  # every key, its type and rule
-    ap.add_argument("--config", default=None, help="an evaluation config file (default: recipes/config/evaluate.yaml)")
-    ap.add_argument("--config-name", default=None, help="an evaluation config in recipes/config, e.g. table1")
-    ap.add_argument("--quick", action="store_true", help="2 trials per map and method, 60 s cap, no recordings")
-    ap.add_argument("--trials", type=int, default=None, help="trials per map and method (quick looks)")
-    ap.add_argument("--maps", default=None, help="comma-separated maps (default: the config's)")
-    ap.add_argument("--no-generalisation", action="store_true")
-    args, overrides = ap.parse_known_args(argv)
-    if args.config and args.config_name:
-        raise SystemExit("give --config or --config-name, not both")
-    config = Path(args.config) if args.config else CONFIG_DIR / f"{args.config_name or 'evaluate'}.yaml"
-    if args.config_name and not config.is_file():
-        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
-                       "- evaluate\n" in p.read_text() or "\nrole: " in p.read_text())
-        raise SystemExit(f"no evaluation config {args.config_name!r} in {CONFIG_DIR}; known: {known}")
-    if config.resolve().parent == CONFIG_DIR.resolve():  # a named config: its keys are the schema's
-        try:  # a mistyped key gets "did you mean"
-            check_overrides(SCHEMAS["evaluate"][0], overrides, "evaluate", types=False)  # check_config: values
-        except KeyError_ as err:
-            raise SystemExit(f"evaluation config: {err}") from None
-    short = {}  # the short forms go first: an explicit override (generalisation.trials=2) still wins
-    if args.quick:
-        short.update(QUICK)
-        print("quick look: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()) + " (the protocol: 35 trials, "
-              "1000 s)", flush=True)
-    if args.trials is not None:
-        if args.trials < 1:
-            raise SystemExit(f"--trials must be >= 1, got {args.trials}")
-        short.update({"trials": args.trials, "generalisation.trials": args.trials})
-    if short and not load_config(config, overrides).get("generalisation"):  # e.g. the validation protocol
-        short = {k: v for k, v in short.items() if not k.startswith("generalisation.")}
-    cfg = load_config(config, [f"{k}={v}" for k, v in short.items()] + overrides)
-    if args.maps is not None:
-        cfg["maps"] = [m.strip() for m in args.maps.split(",")]
-        if not all(cfg["maps"]):
-            raise SystemExit(f"--maps: give comma-separated map names, e.g. --maps map_a,map_b; got {args.maps!r:.80}")
-    check_config(cfg)
-    # committed results: refused
-    check_outputs(cfg, config, load_config(config, []), args.no_generalisation, CONFIG_DIR, DOCS)
+    ``config``: the config file composed; ``pristine``: it composed without overrides (:func:`check_outputs`).
+    Returns the summary: map -> method -> TD, T, collisions, net progress, bars crossed."""
+    check_outputs(cfg, config, pristine, CONFIG_DIR, DOCS)  # committed results: refused
     torch.set_num_threads(int(cfg["threads"]))
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
@@ -243,18 +208,15 @@ def main(argv=None):
     flight = agents_flight({m: a[1] for m, a in agents.items() if a is not None})
     frames, image, camera, sim = flight["frames"], flight["image"], flight["sim"]["camera"], flight["sim"]
 
-    all_rows, summary, paths_by_map = [], {}, {}
     t_start = time.perf_counter()
     eval_maps = [(m, cfg["trials"]) for m in cfg["maps"]]
-    if not args.no_generalisation and cfg.get("generalisation"):
+    if cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
     # one job per (map, method); agents first, since they fly longest
     jobs = [(m, method, trials, cfg, image, frames, camera, sim) for m, trials in eval_maps for method in agents]
     jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
     n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
     backend = cfg.get("backend", "local")
-    if backend not in ("local", "ray"):
-        raise SystemExit(f"evaluation config: backend must be 'local' or 'ray', got {backend!r}")
     if backend == "ray":  # every job a Ray task (one CPU each): a local Ray, or the cluster of RAY_ADDRESS
         from vertinav.distributed.sweep import ray_imap_unordered
 
@@ -288,37 +250,87 @@ def main(argv=None):
     if n_jobs > 1:
         pool.close()
         pool.join()
-    for map_name, trials in eval_maps:
-        summary[map_name], paths_by_map[map_name] = {}, {}
-        for method in agents:
-            results, paths = results_by_job[(map_name, method)]
-            for i, r in enumerate(results):
-                all_rows.append({"map": map_name, "method": method, "trial": i, **r})
-            td = summarise([r["travel_distance"] for r in results])
-            tt = summarise([r["flight_time"] for r in results])
-            summary[map_name][method] = {"td_mean": td["mean"], "td_std": td["std"], "td_ci95": td["ci95"],
-                                         "t_mean": tt["mean"], "t_std": tt["std"], "t_ci95": tt["ci95"],
-                                         "trials": trials,
-                                         "collisions": sum(r["end"] == "collision" for r in results),
-                                         "net_progress_mean": float(np.mean([abs(r["net_progress"])
-                                                                             for r in results])),
-                                         "bars_crossed_mean": float(np.mean([r["bars_crossed"] for r in results]))}
-            paths_by_map[map_name][method] = paths
-        if "proposed" in agents and "baseline" in agents:
-            a = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "proposed"]
-            b = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "baseline"]
-            varied = np.std(a) + np.std(b) > 0  # the tests are undefined for two constant samples
-            summary[map_name]["proposed_vs_baseline"] = {
-                "welch_t_p": float(stats.ttest_ind(a, b, equal_var=False).pvalue) if varied else math.nan,
-                "mann_whitney_p": float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
-                if varied else math.nan,
-                "td_ratio": float(np.mean(a) / np.mean(b)) if np.mean(b) > 0 else math.inf,
-            }
+    summary, all_rows, paths_by_map = summary_table(eval_maps, list(agents), results_by_job)
     elapsed = time.perf_counter() - t_start
     write_outputs(out, cfg, summary, all_rows, paths_by_map, elapsed)
     write_seed_tables(out, cfg, all_rows)
     print(f"evaluation took {elapsed:.0f} s; results in {out}/")
     return summary
+
+
+# ------------------------------------------------------------------------------------ the command line
+_HELP_FLAGS = ("--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc", "--info", "-i", "--cfg", "-c")
+
+
+def _config_file(name: str, config_dir: str | None) -> Path | None:
+    """The file ``--config-name NAME`` composes: ``--config-dir``'s first, as Hydra searches, else recipes/config's."""
+    stem = name[:-5] if name.endswith(".yaml") else name
+    for folder in ([Path(config_dir)] if config_dir else []) + [CONFIG_DIR]:
+        if (folder / f"{stem}.yaml").is_file():
+            return (folder / f"{stem}.yaml").resolve()
+    return None
+
+
+def _hydra_args(argv: list[str]):
+    from hydra._internal.utils import get_args_parser
+
+    return get_args_parser().parse_known_args(argv)
+
+
+def check_command_line(argv: list[str]) -> None:
+    """The command line before Hydra runs: a known ``--config-name``, no option of the old command line, every
+    override a key of ``EvalConfig`` of its type, and the config composing with them; else ``SystemExit``
+    with one line."""
+    if any(a in _HELP_FLAGS or a.startswith(("--info=", "--shell-completion=", "--cfg=")) for a in argv):
+        return
+    args, unknown = _hydra_args(argv)
+    flags = [a for a in unknown if a.startswith("-")]
+    if flags:
+        raise SystemExit(f"{flags[0]} is not an option of evaluate.py: settings are keys, e.g. quick=true, "
+                         "trials=N, 'maps=[map_a,map_b]', generalisation=null (`python recipes/evaluate.py --help`)")
+    name = args.config_name or "evaluate"
+    config = _config_file(name, args.config_dir)
+    if config is None:
+        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem == "evaluate" or
+                       "- evaluate\n" in p.read_text() or "\nrole: " in p.read_text())
+        raise SystemExit(f"no evaluation config {name!r} in {CONFIG_DIR}; known: {known}")
+    overrides = list(args.overrides or [])
+    try:
+        check_overrides(EvalConfig, overrides, "evaluate")  # a mistyped key gets "did you mean"; types
+    except ConfigError as err:
+        raise SystemExit(f"evaluation config: {err}") from None
+    load_config(config, overrides)  # the composition's own errors (a key to add with +) as one line
+
+
+def evaluate(cfg) -> dict:
+    """The ``@hydra.main`` task: the composed ``cfg`` checked (``quick`` applied), then :func:`fly`."""
+    from hydra import compose
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    hc = HydraConfig.get()
+    given = {o.key_or_group for o in OverridesParser.create().parse_overrides(list(hc.overrides.task))}
+    plain = check_config(apply_quick(OmegaConf.to_container(cfg, resolve=True), given))
+    args, _ = _hydra_args(sys.argv[1:])
+    config = _config_file(hc.job.config_name, args.config_dir) or CONFIG_DIR / f"{hc.job.config_name}.yaml"
+    pristine = OmegaConf.to_container(compose(hc.job.config_name), resolve=True)
+    return fly(plain, config, pristine)
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="evaluate", version_base="1.3")
+def hydra_main(cfg) -> None:
+    keep_outcome(evaluate)(cfg)  # the summary, or the task's exception, leave Hydra for main()
+
+
+def main(argv=None) -> dict | None:
+    """``argv``: the command line (default: ``sys.argv[1:]``); returns the summary (None for ``--help`` and
+    Hydra's other flags). Bad settings end in ``SystemExit(<one line>)``; the library's errors (a map, a
+    checkpoint) are raised as they are (:func:`run` makes them one line)."""
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    check_command_line(sys.argv[1:])
+    return call_hydra(hydra_main)
 
 
 def run(argv=None) -> int:
@@ -332,7 +344,8 @@ def run(argv=None) -> int:
 
     with one_line_errors("evaluate"):
         try:
-            return 0 if main(argv) is not None else 1
+            main(argv)
+            return 0
         except (MapError, ConfigError, CheckpointError) as err:  # bad input: one line
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise

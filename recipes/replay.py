@@ -1,15 +1,21 @@
 """Replay a flight recording through a policy, offline: what would it have commanded?
 
-    python recipes/replay.py FLIGHT.mcap --checkpoint runs/d3qn_proposed/checkpoint.pt [--out DIR]
+    python recipes/replay.py recording=FLIGHT.mcap checkpoint=runs/d3qn_proposed/checkpoint.pt [out=DIR]
+    python recipes/replay.py recording=F.mcap checkpoint=P.pt frame_timeout=1.0 watchdog_hz=0 plot=false
+    python recipes/replay.py --help            # every key, its type and rule
+
+``@hydra.main`` over ``recipes/config/replay.yaml``, typed by ``ReplayConfig`` (``vertinav/eval/config.py``):
+a mistyped key gets "did you mean", a value of the wrong type or out of its range names the key and its
+rule, in one line, before the recording is read.
 
 The depth frames of the recording (``/vertinav/depth`` and the refused ones on
 ``/vertinav/depth_rejected``, in time order; or ``/bebop/image_raw`` through
-``--depth-model`` when the recording has RGB only) go through a
+``depth_model`` when the recording has RGB only) go through a
 :class:`~vertinav.deploy.runner.PolicyRunner` at their recorded stamps, so the
 runner's timing rules act as in flight: frames closer than the training control
-period are skipped (``PolicyRunner.due``), a gap longer than ``--frame-timeout``
-restarts the frame history, and the watchdog (``PolicyRunner.tick``, simulated at
-``--watchdog-hz`` between frames) hovers and counts faults while frames are
+period are skipped (``PolicyRunner.due``; ``every_frame=true`` feeds them all), a gap longer than
+``frame_timeout`` restarts the frame history, and the watchdog (``PolicyRunner.tick``, simulated at
+``watchdog_hz`` between frames) hovers and counts faults while frames are
 missing. Any recording in vertinav's one format reads (a real flight, a simulated
 one, an evaluation trial); a torn file (the node was killed) is read up to its
 last complete chunk, every chunk CRC-checked.
@@ -26,83 +32,45 @@ are taken at the recording's size (resized as in training when the network's dif
 recording that names the env it was flown in (an evaluation trial: ``action_names``,
 ``camera``) must name the policy's: another action list or camera is refused, naming the key
 (``env.env.actions``, ``env.env.camera``). The recording's settings (``frame_timeout``,
-``envelope``, ``twist_scale``) are checked as it is read; a bad one, a bad argument, a missing
+``envelope``, ``twist_scale``) are checked as it is read; a bad one, a bad setting, a missing
 file or Ctrl-C ends with one line (``vertinav.cli.one_line_errors``).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import sys
 from pathlib import Path
 
+import hydra
 import numpy as np
 
 from vertinav.deploy.envelope import DEFAULT_MAX_ANGULAR, DEFAULT_MAX_LINEAR, DEFAULT_MAX_VERTICAL, from_twist
 from vertinav.deploy.recording import RecordingError, read_flight
 from vertinav.deploy.runner import PolicyRunner
+from vertinav.eval.config import call_hydra, check_command_line, keep_outcome, validate  # registers the schema
 
 COLUMNS = ["stamp", "source", "status", "reason", "action_index", "action_name", "vx", "wz", "vz",
            "linear_x", "linear_y", "linear_z", "angular_z", "q_max", "rec_action", "rec_vx", "rec_wz", "rec_vz"]
 
 
-def _number(low: float, low_open: bool = False, integer: bool = False):
-    """An argparse type: a finite number (an integer with ``integer``) above ``low``."""
-    def parse(text: str):
-        try:
-            value = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if integer else 'a number'}, got {text!r}") \
-                from None
-        if not math.isfinite(value) or (value <= low if low_open else value < low):
-            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if low_open else '>='} {low:g}, "
-                                             f"got {text!r}")
-        return value
-    return parse
-
-
-def _finite(text: str) -> float:
-    return _number(-math.inf, low_open=True)(text)
-
-
-def parse_args(argv):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recording", type=Path, help="an MCAP flight recording (vertinav.deploy.recording)")
-    p.add_argument("--checkpoint", type=Path, required=True, help="a recipe checkpoint (checkpoint.pt)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: <recording stem>_replay)")
-    p.add_argument("--frame-timeout", type=_number(0.0, low_open=True), default=None,
-                   help="PolicyRunner frame_timeout, s (default: the recording's, else 0.5)")
-    p.add_argument("--max-faults", type=_number(1, integer=True), default=5)
-    p.add_argument("--watchdog-hz", type=_number(0.0), default=10.0,
-                   help="simulated watchdog rate between frames (0: none)")
-    p.add_argument("--every-frame", action="store_true",
-                   help="feed every frame (ignore the control-period thinning of PolicyRunner.due)")
-    p.add_argument("--depth-model", type=Path, default=None,
-                   help="ONNX depth model for recordings with RGB frames only (vertinav.deploy.depth_estimation)")
-    p.add_argument("--depth-scale", type=_finite, default=1.0)
-    p.add_argument("--depth-shift", type=_finite, default=0.0)
-    p.add_argument("--no-plot", action="store_true")
-    return p.parse_args(argv)
-
-
-def _depth_frames(flight, args, runner):
+def _depth_frames(flight, cfg: dict, runner):
     """The frames the runner saw in flight, flown and refused, in time order: (list of arrays, stamps)."""
     if len(flight["depth"]) or len(flight["rejected"]):
         frames = [(float(t), d) for t, d in zip(flight["depth_stamps"], flight["depth"])]
         frames += [(float(t), d) for t, d in zip(flight["rejected_stamps"], flight["rejected"])]
         frames.sort(key=lambda f: f[0])
         return [d for _, d in frames], np.asarray([t for t, _ in frames], dtype=np.float64)
-    if len(flight["rgb"]) and args.depth_model is not None:
+    if len(flight["rgb"]) and cfg["depth_model"] is not None:
         from vertinav.deploy.depth_estimation import OnnxDepthEstimator, RGBToDepth
 
-        est = RGBToDepth(OnnxDepthEstimator(args.depth_model, scale=args.depth_scale, shift=args.depth_shift),
+        est = RGBToDepth(OnnxDepthEstimator(Path(cfg["depth_model"]), scale=cfg["depth_scale"],
+                                            shift=cfg["depth_shift"]),
                          out_size=runner.input_shape)
         return [est.estimate(img) for img in flight["rgb"]], flight["rgb_stamps"]
     raise SystemExit(f"{flight['path']}: no depth frames (/vertinav/depth)"
-                     + (" -- it has RGB frames: pass --depth-model" if len(flight["rgb"]) else ""))
+                     + (" -- it has RGB frames: give depth_model=MODEL.onnx" if len(flight["rgb"]) else ""))
 
 
 def _recorded_lookup(flight, scale):
@@ -218,55 +186,78 @@ def check_recording_env(flight: dict, info: dict, checkpoint) -> None:
                                  "policy of the same camera")
 
 
-def main(argv=None) -> dict:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    flight = read_flight(args.recording, allow_truncated=True)  # its metadata checked (RecordingError)
+def replay_recording(cfg: dict) -> dict:
+    """Replay ``cfg["recording"]`` through ``cfg["checkpoint"]`` (checked settings of ``ReplayConfig``); writes
+    commands.csv (and commands.png) and returns the rows, the paths, the agreement and the runner."""
+    recording, checkpoint = Path(cfg["recording"]), Path(cfg["checkpoint"])
+    flight = read_flight(recording, allow_truncated=True)  # its metadata checked (RecordingError)
     if flight["truncated"]:
-        print(f"{args.recording}: truncated (no MCAP footer); replaying its complete chunks")
+        print(f"{recording}: truncated (no MCAP footer); replaying its complete chunks")
     meta = flight["metadata"]
-    frame_timeout = args.frame_timeout if args.frame_timeout is not None else float(meta.get("frame_timeout", 0.5))
+    frame_timeout = cfg["frame_timeout"] if cfg["frame_timeout"] is not None else float(meta.get("frame_timeout",
+                                                                                                  0.5))
     scale = {"max_linear": DEFAULT_MAX_LINEAR, "max_angular": DEFAULT_MAX_ANGULAR,
              "max_vertical": DEFAULT_MAX_VERTICAL, **(meta.get("twist_scale") or {})}
     from vertinav.policy import load_q_network
 
-    net, info = load_q_network(args.checkpoint)
-    check_recording_env(flight, info, args.checkpoint)
+    net, info = load_q_network(checkpoint)
+    check_recording_env(flight, info, checkpoint)
     # the frames at the recording's size (an evaluation's are the camera's, a flight's the runner's)
     shape = tuple(flight["depth"].shape[1:]) if len(flight["depth"]) else None
     # offline the processing time is not flight time: a slow (or loaded) machine must not turn a
     # recorded frame into an inference-timeout hover, so the timeout is a day
     try:
         runner = PolicyRunner.from_network(net, info, envelope=meta.get("envelope"), frame_timeout=frame_timeout,
-                                           max_faults=args.max_faults, twist_scale=scale, input_shape=shape,
+                                           max_faults=cfg["max_faults"], twist_scale=scale, input_shape=shape,
                                            inference_timeout=86400.0)
     except (KeyError, TypeError, ValueError) as err:  # the recording's envelope and Twist scale do not fit
         msg = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
-        raise RecordingError(f"{args.recording}: its envelope and twist_scale do not fly {args.checkpoint}'s "
+        raise RecordingError(f"{recording}: its envelope and twist_scale do not fly {checkpoint}'s "
                              f"actions: {msg}") from None
-    runner.checkpoint_path = Path(args.checkpoint)
-    depth, stamps = _depth_frames(flight, args, runner)
-    rows = replay(flight, runner, args.watchdog_hz, args.every_frame, depth, stamps, scale)
-    out = args.out or args.recording.with_name(args.recording.stem + "_replay")
+    runner.checkpoint_path = checkpoint
+    depth, stamps = _depth_frames(flight, cfg, runner)
+    rows = replay(flight, runner, cfg["watchdog_hz"], cfg["every_frame"], depth, stamps, scale)
+    out = Path(cfg["out"]) if cfg["out"] is not None else recording.with_name(recording.stem + "_replay")
     out.mkdir(parents=True, exist_ok=True)
     csv_path, png_path = out / "commands.csv", out / "commands.png"
     write_csv(rows, csv_path)
-    if not args.no_plot and rows:
-        plot(rows, png_path, f"{args.recording.name} replayed with {args.checkpoint}")
+    drawn = cfg["plot"] and bool(rows)
+    if drawn:
+        plot(rows, png_path, f"{recording.name} replayed with {checkpoint}")
     decided = [r for r in rows if r["source"] == "frame" and r["rec_action"] != ""]
     agree = sum(r["action_index"] == r["rec_action"] for r in decided)
     agreement = agree / len(decided) if decided else math.nan
     statuses = {s: sum(r["status"] == s for r in rows) for s in ("ok", "hover", "land")}
-    print(f"{args.recording}: {len(depth)} frames ({len(flight['rejected'])} refused in flight), "
+    print(f"{recording}: {len(depth)} frames ({len(flight['rejected'])} refused in flight), "
           f"{len(rows)} commands ({statuses}), "
           f"{runner.dropped_frames} dropped, {runner.stats.history_resets} history resets")
-    print(f"wrote {csv_path}" + ("" if args.no_plot or not rows else f" and {png_path}"))
+    print(f"wrote {csv_path}" + (f" and {png_path}" if drawn else ""))
     print(f"replay_commands={len(rows)} agreement={agreement:.4f}")
-    return {"rows": rows, "csv": csv_path, "png": None if args.no_plot or not rows else png_path,
-            "agreement": agreement, "runner": runner}
+    return {"rows": rows, "csv": csv_path, "png": png_path if drawn else None, "agreement": agreement,
+            "runner": runner}
+
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"  # absolute: the recipe also runs loaded as a file
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="replay", version_base="1.3")
+def hydra_main(cfg) -> None:
+    keep_outcome(lambda c: replay_recording(validate("replay", c)))(cfg)  # the outcome leaves Hydra for main()
+
+
+def main(argv=None) -> dict | None:
+    """``argv``: the settings (default: ``sys.argv[1:]``), e.g. ``["recording=F.mcap", "checkpoint=P.pt"]``;
+    returns :func:`replay_recording`'s result (None for ``--help``). A mistyped key or a value of the wrong
+    type ends in one line before Hydra runs; a bad setting, recording or policy file is raised
+    (``ConfigError``, ``RecordingError``, ``CheckpointError``: :func:`run` makes it one line)."""
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    check_command_line("replay", sys.argv[1:])  # unknown key ("did you mean"), wrong type: before Hydra
+    return call_hydra(hydra_main)
 
 
 def run(argv=None) -> int:
-    """The command line: :func:`main`, with a bad recording, checkpoint or file and Ctrl-C as one line
+    """The command line: :func:`main`, with a bad setting, recording, checkpoint or file and Ctrl-C as one line
     (``error: <message>``, status 2; ``replay: interrupted``, status 130)."""
     from vertinav.cli import one_line_errors
 

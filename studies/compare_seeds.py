@@ -1,6 +1,6 @@
 """Seed-level comparison of training runs from one evaluation's trials.csv.
 
-    python recipes/evaluate.py --trials 12 --no-generalisation record.trials=0 out_dir=runs/eval_seeds \\
+    python recipes/evaluate.py trials=12 generalisation=null record.trials=0 out_dir=runs/eval_seeds \\
         'methods={proposed_s0: ..., proposed_s1: ..., baseline_s0: ..., baseline_s1: ...}'
     python studies/compare_seeds.py runs/eval_seeds/trials.csv [more.csv ...] [--alias proposed=proposed_s0]
         [--trials 12] [--pair proposed baseline] [--metric flight_time] [--out runs/eval_seeds/seeds.md]

@@ -14,7 +14,7 @@ For every seed S, in up to ``--jobs`` processes at a time (a training run takes 
 
 1. ``recipes/d3qn.py --config-dir studies/config --config-name RECIPE seed=S name=GROUP_sS threads=1
    [--train overrides]``. A killed run resumes from ``runs/GROUP_sS/checkpoint.pt``; a finished one returns at once.
-2. ``recipes/evaluate.py --trials N --no-generalisation '~methods' '+methods={GROUP_sS: runs/GROUP_sS/checkpoint.pt}'``
+2. ``recipes/evaluate.py trials=N generalisation=null '~methods' '+methods={GROUP_sS: runs/GROUP_sS/checkpoint.pt}'``
    into ``runs/eval_GROUP_sS_greedy`` and, with ``--push``, ``runs/eval_GROUP_sS_push`` (the in-flight
    air disturbance of studies/journal.md, round 9). An evaluation whose ``trials.csv`` holds ``--trials`` trials per map
    is not flown again.
@@ -62,7 +62,7 @@ def study_seed(args, seed: int) -> dict[str, Path]:
     for kind in ["greedy", "push"] if args.push else ["greedy"]:
         out_dir = runs / f"eval_{name}_{kind}"
         if not _has_trials(out_dir / "trials.csv", args.trials):
-            _run([sys.executable, str(RECIPES / "evaluate.py"), "--trials", str(args.trials), "--no-generalisation",
+            _run([sys.executable, str(RECIPES / "evaluate.py"), f"trials={args.trials}", "generalisation=null",
                   "~methods", f"+methods={{{name}: {checkpoint}}}", f"out_dir={out_dir}", "record.trials=0",
                   "jobs=1", "threads=1",
                   *([PUSH] if kind == "push" else []), *args.eval], runs / f"eval_{name}_{kind}.log")

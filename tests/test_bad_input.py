@@ -602,12 +602,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--trials", "0"], "--trials must be >= 1"),
-    (["--trials", "-3"], "--trials must be >= 1"),
-    (["--maps", ""], "--maps: give comma-separated map names"),
-    (["--maps", "map_a,"], "--maps: give comma-separated map names"),
+    (["trials=-3"], r"trials must be in \[1"),
+    (["maps=['']"], "maps must be a non-empty list of map names"),
+    (["maps=[map_a,'']"], "maps must be a non-empty list of map names"),
+    (["quick=maybe"], "quick must be true or false"),
+    (["--trials", "3"], "--trials is not an option of evaluate.py: settings are keys, e.g. quick=true, trials=N"),
+    (["trails=3"], r"trails is not a setting of this recipe \(did you mean trials\?\)"),
     (["flight_time_cap=-5"], r"flight_time_cap must be in \(0"),
-    (["flight_time_cap=.nan"], "flight_time_cap must be a finite number"),
+    (["flight_time_cap=nan"], "flight_time_cap must be a finite number"),
+    (["flight_time_cap=.nan"], "flight_time_cap must be a number"),
     (["trials=abc"], "trials must be an integer"),
     (["trials=0"], r"trials must be in \[1"),
     (["seed=-1"], r"seed must be in \[0, 4294967295\]"),
@@ -623,9 +626,9 @@ ROOT = Path(__file__).resolve().parents[1]
     (["seed_table={groups: 5}"], "the rows must be a mapping row -> group"),
     (["seed_table={}"], r"seed_table must be null or \{name: NAME"),
     (["seed_table={out_dir: 5}"], "out_dir must be null or a non-empty string"),
-    (["~methods", "+methods={baseline_s0: null, proposed_s0: null}", "+seed_table={groups: {baseline: baseline, "
+    (["~methods", "+methods={baseline_s0: null, proposed_s0: null}", "seed_table={groups: {baseline: baseline, "
       "proposed: proposed, literal: litral}}"], "seed_table row literal: no method is named litral_s<seed>"),
-    (["+seed_table={name: t}"], "seed_table row baseline: no method is named baseline_s<seed>"),
+    (["seed_table={name: t}"], "seed_table row baseline: no method is named baseline_s<seed>"),
     (["record.trials=1", "record.dir=null"], r"record.dir=None: record.trials=1 needs the folder"),
     (["record.trials=2", "record.dir=' '"], r"record.dir=' ': record.trials=2 needs the folder"),
 ])
@@ -636,8 +639,8 @@ def test_evaluate_arguments_refused_before_flying(argv, match, tmp_path):
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--maps", "nowhere"], "evaluate: unknown map 'nowhere'"),
-    (["--maps", "procedural:-5"], "evaluate: procedural map 'procedural:-5': the seed must be"),
+    (["maps=[nowhere]"], "evaluate: unknown map 'nowhere'"),
+    (["maps=[procedural:-5]"], "evaluate: procedural map 'procedural:-5': the seed must be"),
     (["methods.proposed=/nonexistent/x.pt"], "evaluate: checkpoint /nonexistent/x.pt does not exist"),
     (["flight_time_cap=-5"], "flight_time_cap must be in"),
 ])
@@ -658,7 +661,7 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--maps", "../../etc/passwd",
+    out = subprocess.run([sys.executable, str(ROOT / "recipes" / "evaluate.py"), "maps=[../../etc/passwd]",
                           f"out_dir={tmp_path}"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 1
     assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "Traceback" not in out.stderr

@@ -662,7 +662,7 @@ def _replay_module():
 def test_replay_writes_csv_and_plot_and_reproduces_the_flight(flight, ckpt, workdir, capsys):
     path, data = flight
     out = workdir / "replay"
-    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(out)])
+    res = _replay_module().main([f"recording={path}", f"checkpoint={ckpt}", f"out={out}"])
     rows = list(csv.DictReader(open(out / "commands.csv")))
     assert len(rows) == len(data["depth"]) and res["agreement"] == 1.0
     assert [int(r["action_index"]) for r in rows] == data["action"].tolist()
@@ -681,7 +681,7 @@ def test_replay_respects_timestamps(workdir, ckpt, ros1_ok):
         for k, t in enumerate(stamps):
             rec.write_depth(t, _depth(seed=k))
     out = workdir / "gappy_replay"
-    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(out), "--no-plot"])
+    res = _replay_module().main([f"recording={path}", f"checkpoint={ckpt}", f"out={out}", "plot=false"])
     rows = res["rows"]
     frames = [(r["stamp"], r["status"]) for r in rows if r["source"] == "frame"]
     assert frames == [(t, "ok") for t in stamps[:7]] + [(5.5, "land")]
@@ -709,8 +709,8 @@ def test_a_recording_with_refused_frames_reads_and_replays(ckpt, workdir, ros1_o
     got = read_flight(path)
     assert got["depth"].shape == (7, H, W) and [r.shape for r in got["rejected"]] == [(40, 40), (40, 40), (H, W)]
     np.testing.assert_allclose(got["rejected_stamps"], [0.6, 0.8, 1.2])
-    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(workdir / "refused_replay"),
-                                 "--no-plot"])
+    res = _replay_module().main([f"recording={path}", f"checkpoint={ckpt}", f"out={workdir / 'refused_replay'}",
+                                 "plot=false"])
     frames = [(round(r["stamp"], 3), r["status"], r["reason"]) for r in res["rows"] if r["source"] == "frame"]
     assert frames[3:7] == [(0.6, "hover", "malformed_frame"), (0.8, "hover", "malformed_frame"),
                            (1.0, "ok", ""), (1.2, "hover", "depth_range")]
@@ -735,8 +735,8 @@ def test_replay_reads_an_evaluation_trial(ckpt, workdir):
               "lidar": np.array([1.0, np.inf, 2.0, 1.5, 1.2], np.float32)} for k in range(12)]
     path = workdir / "trial.mcap"
     TrialRecorder(workdir / "trial", 1, "map_a", actions, video=False).write(path, steps, 0)
-    res = _replay_module().main([str(path), "--checkpoint", str(ckpt), "--out", str(workdir / "trial_replay"),
-                                 "--no-plot"])
+    res = _replay_module().main([f"recording={path}", f"checkpoint={ckpt}", f"out={workdir / 'trial_replay'}",
+                                 "plot=false"])
     frames = [r for r in res["rows"] if r["source"] == "frame"]
     assert len(frames) == 12 and all(r["status"] == "ok" for r in frames)
     assert [r["rec_action"] for r in frames] == [k % 10 for k in range(12)]

@@ -77,7 +77,7 @@ def test_a_policy_trained_at_another_rate_and_action_list_flies_them(fast_policy
     policy beside it; its recording names them and replays at 10 Hz with full agreement."""
     built = _spy_envs(monkeypatch)
     out = tmp_path / "out"
-    summary = EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", "methods.baseline=null",
+    summary = EVALUATE.main(["trials=2", "maps=[map_a]", "generalisation=null", "methods.baseline=null",
                              f"methods.proposed={fast_policy}", "flight_time_cap=1.5", f"out_dir={out}", "jobs=1",
                              "record.trials=1", f"record.dir={tmp_path / 'rec'}"])
     assert len(built) == 3  # proposed, random, baseline (null: random)
@@ -98,7 +98,7 @@ def test_a_policy_trained_at_another_rate_and_action_list_flies_them(fast_policy
     meta = rec["metadata"]
     assert meta["control_hz"] == 10.0 and meta["action_names"] == [a["name"] for a in FAST_ACTIONS]
     np.testing.assert_allclose(np.diff(rec["depth_stamps"]), 0.1, atol=1e-5)
-    res = REPLAY.main([str(rec_path), "--checkpoint", str(fast_policy), "--no-plot", "--out", str(tmp_path / "rp")])
+    res = REPLAY.main([f"recording={rec_path}", f"checkpoint={fast_policy}", "plot=false", f"out={tmp_path / 'rp'}"])
     decided = [r for r in res["rows"] if r["source"] == "frame"]
     assert res["runner"].control_period == pytest.approx(0.1) and len(decided) == len(rec["action"])
     assert res["agreement"] == 1.0
@@ -140,7 +140,7 @@ def test_the_job_and_trial_env_carry_every_flight_key(fast_policy, default_polic
 def test_agents_of_different_envs_are_refused_naming_the_key(fast_policy, default_policy, tmp_path, monkeypatch):
     monkeypatch.setattr(EVALUATE, "evaluate_job", lambda job: pytest.fail("flew before refusing"))
     with pytest.raises(SystemExit, match=r"different observation pipelines.*env\.env\.control_hz"):
-        EVALUATE.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", f"methods.baseline={default_policy}",
+        EVALUATE.main(["trials=1", "maps=[map_a]", "generalisation=null", f"methods.baseline={default_policy}",
                        f"methods.proposed={fast_policy}", f"out_dir={tmp_path}"])
 
 
@@ -148,7 +148,7 @@ def test_agents_of_different_envs_are_refused_naming_the_key(fast_policy, defaul
 def test_replay_of_an_evaluation_recording_agrees_on_every_decision(tmp_path):
     """A trained agent's recorded trial: each action is stamped with the frame it was chosen on, so replaying
     the frames through the same policy decides every recorded action again (and the actions change)."""
-    EVALUATE.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", "~methods",
+    EVALUATE.main(["trials=1", "maps=[map_a]", "generalisation=null", "~methods",
                    f"+methods={{proposed: {AGENT}}}", "flight_time_cap=12", f"out_dir={tmp_path / 'out'}", "jobs=1",
                    "record.trials=1", f"record.dir={tmp_path / 'rec'}"])
     path = tmp_path / "rec" / "proposed_map_a_trial0.mcap"
@@ -158,7 +158,7 @@ def test_replay_of_an_evaluation_recording_agrees_on_every_decision(tmp_path):
     np.testing.assert_array_equal(rec["action_stamps_ns"], rec["depth_stamps_ns"])  # one stamp per decision
     assert rec["depth_stamps"][0] == 0.0  # the first frame, on which the first action was chosen
     np.testing.assert_allclose(rec["reward_stamps"], rec["depth_stamps"] + 0.2, atol=1e-5)  # earned, then given
-    res = REPLAY.main([str(path), "--checkpoint", str(AGENT), "--no-plot", "--out", str(tmp_path / "rp")])
+    res = REPLAY.main([f"recording={path}", f"checkpoint={AGENT}", "plot=false", f"out={tmp_path / 'rp'}"])
     frames = [r for r in res["rows"] if r["source"] == "frame"]
     assert [r["action_index"] for r in frames] == rec["action"].tolist()
     assert [r["rec_action"] for r in frames] == rec["action"].tolist() and res["agreement"] == 1.0
@@ -178,13 +178,13 @@ def test_replay_refuses_a_policy_of_another_action_list_or_camera(fast_policy, d
     TrialRecorder(tmp_path / "trial", 1, "map_a", parse_actions(DEFAULT_ACTIONS), video=False,
                   metadata={"camera": camera, "control_hz": 5.0}).write(path, steps, 0)
     with pytest.raises(RecordingError, match=r"env\.env\.actions"):
-        REPLAY.main([str(path), "--checkpoint", str(fast_policy), "--no-plot", "--out", str(tmp_path / "a")])
+        REPLAY.main([f"recording={path}", f"checkpoint={fast_policy}", "plot=false", f"out={tmp_path / 'a'}"])
     other = tmp_path / "other_camera.mcap"
     TrialRecorder(tmp_path / "o", 1, "map_a", parse_actions(DEFAULT_ACTIONS), video=False,
                   metadata={"camera": {**camera, "hfov_deg": 70.0}}).write(other, steps, 0)
     with pytest.raises(RecordingError, match=r"env\.env\.camera.*hfov_deg"):
-        REPLAY.main([str(other), "--checkpoint", str(default_policy), "--no-plot", "--out", str(tmp_path / "b")])
-    res = REPLAY.main([str(path), "--checkpoint", str(default_policy), "--no-plot", "--out", str(tmp_path / "c")])
+        REPLAY.main([f"recording={other}", f"checkpoint={default_policy}", "plot=false", f"out={tmp_path / 'b'}"])
+    res = REPLAY.main([f"recording={path}", f"checkpoint={default_policy}", "plot=false", f"out={tmp_path / 'c'}"])
     assert len([r for r in res["rows"] if r["source"] == "frame"]) == 4
 
 
@@ -204,9 +204,9 @@ def _tree_digest(folder: Path) -> str:
     (["record.trials=1", "record.dir=docs/rec"], "record.dir=docs/rec is inside docs/"),
     (["--config-name", "validation", "out_dir=docs/results"], "inside docs/"),
     (["--config-name", "table1", "trials=3"], r"--config-name table1 writes .* changes trials"),
-    (["--config-name", "table1", "--quick"], "changes flight_time_cap, generalisation, trials"),
-    (["--config-name", "table1", "--maps", "map_a"], "changes maps"),
-    (["--config-name", "table1", "--no-generalisation"], "changes --no-generalisation"),
+    (["--config-name", "table1", "quick=true"], "changes flight_time_cap, generalisation, trials"),
+    (["--config-name", "table1", "maps=[map_a]"], "changes maps"),
+    (["--config-name", "table1", "generalisation=null"], "changes generalisation"),
     (["--config-name", "table1", "out_dir=docs/other"], "writes into docs/ only out_dir=docs/results"),
     (["--config-name", "table1_seeds", "seed_table.out_dir=docs/x"], "only seed_table.out_dir=docs/results"),
     (["--config-name", "table1_seeds", "epsilon=0.05"], "changes epsilon"),
@@ -271,7 +271,7 @@ def test_ctrl_c_in_evaluate_is_one_line(default_policy, tmp_path, monkeypatch, c
 
     monkeypatch.setattr(EVALUATE, "evaluate_job", job)
     with pytest.raises(SystemExit) as err:
-        EVALUATE.run(["--trials", "1", "--maps", "map_a", "--no-generalisation", f"methods.proposed={default_policy}",
+        EVALUATE.run(["trials=1", "maps=[map_a]", "generalisation=null", f"methods.proposed={default_policy}",
                       "methods.baseline=null", "flight_time_cap=0.6", f"out_dir={tmp_path}", "jobs=1",
                       "record.trials=0"])
     assert err.value.code == 130
@@ -283,8 +283,8 @@ def test_ctrl_c_in_evaluate_is_one_line(default_policy, tmp_path, monkeypatch, c
 def test_ctrl_c_from_the_shell_stops_the_workers_without_a_traceback(tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C) while two worker processes fly: status 130, one line."""
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--trials", "2", "--maps",
-                             "map_a,map_b", "--no-generalisation", f"methods.proposed={AGENT}",
+    proc = subprocess.Popen([sys.executable, str(ROOT / "recipes" / "evaluate.py"), "trials=2",
+                             "maps=[map_a,map_b]", "generalisation=null", f"methods.proposed={AGENT}",
                              f"methods.baseline={ROOT / 'checkpoints' / 'd3qn_baseline.pt'}", "flight_time_cap=1000",
                              f"out_dir={tmp_path}", "jobs=2", "threads=1", "record.trials=0"],
                             cwd=ROOT, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
@@ -346,27 +346,30 @@ def test_replay_of_bad_recording_metadata_is_one_line(metadata, match, recording
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     path = recording_with(metadata)
     with pytest.raises(SystemExit) as err:
-        REPLAY.run([str(path), "--checkpoint", str(default_policy), "--no-plot", "--out", str(tmp_path / "o")])
+        REPLAY.run([f"recording={path}", f"checkpoint={default_policy}", "plot=false", f"out={tmp_path / 'o'}"])
     lines = capsys.readouterr().err.strip().splitlines()
     assert err.value.code == 2 and len(lines) == 1 and lines[0].startswith("error: "), lines
     assert str(path) in lines[0] and __import__("re").search(match, lines[0]), lines[0]
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--frame-timeout", "nan"], "--frame-timeout: must be a finite number > 0"),
-    (["--frame-timeout", "0"], "--frame-timeout: must be a finite number > 0"),
-    (["--max-faults", "0"], "--max-faults: must be a finite number >= 1"),
-    (["--watchdog-hz", "-1"], "--watchdog-hz: must be a finite number >= 0"),
+    (["frame_timeout=nan"], "frame_timeout must be a finite number"),
+    (["frame_timeout=0"], "frame_timeout must be in (0, inf) s"),
+    (["max_faults=0"], "max_faults must be in [1, inf)"),
+    (["watchdog_hz=-1"], "watchdog_hz must be in [0, inf) Hz"),
+    (["max_faults=abc"], "max_faults must be an integer"),
+    (["frame_timout=1"], "frame_timout is not a setting of this recipe (did you mean frame_timeout?)"),
+    (["--frame-timeout", "1"], "--frame-timeout is not an option of replay.py: its settings are KEY=VALUE"),
 ])
 def test_replay_bad_arguments_are_refused(argv, match, recording_with, default_policy, capsys):
     path = recording_with({})
     with pytest.raises(SystemExit) as err:
-        REPLAY.run([str(path), "--checkpoint", str(default_policy), "--no-plot", *argv])
+        REPLAY.run([f"recording={path}", f"checkpoint={default_policy}", "plot=false", *argv])
     assert err.value.code == 2 and match in capsys.readouterr().err
 
 
 def test_replay_of_a_missing_recording_is_one_line(default_policy, tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
-        REPLAY.run([str(tmp_path / "absent.mcap"), "--checkpoint", str(default_policy), "--no-plot"])
+        REPLAY.run([f"recording={tmp_path / 'absent.mcap'}", f"checkpoint={default_policy}", "plot=false"])
     lines = capsys.readouterr().err.strip().splitlines()
     assert err.value.code == 2 and lines == [f"error: recording {tmp_path / 'absent.mcap'} does not exist"]

@@ -118,7 +118,7 @@ def tiny_checkpoint(tmp_path_factory):
 
 def test_evaluate_protocol_outputs(tmp_path, tiny_checkpoint):
     out = tmp_path / "results"
-    summary = EVALUATE.main(["--trials", "3", "--maps", "map_a,map_b", f"methods.baseline={tiny_checkpoint}",
+    summary = EVALUATE.main(["trials=3", "maps=[map_a,map_b]", f"methods.baseline={tiny_checkpoint}",
                              f"methods.proposed={tiny_checkpoint}", "flight_time_cap=6", f"out_dir={out}",
                              "generalisation.seeds=[90001]", "generalisation.trials=2", "record.trials=1",
                              f"record.dir={tmp_path / 'rec'}"])
@@ -189,14 +189,14 @@ def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
     info = load_q_network(small)[1]
     assert (info["height"], info["width"]) == (24, 32)
     assert info["camera"]["hfov_deg"] == 70.0 and info["camera"]["vfov_deg"] == 50.0  # merged over the defaults
-    summary = EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", f"methods.proposed={small}",
+    summary = EVALUATE.main(["trials=2", "maps=[map_a]", "generalisation=null", f"methods.proposed={small}",
                              "methods.baseline=null", "flight_time_cap=3", f"out_dir={tmp_path / 'out'}",
                              "record.trials=1", f"record.dir={tmp_path / 'rec'}"])
     assert "map_a" in summary
     rec = read_flight(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
     assert rec["depth"].shape[1:] == (24, 32)
     with pytest.raises(SystemExit, match="different observation pipelines"):
-        EVALUATE.main(["--trials", "2", "--maps", "map_a", "--no-generalisation", f"methods.proposed={small}",
+        EVALUATE.main(["trials=2", "maps=[map_a]", "generalisation=null", f"methods.proposed={small}",
                        f"methods.baseline={tiny_checkpoint}", "flight_time_cap=3", f"out_dir={tmp_path / 'out2'}"])
 
 
@@ -214,7 +214,7 @@ def test_unknown_map_and_key_are_refused(tiny_checkpoint):
     from vertinav.envs import MapError
 
     with pytest.raises(MapError, match="map_a"):
-        EVALUATE.main(["--maps", "nowhere", "methods.baseline=null", "methods.proposed=null"])
+        EVALUATE.main(["maps=[nowhere]", "methods.baseline=null", "methods.proposed=null"])
     with pytest.raises(SystemExit, match="bogus"):
         EVALUATE.main(["bogus=1"])
 
@@ -231,8 +231,8 @@ def test_default_outputs_go_to_an_ignored_run_folder():
     assert EVALUATE.load_config(EVALUATE.CONFIG_DIR / "table1.yaml", [])["out_dir"] == "docs/results"
     assert {k: v for k, v in EVALUATE.load_config(EVALUATE.CONFIG_DIR / "table1.yaml", []).items()
             if k != "out_dir"} == {k: v for k, v in cfg.items() if k != "out_dir"}
-    with pytest.raises(SystemExit, match="--trials"):
-        EVALUATE.main(["--trials", "-3"])
+    with pytest.raises(SystemExit, match="trials must be"):
+        EVALUATE.main(["trials=-3"])
     with pytest.raises(SystemExit, match="known: .*table1"):
         EVALUATE.main(["--config-name", "tabel1"])
 
@@ -243,7 +243,7 @@ def test_a_map_given_by_path_evaluates_and_draws(tmp_path, tiny_checkpoint):
     nested.mkdir(parents=True)
     (nested / "my_map.yaml").write_text(src.read_text())
     out = tmp_path / "out"
-    summary = EVALUATE.main(["--trials", "2", "--maps", str(nested / "my_map.yaml"), "--no-generalisation",
+    summary = EVALUATE.main(["trials=2", f"maps=[{nested / 'my_map.yaml'}]", "generalisation=null",
                              f"methods.proposed={tiny_checkpoint}", "methods.baseline=null", "flight_time_cap=2",
                              f"out_dir={out}", "record.trials=0"])
     assert str(nested / "my_map.yaml") in summary
@@ -252,7 +252,7 @@ def test_a_map_given_by_path_evaluates_and_draws(tmp_path, tiny_checkpoint):
 
 
 def test_quick_look_flies_two_short_trials_and_writes_rows_per_job(tmp_path, tiny_checkpoint, capsys):
-    summary = EVALUATE.main(["--quick", "--maps", "map_a", "--no-generalisation", f"methods.proposed={tiny_checkpoint}",
+    summary = EVALUATE.main(["quick=true", "maps=[map_a]", "generalisation=null", f"methods.proposed={tiny_checkpoint}",
                              "methods.baseline=null", "flight_time_cap=4", f"out_dir={tmp_path}", "record.trials=0"])
     assert "quick look: trials=2" in capsys.readouterr().out
     assert all(summary["map_a"][m]["trials"] == 2 for m in ("random", "baseline", "proposed"))
@@ -261,7 +261,7 @@ def test_quick_look_flies_two_short_trials_and_writes_rows_per_job(tmp_path, tin
 
 
 def test_a_method_is_added_with_hydras_plus(tmp_path, tiny_checkpoint):
-    summary = EVALUATE.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", "~methods.baseline",
+    summary = EVALUATE.main(["trials=1", "maps=[map_a]", "generalisation=null", "~methods.baseline",
                              "~methods.proposed", f"+methods.agent_s1={tiny_checkpoint}", "flight_time_cap=1",
                              f"out_dir={tmp_path}", "record.trials=0"])
     assert set(summary["map_a"]) == {"random", "agent_s1"}
@@ -342,7 +342,7 @@ def test_the_validation_protocol_flies_only_validation_maps(tmp_path):
                      ("generalisation={seeds: [90001], trials: 1}", "generalisation")):
         with pytest.raises(SystemExit, match=why):
             EVALUATE.main(["--config-name", "validation", bad])
-    summary = EVALUATE.main(["--config-name", "validation", "--trials", "1", "flight_time_cap=1.0",
+    summary = EVALUATE.main(["--config-name", "validation", "trials=1", "flight_time_cap=1.0",
                              "methods.baseline=null", "methods.proposed=null", f"out_dir={tmp_path}", "jobs=1"])
     assert list(summary) == list(VALIDATION_MAPS)
     assert all(summary[m]["random"]["trials"] == 1 for m in VALIDATION_MAPS)

@@ -224,7 +224,7 @@ def _evaluate_module():
 
 def test_a_ray_evaluated_job_equals_the_local_one_trial_for_trial(local_ray, tmp_path):
     evaluate = _evaluate_module()
-    common = ["--trials", "2", "--maps", "map_a", "--no-generalisation", "flight_time_cap=4.0", "record.trials=0",
+    common = ["trials=2", "maps=[map_a]", "generalisation=null", "flight_time_cap=4.0", "record.trials=0",
               "jobs=1", "threads=1", "~methods",
               f"+methods={{random: null, proposed: {ROOT / 'checkpoints' / 'd3qn_proposed.pt'}}}"]
     rows = {}
@@ -240,5 +240,5 @@ def test_a_ray_evaluated_job_equals_the_local_one_trial_for_trial(local_ray, tmp
 def test_an_unknown_evaluation_backend_is_refused(tmp_path):
     evaluate = _evaluate_module()
     with pytest.raises(SystemExit, match="backend must be 'local' or 'ray'"):
-        evaluate.main(["--trials", "1", "--maps", "map_a", "--no-generalisation", "flight_time_cap=1.0",
+        evaluate.main(["trials=1", "maps=[map_a]", "generalisation=null", "flight_time_cap=1.0",
                        "record.trials=0", "backend=slurm", f"out_dir={tmp_path}"])

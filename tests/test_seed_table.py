@@ -236,12 +236,12 @@ def test_evaluate_labels_each_seed_table_with_its_own_maps_and_trials(tmp_path):
 
 def test_evaluate_writes_the_seed_table_from_checkpoints_named_by_seed(tmp_path):
     """Two seeds per reward (committed agents standing in for seeds), the random policy, one map, short trials."""
-    cmd = [sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--maps", "map_a", "--no-generalisation",
+    cmd = [sys.executable, str(ROOT / "recipes" / "evaluate.py"), "maps=[map_a]", "generalisation=null",
            "trials=2", "flight_time_cap=5.0", "record.trials=0", "jobs=1", "threads=1", f"out_dir={tmp_path}",
            "~methods", "+methods={random: null, baseline_s0: checkpoints/d3qn_baseline.pt, "
            "baseline_s1: checkpoints/d3qn_baseline.pt, proposed_s0: checkpoints/d3qn_proposed.pt, "
            "proposed_s1: checkpoints/d3qn_proposed.pt, literal_s0: checkpoints/d3qn_proposed.pt}",
-           f"+seed_table={{name: seeds, out_dir: {tmp_path / 'tables'}, "
+           f"seed_table={{name: seeds, out_dir: {tmp_path / 'tables'}, "
            "groups: {baseline: baseline, proposed: proposed, literal: literal}}"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]

@@ -1,5 +1,12 @@
 # Table I protocol (paper §V-B): random, baseline-trained and proposed-trained agents
 # on test maps A, B, C; 35 trials each; same actions, speeds and collision rule for all.
+# recipes/evaluate.py: every key, its type and rule in vertinav/eval/config.py (EvalConfig);
+# `python recipes/evaluate.py --help` lists them.
+defaults:
+  - schema@_here_: evaluate             # the typed schema, registered when vertinav.eval.config is imported
+  - hydra_settings/evaluate@_global_    # Hydra's settings of the recipe
+  - _self_
+quick: false                    # true: 2 trials (and generalisation trials), 60 s cap, no recordings, where not set
 role: test                      # test: Table I's maps; validation: refuses any test map (recipes/config/validation.yaml)
 seed: 1234                      # start poses and perturbations: the same trials for every method
 trials: 35

@@ -6,6 +6,10 @@
 # and the per-method tables to out_dir. The same trials as the final sweep's flights: same seed, same starts.
 # A config of its own, not evaluate.yaml's defaults: those would add evaluate.yaml's methods (a merge keeps
 # keys); the protocol keys below are evaluate.yaml's, which tests/test_table1_seed_checkpoints.py pins.
+defaults:
+  - schema: evaluate                    # recipes/evaluate.py's typed schema (vertinav/eval/config.py)
+  - hydra_settings/evaluate@_global_    # Hydra's settings of the recipe
+  - _self_
 role: test
 seed: 1234
 trials: 12

@@ -65,8 +65,9 @@ def test_the_node_flies_the_proposed_agent_past_a_bar_without_contact(flight):
 def test_a_sitl_recording_replays_to_the_nodes_own_actions(flight, tmp_path):
     record = flight["record"]
     assert record.exists(), flight["log"]
-    rep = subprocess.run([sys.executable, str(ROOT / "recipes" / "replay.py"), str(record), "--checkpoint", str(CKPT),
-                          "--out", str(tmp_path / "replay")], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    rep = subprocess.run([sys.executable, str(ROOT / "recipes" / "replay.py"), f"recording={record}",
+                          f"checkpoint={CKPT}",
+                          f"out={tmp_path / 'replay'}"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert rep.returncode == 0, rep.stdout + rep.stderr
     last = rep.stdout.strip().splitlines()[-1]
     fields = dict(kv.split("=") for kv in last.split())

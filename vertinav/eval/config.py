@@ -21,12 +21,13 @@ from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hin
 
 from omegaconf import OmegaConf
 
-from vertinav.checks import Check, ConfigError, at_least, one_of
+from vertinav.checks import Check, ConfigError, at_least, check_number, number_rule, one_of, short
+from vertinav.eval.splits import ROLES
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
-           "check_command_line", "run_task", "validate", "expand_inputs", "help_text", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
-           "ExportPolicyConfig",
-           "SCHEMAS"]
+           "check_command_line", "run_task", "validate", "check_values", "expand_inputs", "help_text", "Explained",
+           "number", "keep_outcome", "call_hydra", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
+           "ExportPolicyConfig", "ReplayConfig", "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
 REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
@@ -45,6 +46,34 @@ def setting(default: Any, doc: str, check: Check | None = None, rule: str = "") 
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: type(default)(default), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+class Explained(Check):
+    """A rule whose failure is told by ``explain(key, value)`` (the message, or ``None`` when the value keeps
+    the rule): :func:`validate` raises that message, ``--help`` prints ``rule``."""
+
+    def __init__(self, explain, rule: str, choices: tuple | None = None):
+        super().__init__(lambda v: explain("value", v) is None, rule, choices)
+        self.explain = explain
+
+
+def number(low=None, high=None, *, low_open: bool = False, high_open: bool = False, integer: bool = False,
+           unit: str = "", allow_none: bool = False) -> Explained:
+    """A finite number (an integer with ``integer``) within the bounds, told in the words of
+    :func:`vertinav.checks.check_number` (``trials must be in [1, 100000], got 0``); ``allow_none``: or null."""
+    def explain(key, value):
+        if value is None and allow_none:
+            return None
+        try:
+            check_number(key, value, low=low, high=high, low_open=low_open, high_open=high_open, integer=integer,
+                         unit=unit)
+        except ConfigError as err:
+            return str(err)
+        return None
+
+    rule = (number_rule(low, high, low_open, high_open) if low is not None or high is not None else "finite") \
+        + (f" {unit}" if unit else "")
+    return Explained(explain, ("null or " if allow_none else "") + rule)
 
 
 def register(name: str, cls: type, usage: str, notes: list[str] | None = None) -> type:
@@ -73,6 +102,11 @@ def schema_keys(cls, prefix: str = "") -> dict[str, tuple[Any, dict]]:
 def _is_mapping(tp) -> bool:
     args = [a for a in get_args(tp) if a is not type(None)]
     return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
+
+
+def _is_free(tp) -> bool:
+    """A mapping or an untyped value (``Any``): keys under it are the value's, not the schema's."""
+    return tp is Any or _is_mapping(tp)
 
 
 def type_name(tp) -> str:
@@ -123,12 +157,17 @@ def check_overrides(cls, overrides: list[str], prog: str, types: bool = True) ->
     except Exception:  # noqa: BLE001 - a grammar error: Hydra reports it with its position
         return
     keys = schema_keys(cls)
-    free = [k for k, (tp, _) in keys.items() if _is_mapping(tp)]
+    free = [k for k, (tp, _) in keys.items() if _is_free(tp)]
     sections = {k.rsplit(".", 1)[0] for k in keys if "." in k}
+    deleted = set()
     for o in parsed:
         key = o.key_or_group
+        if o.is_delete():
+            deleted.add(key)
         if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
             continue
+        if o.is_add() and key in keys and key not in deleted:  # '~methods' '+methods={...}' replaces a mapping
+            raise ConfigError(f"'{_clip(o.input_line)}': {key} is a setting already: give {key}=VALUE, without +")
         if any(key.startswith(p + ".") for p in free):
             continue
         if key not in keys and not (key in sections and not o.is_add()):
@@ -141,7 +180,7 @@ def check_overrides(cls, overrides: list[str], prog: str, types: bool = True) ->
         if isinstance(value, str) and "${" in value:
             continue
         probe = OmegaConf.structured(cls)
-        OmegaConf.set_struct(probe, True)
+        OmegaConf.set_struct(probe, not (key in keys and _is_free(keys[key][0])))  # a free mapping takes any key
         try:
             OmegaConf.update(probe, key, value, merge=True)
         except OmegaConfBaseException as err:
@@ -167,8 +206,16 @@ def check_command_line(name: str, argv: list[str]) -> None:
         return
     from hydra._internal.utils import get_args_parser
 
-    args, _ = get_args_parser().parse_known_args(argv)
+    args, unknown = get_args_parser().parse_known_args(argv)
     try:
+        flags = [a for a in unknown if a.startswith("-")]
+        if flags:
+            raise ConfigError(f"{_clip(flags[0])} is not an option of {name}.py: its settings are KEY=VALUE "
+                              f"(`python recipes/{name}.py --help` lists every key)")
+        bare = [a for a in args.overrides or [] if "=" not in a and not a.startswith("~")]
+        if bare:
+            raise ConfigError(f"'{_clip(bare[0])}' is not a KEY=VALUE setting (a file too is given by its key; "
+                              f"`python recipes/{name}.py --help` lists every key)")
         check_overrides(SCHEMAS[name][0], list(args.overrides or []), name)
     except ConfigError as err:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
@@ -209,15 +256,54 @@ def validate(name: str, cfg) -> dict:
         raise ConfigError("; ".join(f"{k} is required: {keys[k][1]['doc']} ({type_name(keys[k][0])})"
                                     if k in keys else f"{k} is required" for k in missing)
                           + f" (`python recipes/{name}.py --help`)")
-    plain = OmegaConf.to_container(cfg, resolve=True)
+    return check_values(name, OmegaConf.to_container(cfg, resolve=True))
+
+
+def check_values(name: str, plain: dict) -> dict:
+    """``plain`` (a composed config as a dict) against every field's rule of the schema ``name``; returns it.
+
+    A :class:`ConfigError` names the first key that breaks its rule: the check's own words
+    (:class:`Explained`), else ``KEY must be RULE, got VALUE``."""
+    cls, _, _ = SCHEMAS[name]
     for key, (tp, meta) in schema_keys(cls).items():
         check = meta.get("check")
         value = plain
         for part in key.split("."):
             value = value.get(part) if isinstance(value, dict) else None
         if check is not None and not check(value):
-            raise ConfigError(f"{key} must be {check.rule}, got {_clip(repr(value))}")
+            told = check.explain(key, value) if isinstance(check, Explained) else None
+            raise ConfigError(told or f"{key} must be {check.rule}, got {_clip(repr(value))}")
     return plain
+
+
+# ------------------------------------------------------------------ a task's outcome out of Hydra
+_OUTCOME: dict = {}
+
+
+def keep_outcome(task):
+    """``task`` (the body of a ``@hydra.main`` function) with its return value or exception kept for
+    :func:`call_hydra`: Hydra would print an exception with its own trimmed traceback and exit 1, and drops the
+    return value. ``SystemExit`` and ``KeyboardInterrupt`` pass as they are."""
+    def body(cfg):
+        try:
+            _OUTCOME["value"] = task(cfg)
+        except Exception as err:  # noqa: BLE001 - raised again by call_hydra, outside Hydra
+            _OUTCOME["error"] = err
+
+    return body
+
+
+def call_hydra(hydra_main):
+    """Run ``hydra_main()`` (whose body is :func:`keep_outcome`'s) and return its task's value, or raise its
+    task's exception, as a plain call would."""
+    _OUTCOME.clear()
+    try:
+        hydra_main()
+        if "error" in _OUTCOME:
+            raise _OUTCOME["error"]
+        return _OUTCOME.get("value")
+    finally:
+        _OUTCOME.clear()
 
 
 def expand_inputs(items) -> list[str]:
@@ -322,43 +408,144 @@ class ExportPolicyConfig:
     note: str = setting("", "export: a note the policy file carries")
 
 
-_ANY_MAP = Optional[Dict[str, Any]]
+# null or a mapping: typed Any, since OmegaConf cannot set a null Optional[Dict] to a mapping from the command
+# line (OmegaConf.update with merge, as Hydra does: an AttributeError); the check gives the type
+_ANY_MAP = Any
+BACKENDS = ("local", "ray")
+RECORD_KEYS = ("dir", "trials")
+MAX_TRIALS = 100_000
+
+
+def _record(key, value):
+    """``{dir, trials}``: ``trials`` first trials recorded into ``dir`` (a folder when trials > 0)."""
+    if not isinstance(value, dict):
+        return f"{key} must be a mapping {{dir: DIR, trials: N}}, got {short(value)}"
+    unknown = sorted(set(value) - set(RECORD_KEYS))
+    if unknown:
+        return f"{key}.{unknown[0]} is not a key of {key} (its keys: {', '.join(RECORD_KEYS)})"
+    try:
+        n = check_number(f"{key}.trials", value.get("trials", 0), low=0, high=MAX_TRIALS, integer=True)
+    except ConfigError as err:
+        return str(err)
+    folder = value.get("dir")
+    if n and not (isinstance(folder, str) and folder.strip()):
+        return (f"{key}.dir={folder!r}: {key}.trials={n} needs the folder the recordings go to (a non-empty "
+                "path)")
+    return None
+
+
+def _generalisation(key, value):
+    """null, or ``{seeds: [...], trials: N}``: procedural maps of those seeds, N trials each."""
+    if value is None:
+        return None
+    shape = f"{key} must be null or {{seeds: [SEED, ...], trials: N}}"
+    if not isinstance(value, dict) or set(value) != {"seeds", "trials"}:
+        return f"{shape}, got {short(value)}"
+    seeds = value["seeds"]
+    if not isinstance(seeds, list) or not all(isinstance(g, int) and not isinstance(g, bool) for g in seeds):
+        return f"{key}.seeds must be a list of seeds, got {short(seeds)}"
+    try:
+        check_number(f"{key}.trials", value["trials"], low=1, high=MAX_TRIALS, integer=True)
+    except ConfigError as err:
+        return str(err)
+    return None
+
+
+def _mapping_or_null(words: str) -> Explained:
+    def explain(key, value):
+        if value is None or isinstance(value, dict):
+            return None
+        return f"{key} must be null or a mapping {words}, got {short(value)}"
+
+    return Explained(explain, f"null or a mapping {words}")
+
+
+def _methods(key, value):
+    if not isinstance(value, dict) or not value:
+        return f"{key} must name at least one method (name: policy file or null), got {short(value)}"
+    bad = [m for m, path in value.items() if path is not None and not (isinstance(path, str) and path.strip())]
+    if bad:
+        return f"{key}.{bad[0]} must be a policy file or null (the random policy), got {short(value[bad[0]])}"
+    return None
+
+
+def _maps(key, value):
+    if not isinstance(value, list) or not value or not all(isinstance(m, str) and m.strip() for m in value):
+        return f"{key} must be a non-empty list of map names, got {short(value)}"
+    return None
 
 
 @dataclass
 class EvalConfig:
     """recipes/evaluate.py's settings (recipes/config/evaluate.yaml and the configs that extend it).
 
-    evaluate.py checks ranges and the rules across keys itself (``check_config``); this schema gives the
-    keys, their types and their words to ``--help`` and "did you mean"."""
+    Each key's rule is its check here; the rules across keys (``seed_table``'s rows against ``methods``,
+    ``role`` against the maps, output folders inside docs/) are ``recipes/evaluate.py``'s ``check_config``
+    and :func:`vertinav.eval.report.check_outputs`."""
+    quick: bool = setting(False, "a quick look: trials=2, generalisation.trials=2, flight_time_cap=60 and "
+                          "record.trials=0, each where the command line does not set it")
     role: str = setting(REQUIRED, "test: any map; validation: refuses test maps, the training maze and "
-                        "generalisation maps", rule="'test' or 'validation'")
-    seed: int = setting(REQUIRED, "seed of the start poses and perturbations", rule="in [0, 2**32 - 1]")
-    trials: int = setting(REQUIRED, "trials per map and method", rule=">= 1")
-    maps: List[str] = setting(REQUIRED, "the maps flown: names, procedural:<seed> or map files")
-    flight_time_cap: float = setting(REQUIRED, "s of simulated flight a trial may last", rule="> 0")
+                        "generalisation maps", one_of(ROLES))
+    seed: int = setting(REQUIRED, "seed of the start poses and perturbations", number(0, 2**32 - 1, integer=True))
+    trials: int = setting(REQUIRED, "trials per map and method", number(1, MAX_TRIALS, integer=True))
+    maps: List[str] = setting(REQUIRED, "the maps flown: names, procedural:<seed> or map files, e.g. "
+                              "maps=[map_a,procedural:80001]", Explained(_maps, "a non-empty list"))
+    flight_time_cap: float = setting(REQUIRED, "simulated flight a trial may last",
+                                     number(0.0, 1_000_000, low_open=True, unit="s"))
     start_noise: Dict[str, Any] = setting(REQUIRED, "trial-to-trial perturbation of the start poses {xy, z, yaw_deg}")
     methods: Dict[str, Any] = setting(REQUIRED, "name: policy file or null (the random policy); "
-                                      "+methods.NAME=FILE adds one")
-    generalisation: _ANY_MAP = setting(None, "{seeds: [...], trials: N}: procedural maps never trained on; null: none")
+                                      "+methods.NAME=FILE adds one", Explained(_methods, "at least one method"))
+    generalisation: _ANY_MAP = setting(None, "procedural maps never trained on, flown after maps; "
+                                       "generalisation=null: none", Explained(_generalisation,
+                                                                              "null or {seeds: [...], trials: N}"))
     out_dir: str = setting(REQUIRED, "where the tables, trials.csv and pictures go", rule="not inside docs/ "
-                           "(but for --config-name table1 / table1_seeds)")
-    record: Dict[str, Any] = setting(REQUIRED, "{dir, trials}: MCAP recordings of the first trials")
-    epsilon: float = setting(REQUIRED, "agents act epsilon-greedy (0: greedy)", rule="in [0, 1]")
-    depth_noise: _ANY_MAP = setting(None, "DepthNoise arguments: fly on estimator-like depth; null: none")
-    disturbance: _ANY_MAP = setting(None, "in-flight air disturbance {force_std, time_constant}; null: none")
-    threads: int = setting(REQUIRED, "torch threads when jobs = 1", rule=">= 1")
-    jobs: int = setting(REQUIRED, "(map, method) jobs flown in parallel processes", rule=">= 1")
-    seed_table: _ANY_MAP = setting(None, "{name, groups: {ROW: GROUP}, out_dir}: Table I over seeds of the methods "
-                                   "named <group>_s<seed>; null: none")
-    backend: str = setting(REQUIRED, "local: processes of this machine; ray: each job a Ray task",
-                           rule="'local' or 'ray'")
+                           "(but for --config-name table1 / table1_seeds, as they stand)")
+    record: Dict[str, Any] = setting(REQUIRED, "MCAP recordings of the first trials of each agent and map",
+                                     Explained(_record, "{dir: DIR, trials: N >= 0}; a DIR when N > 0"))
+    epsilon: float = setting(REQUIRED, "agents act epsilon-greedy (0: greedy)", number(0.0, 1.0))
+    depth_noise: _ANY_MAP = setting(None, "DepthNoise arguments: fly on estimator-like depth; null: none",
+                                    _mapping_or_null("of DepthNoise's arguments"))
+    disturbance: _ANY_MAP = setting(None, "in-flight air disturbance; null: none",
+                                    _mapping_or_null("{force_std, time_constant}"))
+    threads: int = setting(REQUIRED, "torch threads when jobs = 1", number(1, 256, integer=True))
+    jobs: int = setting(REQUIRED, "(map, method) jobs flown in parallel processes", number(1, 256, integer=True))
+    seed_table: _ANY_MAP = setting(None, "Table I over seeds of the methods named <group>_s<seed>; null: none",
+                                   _mapping_or_null("{name, groups: {ROW: GROUP}, out_dir}, rows baseline and "
+                                                    "proposed at least"))
+    backend: str = setting(REQUIRED, "local: processes of this machine; ray: each job a Ray task", one_of(BACKENDS))
+
+
+@dataclass
+class ReplayConfig:
+    """recipes/replay.py's settings (recipes/config/replay.yaml)."""
+    recording: str = setting(REQUIRED, "an MCAP flight recording (vertinav.deploy.recording)")
+    checkpoint: str = setting(REQUIRED, "the policy replayed: a recipe checkpoint or a policy file")
+    out: Optional[str] = setting(None, "the folder commands.csv and commands.png go to; null: <recording "
+                                 "stem>_replay beside the recording")
+    frame_timeout: Optional[float] = setting(None, "PolicyRunner's frame_timeout; null: the recording's, else 0.5 s",
+                                             number(0.0, low_open=True, unit="s", allow_none=True))
+    max_faults: int = setting(5, "PolicyRunner's max_faults: faults in a row before it lands",
+                              number(1, integer=True))
+    watchdog_hz: float = setting(10.0, "rate of the simulated watchdog between frames (0: none)",
+                                 number(0.0, unit="Hz"))
+    every_frame: bool = setting(False, "feed every frame (no thinning to the policy's control period)")
+    depth_model: Optional[str] = setting(None, "an ONNX depth model for recordings of RGB frames only "
+                                         "(vertinav.deploy.depth_estimation)")
+    depth_scale: float = setting(1.0, "the depth model's scale", number())
+    depth_shift: float = setting(0.0, "the depth model's shift", number())
+    plot: bool = setting(True, "draw commands.png")
 
 
 register("evaluate", EvalConfig,
-         "Table I: python recipes/evaluate.py [--quick] [--trials N] [--maps A,B] [--no-generalisation] "
-         "[--config-name NAME | --config FILE] [KEY=VALUE ...]",
-         ["--config-name: evaluate (default), validation, table1, table1_seeds (recipes/config).", ""])
+         "Table I: python recipes/evaluate.py [--config-name NAME] [KEY=VALUE ...]",
+         ["--config-name: evaluate (default), validation, table1, table1_seeds (recipes/config).",
+          "Hydra's override forms: +methods.NAME=FILE adds a method, '~methods' drops the list, generalisation=null.",
+          "table1 and table1_seeds write the committed results in docs/ and take only jobs, threads, backend and",
+          "record.* overrides.", ""])
+register("replay", ReplayConfig,
+         "Replay a flight recording through a policy: python recipes/replay.py recording=FILE checkpoint=FILE "
+         "[KEY=VALUE ...]",
+         ["Writes OUT/commands.csv (and commands.png); the last line printed is replay_commands=N agreement=F.", ""])
 register("make_pictures", PicturesConfig,
          "Pictures for the README and docs: python recipes/make_pictures.py [out=DIR]")
 register("export_policy", ExportPolicyConfig,

@@ -4,7 +4,8 @@
   return axis per reward, the travel distance per training episode, the greedy evaluation's travel distance.
 * :func:`write_tuning`: the tuning protocol's tables and winners (``recipes/tables.py mode=tuning``).
 * :func:`write_json_md`: a table's ``NAME.json`` and ``NAME.md``.
-* ``recipes/evaluate.py``'s outputs: :func:`write_outputs` (table1.md, table1.json, summary.json,
+* ``recipes/evaluate.py``'s outputs: :func:`summary_table` (each map and method's means, intervals and the
+  proposed / baseline tests), :func:`write_outputs` (table1.md, table1.json, summary.json,
   trials.csv and the pictures of :func:`plot_results`), :func:`write_seed_tables`, and
   :func:`check_outputs`, the guard that keeps every run but the named configs that own them out of the
   committed results in ``docs/``.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -212,14 +214,14 @@ def _inside(path: str, folder: Path) -> bool:
     return p == f or f in p.parents
 
 
-def check_outputs(cfg: dict, config: Path, pristine: dict, no_generalisation: bool = False,
-                  config_dir: Path = CONFIG_DIR, docs: Path = DOCS):
+def check_outputs(cfg: dict, config: Path, pristine: dict, config_dir: Path = CONFIG_DIR, docs: Path = DOCS):
     """Refuse (``SystemExit`` naming the key) an output folder inside ``docs/`` unless the run is one of the
     named configs that own the committed results (:data:`COMMITTED_CONFIGS`), as it stands.
 
     ``config``: the config file the run composed; ``pristine``: that config composed without overrides. An
     owner writes into ``docs/`` only where its own file says, and only with overrides of
-    :data:`NEUTRAL_KEYS` (no ``--quick``, ``--trials``, ``--maps`` or ``--no-generalisation``).
+    :data:`NEUTRAL_KEYS` (no ``quick=true``, ``trials``, ``maps`` or ``generalisation`` of its own; ``quick``
+    is judged by the keys it sets).
     """
     in_docs = {k: v for k, v in _output_dirs(cfg).items() if _inside(v, docs)}
     if not in_docs:
@@ -236,14 +238,12 @@ def check_outputs(cfg: dict, config: Path, pristine: dict, no_generalisation: bo
             raise SystemExit(f"evaluation config: {key}={value} is inside docs/; --config-name {Path(config).stem} "
                              f"writes into docs/ only {', '.join(f'{k}={v}' for k, v in own.items())}")
     changed = sorted(k for k in set(cfg) | set(pristine) if k not in NEUTRAL_KEYS and k not in in_docs
-                     and k not in ("out_dir", "seed_table") and cfg.get(k) != pristine.get(k))
+                     and k not in ("out_dir", "seed_table", "quick") and cfg.get(k) != pristine.get(k))
     st, st0 = dict(cfg.get("seed_table") or {}), dict(pristine.get("seed_table") or {})
     if "seed_table.out_dir" not in in_docs:
         st.pop("out_dir", None), st0.pop("out_dir", None)
     if st != st0:
         changed.append("seed_table")
-    if no_generalisation and cfg.get("generalisation"):
-        changed.append("--no-generalisation")
     if changed:
         raise SystemExit(f"evaluation config: --config-name {Path(config).stem} writes the committed results in "
                          f"docs/ as the config stands, but this run changes {', '.join(changed)}; write a changed "
@@ -284,6 +284,56 @@ def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
         (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
         plot_seed_spread(table, out / f"{name}{suffix}.png")
         write_trials(out / f"{name}{suffix}_trials.csv", table_rows(part, groups))
+
+
+def summarise(values) -> dict:
+    """Mean, sample standard deviation and the t-interval of the mean (95 %) of ``values``."""
+    from scipy import stats
+
+    v = np.asarray(values, float)
+    n = len(v)
+    sd = float(v.std(ddof=1)) if n > 1 else 0.0
+    half = float(stats.t.ppf(0.975, n - 1) * sd / math.sqrt(n)) if n > 1 else 0.0
+    return {"mean": float(v.mean()), "std": sd, "ci95": [float(v.mean()) - half, float(v.mean()) + half]}
+
+
+def summary_table(eval_maps, methods, results_by_job) -> tuple[dict, list[dict], dict]:
+    """(summary, trial rows, paths by map) of finished jobs: per map and method TD and T (mean, std, interval),
+    collisions, net progress and bars crossed; with ``proposed`` and ``baseline`` among the methods, their TD
+    ratio with Welch's t-test and the Mann-Whitney test.
+
+    ``eval_maps``: ``[(map, trials)]`` in table order; ``results_by_job``: ``(map, method) -> (results, paths)``.
+    """
+    from scipy import stats
+
+    all_rows, summary, paths_by_map = [], {}, {}
+    for map_name, trials in eval_maps:
+        summary[map_name], paths_by_map[map_name] = {}, {}
+        for method in methods:
+            results, paths = results_by_job[(map_name, method)]
+            for i, r in enumerate(results):
+                all_rows.append({"map": map_name, "method": method, "trial": i, **r})
+            td = summarise([r["travel_distance"] for r in results])
+            tt = summarise([r["flight_time"] for r in results])
+            summary[map_name][method] = {"td_mean": td["mean"], "td_std": td["std"], "td_ci95": td["ci95"],
+                                         "t_mean": tt["mean"], "t_std": tt["std"], "t_ci95": tt["ci95"],
+                                         "trials": trials,
+                                         "collisions": sum(r["end"] == "collision" for r in results),
+                                         "net_progress_mean": float(np.mean([abs(r["net_progress"])
+                                                                             for r in results])),
+                                         "bars_crossed_mean": float(np.mean([r["bars_crossed"] for r in results]))}
+            paths_by_map[map_name][method] = paths
+        if "proposed" in methods and "baseline" in methods:
+            a = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "proposed"]
+            b = [r["travel_distance"] for r in all_rows if r["map"] == map_name and r["method"] == "baseline"]
+            varied = np.std(a) + np.std(b) > 0  # the tests are undefined for two constant samples
+            summary[map_name]["proposed_vs_baseline"] = {
+                "welch_t_p": float(stats.ttest_ind(a, b, equal_var=False).pvalue) if varied else math.nan,
+                "mann_whitney_p": float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+                if varied else math.nan,
+                "td_ratio": float(np.mean(a) / np.mean(b)) if np.mean(b) > 0 else math.inf,
+            }
+    return summary, all_rows, paths_by_map
 
 
 def write_outputs(out: Path, cfg, summary, rows, paths_by_map, elapsed):
