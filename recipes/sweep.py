@@ -10,9 +10,12 @@
 RECIPE is a config of the training recipe (recipes/config: d3qn, baseline, smoke, ...; with
 ``--config-dir studies/config`` also those). The sweep keys are those of
 recipes/config/sweep.yaml (seeds, grid, sweep_dir, address, ray, resources, evaluation,
-eval_generalisation, compare); every other ``key=value`` is an override of the recipe, given to
-every run. A grid key ``recipe`` picks the training config of its points (``{recipe: [d3qn,
-baseline]}``), every other grid key is a recipe override. Each (grid point, seed) is one run,
+eval_generalisation, compare), typed by ``SweepConfig`` (``vertinav/eval/config.py``; ``--help`` lists
+each with its type and rule, a mistyped one gets "did you mean"; ``evaluation.KEY`` is a key of
+evaluate.py's ``EvalConfig``); every other ``key=value`` is an override of the recipe, given to
+every run (not ``@hydra.main``: its ``--config-name`` is the training recipe's, not a sweep config's).
+A grid key ``recipe`` picks the training config of its points (``{recipe: [d3qn, baseline]}``),
+every other grid key is a recipe override. Each (grid point, seed) is one run,
 ``sweep_dir/<group>_s<seed>``, trained by
 ``recipes/d3qn.py`` in a Ray task (``resources.num_cpus``, ``resources.num_gpus``,
 ``resources.threads`` torch threads); a run with a checkpoint resumes from it, a finished one is
@@ -33,13 +36,14 @@ import os
 import re
 import signal
 import sys
+from dataclasses import fields
 from pathlib import Path
 
-import yaml
+from vertinav.eval.config import SweepConfig  # registers the schemas of sweep.yaml and of its evaluation
 
 RECIPES = Path(__file__).resolve().parent
 CONFIG_DIR = RECIPES / "config"
-SWEEP_KEYS = tuple(k for k in yaml.safe_load((CONFIG_DIR / "sweep.yaml").read_text()) if k != "defaults")
+SWEEP_KEYS = tuple(f.name for f in fields(SweepConfig))  # the sweep's own keys; any other is the recipe's
 PER_RUN = {"seed": "seeds=[...]", "name": "the grid point and seed", "run_dir": "sweep_dir",
            "threads": "resources.threads"}
 _KEY = re.compile(r"^[~+]*([A-Za-z_][A-Za-z0-9_]*)")
@@ -51,7 +55,9 @@ def parse_args(argv: list[str]) -> tuple[str, str | None, list[str], list[str]]:
     it = iter(argv)
     for arg in it:
         if arg in ("-h", "--help"):
-            print(__doc__)
+            from vertinav.eval.config import help_text
+
+            print(__doc__ + "\n" + help_text("sweep", hydra=False))  # every sweep key, its type and rule
             raise SystemExit(0)
         if arg.startswith("--config-name") or arg.startswith("--config-dir"):
             flag, _, value = arg.partition("=")
@@ -84,8 +90,6 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
     from hydra import compose as hydra_compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
-
-    import vertinav.eval.config  # noqa: F401  (registers the schema of sweep.yaml's evaluation: evaluate.yaml's)
 
     if extra_dir:  # as recipes/d3qn.py --config-dir DIR: the recipes of DIR and of recipes/config are both found
         if (Path(config_dir) / f"{name}.yaml").exists():
@@ -132,25 +136,43 @@ def prepare(argv: list[str]):
     """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
     from omegaconf import OmegaConf
 
-    import vertinav.eval.config  # noqa: F401  registers schema/evaluate, the type of sweep.yaml's evaluate@evaluation
     from vertinav.envs.maps import MapError, load_map
     from vertinav.eval.splits import check_role
     from vertinav.training.config import ConfigError, check_config_name, check_overrides, validate
     from vertinav.distributed.cluster import ray_init_args
     from vertinav.distributed.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
 
+    from vertinav.checks import ConfigError as SettingError
+    from vertinav.eval.config import TRIAL_METRICS, EvalConfig, check_values, suggest
+    from vertinav.eval.config import check_overrides as check_sweep_overrides
+
     name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
     recipe_dir = config_dir or str(CONFIG_DIR)
+    try:  # a mistyped sweep key gets "did you mean", a value of the wrong type its key's type
+        check_sweep_overrides(SweepConfig, sweep_ovr, "sweep")
+    except SettingError as err:
+        raise SystemExit(f"sweep: {err}") from None
+    try:  # evaluation.KEY: a key of evaluate.py's schema
+        check_sweep_overrides(EvalConfig, [re.sub(r"^([~+]*)evaluation\.", r"\1", o) for o in sweep_ovr
+                                           if re.match(r"^[~+]*evaluation\.", o)], "evaluate")
+    except SettingError as err:
+        raise SystemExit(f"sweep: evaluation.KEY is a key of evaluate.py: {err}") from None
     # importing vertinav.training.config registered the recipes' schema: keys and types are checked as d3qn.py does
     cfg = compose(CONFIG_DIR, "sweep", sweep_ovr)
     s = OmegaConf.to_container(cfg, resolve=True)
+    try:
+        check_values("sweep", s)  # each sweep key's rule (SweepConfig's checks)
+    except SettingError as err:
+        raise SystemExit(f"sweep: {err}") from None
     recipes = [str(r) for r in (s["grid"] or {}).get(RECIPE_KEY, [name])]
     try:
         for recipe in recipes:
             check_config_name(recipe, [config_dir] if config_dir else [])
         check_overrides(train_ovr)
-    except ConfigError as err:
-        raise SystemExit(f"training recipe: {err}") from None
+    except ConfigError as err:  # a key of neither: maybe a mistyped sweep key
+        hint = next((h for h in (suggest(SweepConfig, _KEY.match(o).group(1)) for o in train_ovr if _KEY.match(o))
+                     if h), "")
+        raise SystemExit(f"training recipe: {err}" + (f"; or a sweep key{hint}" if hint else "")) from None
     base = compose(recipe_dir, name, train_ovr, config_dir)
     sweep_dir = Path(s["sweep_dir"] or f"runs/sweep_{name}").resolve()
     try:
@@ -177,9 +199,8 @@ def prepare(argv: list[str]):
     table_name = str(s["table_name"])
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", table_name):
         raise SystemExit(f"table_name={table_name!r}: letters, digits, '_', '.' and '-' only (a file name)")
-    metrics = ("travel_distance", "flight_time", "net_progress", "bars_crossed")
-    if s["compare"]["metric"] not in metrics:
-        raise SystemExit(f"compare.metric={s['compare']['metric']!r}: must be one of {', '.join(metrics)}")
+    if s["compare"]["metric"] not in TRIAL_METRICS:
+        raise SystemExit(f"compare.metric={s['compare']['metric']!r}: must be one of {', '.join(TRIAL_METRICS)}")
     ev = s["evaluation"]
     maps = [(m, int(ev["trials"])) for m in ev["maps"]]
     if s["eval_generalisation"] and ev.get("generalisation"):

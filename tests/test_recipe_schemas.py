@@ -56,9 +56,11 @@ def test_the_commands_print_the_typed_help_and_refuse_a_mistyped_key():
 
 
 @pytest.mark.parametrize("recipe, keys", [("evaluate", ["quick", "trials", "maps", "generalisation", "out_dir"]),
-                                          ("replay", ["recording", "checkpoint", "frame_timeout", "every_frame"])])
+                                          ("replay", ["recording", "checkpoint", "frame_timeout", "every_frame"]),
+                                          ("sweep", ["seeds", "grid", "resources.threads", "compare.metric"])])
 def test_the_evaluation_and_replay_help_lists_the_keys_and_no_figures(recipe, keys):
-    """``--help`` of evaluate.py and replay.py: every key with its type and rule, and no date or git revision."""
+    """``--help`` of evaluate.py, replay.py and sweep.py: every key with its type and rule, and no date or git
+    revision."""
     import re
 
     out = subprocess.run([sys.executable, f"recipes/{recipe}.py", "--help"], cwd=ROOT, capture_output=True,

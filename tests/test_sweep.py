@@ -85,6 +85,13 @@ def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_pa
     (["grid={recipe: [smoke, smokey]}"], "smokey: not a training recipe"),
     # the simulator's own rules, before Ray: the baseline reward takes none of the proposed reward's readings
     (["grid={env.env.reward: [proposed, baseline]}"], "baseline_s0: env.env.reward .*takes no readings"),
+    # the sweep's own keys are typed (SweepConfig): "did you mean", the type, the rule
+    (["resources.num_cpu=2"], r"resources.num_cpu is not a setting of this recipe \(did you mean resources.num_cpus\?\)"),
+    (["resources.threads=two"], r"resources.threads must be an integer, in \[1, 256\]"),
+    (["resources.num_cpus=0"], r"resources.num_cpus must be > 0 and finite, got 0"),
+    (["ray.num_cpus=0"], r"ray.num_cpus must be in \[1, inf\), got 0"),
+    (["evaluation.trails=3"], r"evaluation.KEY is a key of evaluate.py: .*\(did you mean trials\?\)"),
+    (["sweep_dri=x"], r"; or a sweep key \(did you mean sweep_dir\?\)"),
 ])
 def test_bad_sweep_settings_are_refused_before_anything_runs(tmp_path, args, message):
     argv = ["--config-name", "smoke", f"sweep_dir={tmp_path}", *args]

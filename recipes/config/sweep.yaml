@@ -1,7 +1,9 @@
 # recipes/sweep.py: a grid of training runs as Ray tasks, each run evaluated, one table
 # (docs/scale-out.md). The training recipe is the --config-name (d3qn, baseline, smoke, ...);
 # any key not named here is an override of that recipe.
+# Every key's type and rule: vertinav/eval/config.py (SweepConfig); `python recipes/sweep.py --help` lists them.
 defaults:
+  - schema: sweep            # the typed schema, registered when recipes/sweep.py imports vertinav.eval.config
   - evaluate@evaluation      # the Table I protocol (recipes/config/evaluate.yaml): evaluation.trials=12 ...
   - _self_
 

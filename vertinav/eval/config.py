@@ -8,8 +8,9 @@ the rule is written once. Before Hydra runs, :func:`check_command_line` refuses 
 not have with "did you mean" and a value of the wrong type with the key's type, as the training
 recipe does (:mod:`vertinav.training.cli`).
 
-This module imports only Hydra, OmegaConf and :mod:`vertinav.checks`: a recipe that draws a table
-does not load the simulator or torch to check its command line.
+This module imports only Hydra, OmegaConf, :mod:`vertinav.checks` and the light modules that own allowed
+values (map roles, Ray addresses): a recipe that draws a table does not load the simulator or torch to
+check its command line.
 """
 
 from __future__ import annotations
@@ -21,13 +22,14 @@ from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hin
 
 from omegaconf import OmegaConf
 
-from vertinav.checks import Check, ConfigError, at_least, check_number, number_rule, one_of, short
+from vertinav.checks import Check, ConfigError, above, at_least, check_number, number_rule, one_of, short
+from vertinav.distributed.cluster import ADDRESS
 from vertinav.eval.splits import ROLES
 
 __all__ = ["ConfigError", "setting", "register", "schema_keys", "type_name", "suggest", "check_overrides",
            "check_command_line", "run_task", "validate", "check_values", "expand_inputs", "help_text", "Explained",
            "number", "keep_outcome", "call_hydra", "TablesConfig", "PlotsConfig", "PicturesConfig", "EvalConfig",
-           "ExportPolicyConfig", "ReplayConfig", "SCHEMAS"]
+           "ExportPolicyConfig", "ReplayConfig", "SweepConfig", "TRIAL_METRICS", "SCHEMAS"]
 
 SCHEMA_GROUP = "schema"
 REQUIRED = "???"  # OmegaConf's mandatory value: the command line must give it
@@ -536,6 +538,58 @@ class ReplayConfig:
     plot: bool = setting(True, "draw commands.png")
 
 
+TRIAL_METRICS = ("travel_distance", "flight_time", "net_progress", "bars_crossed")  # the columns a sweep compares
+
+
+@dataclass
+class SweepRay:
+    num_cpus: Optional[int] = setting(REQUIRED, "CPUs a local Ray may use; null: all",
+                                      number(1, integer=True, allow_none=True))
+    include_dashboard: bool = setting(REQUIRED, "start Ray's dashboard")
+    worker_niceness: Optional[int] = setting(REQUIRED, "niceness of a local Ray's workers; null: Ray's own",
+                                             number(-20, 19, integer=True, allow_none=True))
+
+
+@dataclass
+class SweepResources:
+    num_cpus: float = setting(REQUIRED, "Ray CPUs of each training run", above(0, finite=True))
+    num_gpus: float = setting(REQUIRED, "Ray GPUs of each training run", number(0.0))
+    threads: int = setting(REQUIRED, "torch threads of each run (the training recipe's threads key)",
+                           number(1, 256, integer=True))
+    eval_num_cpus: float = setting(REQUIRED, "Ray CPUs of each (run, map) evaluation job", above(0, finite=True))
+
+
+@dataclass
+class SweepCompare:
+    metric: str = setting(REQUIRED, "the trials.csv column compared", rule=one_of(TRIAL_METRICS).rule)
+    pair: Optional[List[str]] = setting(REQUIRED, "[A, B]: the groups whose ratio of seed means is reported; "
+                                        "null: the grid's first two", rule="null or two of the groups")
+    bootstrap_samples: int = setting(REQUIRED, "bootstrap resamples of the ratio's interval", at_least(1))
+    bootstrap_seed: int = setting(REQUIRED, "the bootstrap's seed")
+
+
+@dataclass
+class SweepConfig:
+    """recipes/sweep.py's own keys (recipes/config/sweep.yaml, which holds their values); every other key of
+    its command line is an override of the training recipe, typed by the training schema."""
+    seeds: List[int] = setting(REQUIRED, "the seeds every grid point trains", rule="at least one, each an "
+                               "integer >= 0, none twice")
+    grid: Any = setting(REQUIRED, "{KEY: [values]}: one group per point (KEY recipe: the training config); "
+                        "null: one group", rule="null or a mapping of non-empty lists")
+    sweep_dir: Optional[str] = setting(REQUIRED, "the runs' folder (<group>_s<seed> each); null: "
+                                       "runs/sweep_<config name>")
+    table_name: str = setting(REQUIRED, "the table's file names in sweep_dir (.md, .json, trials.csv)",
+                              rule="letters, digits, '_', '.' and '-'")
+    address: Optional[str] = setting(REQUIRED, "the Ray cluster joined; null: RAY_ADDRESS's, else a local Ray",
+                                     rule="null or " + ADDRESS.rule)  # checked by vertinav.distributed.cluster
+    ray: SweepRay = field(default_factory=SweepRay)
+    resources: SweepResources = field(default_factory=SweepResources)
+    eval_generalisation: bool = setting(REQUIRED, "also fly evaluation.generalisation's procedural maps")
+    evaluation: Any = setting(REQUIRED, "each finished run's evaluation: evaluate.yaml's keys, typed by "
+                              "EvalConfig (`python recipes/evaluate.py --help`), e.g. evaluation.trials=12")
+    compare: SweepCompare = field(default_factory=SweepCompare)
+
+
 register("evaluate", EvalConfig,
          "Table I: python recipes/evaluate.py [--config-name NAME] [KEY=VALUE ...]",
          ["--config-name: evaluate (default), validation, table1, table1_seeds (recipes/config).",
@@ -558,3 +612,8 @@ register("tables", TablesConfig,
 register("plots", PlotsConfig,
          "Training plots: python recipes/plots.py mode=curves|runs inputs=[...] [KEY=VALUE ...]",
          ["curves: vertinav/eval/curves.py; runs: vertinav/eval/report.py (training_figure).", ""])
+register("sweep", SweepConfig,
+         "A grid of training runs, each evaluated, one table: python recipes/sweep.py [--config-name RECIPE] "
+         "[--config-dir DIR] [KEY=VALUE ...]",
+         ["--config-name names the training recipe (d3qn, baseline, smoke, ...); a key that is not one of these",
+          "is an override of that recipe (`python recipes/d3qn.py --help`).", ""])
