@@ -77,18 +77,31 @@ def _recorded_lookup(flight, scale):
     """stamp_ns -> (action, vx, wz, vz) of the recorded command at exactly that time.
 
     The physical command (``/vertinav/command``) when the recording has it, else ``cmd_vel``
-    converted back with the recording's Twist scale.
+    converted back with the recording's Twist scale. The node's watchdog stamps its hover (or land)
+    with the clock's time, and under a simulated clock that can be a frame's own stamp (an inference
+    that overran ``inference_timeout`` while the clock stood still). When one stamp holds several
+    commands, the frame's decision is the one returned: the command with an action index >= 0, which
+    the watchdog never sends; else the last one.
     """
-    rec = {}
+    nan = (math.nan, math.nan, math.nan)
+    velocities: dict[int, list] = {}
     if len(flight["command"]):
         for ns, (vx, wz, vz) in zip(flight["command_stamps_ns"], flight["command"]):
-            rec[int(ns)] = [None, float(vx), float(wz), float(vz)]
+            velocities.setdefault(int(ns), []).append((float(vx), float(wz), float(vz)))
     else:
         for ns, tw in zip(flight["twist_stamps_ns"], flight["twist"]):
             v = from_twist(tuple(tw), **scale)
-            rec[int(ns)] = [None, v.vx, v.wz, v.vz]
+            velocities.setdefault(int(ns), []).append((v.vx, v.wz, v.vz))
+    actions: dict[int, list] = {}
     for ns, a in zip(flight["action_stamps_ns"], flight["action"]):
-        rec.setdefault(int(ns), [None, math.nan, math.nan, math.nan])[0] = int(a)
+        actions.setdefault(int(ns), []).append(int(a))
+    rec = {}
+    for ns in velocities.keys() | actions.keys():
+        acts, vels = actions.get(ns, []), velocities.get(ns, [])
+        entries = [[acts[i] if i < len(acts) else None, *(vels[i] if i < len(vels) else nan)]
+                   for i in range(max(len(acts), len(vels)))]  # the k-th action goes with the k-th command
+        decided = [e for e in entries if e[0] is not None and e[0] >= 0]
+        rec[ns] = decided[-1] if decided else entries[-1]
     return rec
 
 

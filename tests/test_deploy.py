@@ -673,6 +673,46 @@ def test_replay_writes_csv_and_plot_and_reproduces_the_flight(flight, ckpt, work
     assert capsys.readouterr().out.strip().splitlines()[-1] == f"replay_commands={len(rows)} agreement=1.0000"
 
 
+def test_replay_compares_a_frame_with_its_own_decision_not_a_watchdog_hover_at_its_stamp(flight, ckpt, workdir):
+    """Under a simulated clock the node's watchdog can hover at a frame's own stamp (an inference that overran
+    inference_timeout): the frame is compared with its decision, and a decision that differs still counts."""
+    path, _ = flight
+    got = read_flight(path)
+    stamps = got["depth_stamps"]
+    acts = dict(zip(got["action_stamps_ns"].tolist(), got["action"].tolist()))
+    vels = dict(zip(got["command_stamps_ns"].tolist(), got["command"].tolist()))
+    ns = np.round(np.asarray(stamps) * 1e9).astype(np.int64)
+    moved = workdir / "hover_at_a_frame.mcap"
+    with FlightRecorder(moved) as rec:
+        for k, (t, n) in enumerate(zip(stamps, ns.tolist())):
+            rec.write_depth(float(t), got["depth"][k])
+            if n in acts:
+                rec.write_velocity(float(t), *vels[n])
+                rec.write_action(float(t), acts[n])
+            if k == 5:  # the watchdog's hover, after the frame's decision, at the same stamp
+                rec.write_velocity(float(t), 0.0, 0.0, 0.0)
+                rec.write_action(float(t), -1, "hover", "inference_timeout")
+    res = _replay_module().main([f"recording={moved}", f"checkpoint={ckpt}", f"out={workdir / 'hover_replay'}",
+                                 "plot=false"])
+    frames = [r for r in res["rows"] if r["source"] == "frame"]
+    five = next(r for r in frames if r["stamp"] == pytest.approx(float(stamps[5])))
+    assert five["rec_action"] == acts[int(ns[5])] == five["action_index"]
+    assert five["rec_vx"] == pytest.approx(vels[int(ns[5])][0])
+    assert res["agreement"] == 1.0
+    # a recorded decision that is not the policy's is still a disagreement
+    wrong = workdir / "a_wrong_decision.mcap"
+    with FlightRecorder(wrong) as rec:
+        for k, (t, n) in enumerate(zip(stamps, ns.tolist())):
+            rec.write_depth(float(t), got["depth"][k])
+            if n in acts:
+                rec.write_velocity(float(t), *vels[n])
+                rec.write_action(float(t), (acts[n] + 1) % 10 if k == 5 else acts[n])
+    res = _replay_module().main([f"recording={wrong}", f"checkpoint={ckpt}", f"out={workdir / 'wrong_replay'}",
+                                 "plot=false"])
+    decided = [r for r in res["rows"] if r["source"] == "frame" and r["rec_action"] != ""]
+    assert res["agreement"] == pytest.approx((len(decided) - 1) / len(decided))
+
+
 def test_replay_respects_timestamps(workdir, ckpt, ros1_ok):
     path = workdir / "gappy.mcap"
     # a 1.4 s gap (hover, history restarts), a frame 0.1 s after the last (not due at 5 Hz), a 3.1 s gap (land)
