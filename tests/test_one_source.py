@@ -328,3 +328,106 @@ def test_the_depth_range_defaults_are_the_transforms_constants():
 
     est = _defaults(OnnxDepthEstimator)
     assert (est["min_depth"], est["max_depth"]) == (MIN_DEPTH, MAX_DEPTH)
+
+
+# the depth range's rule (0 <= min_depth < max_depth <= MAX_DEPTH_LIMIT) is check_depth_range's alone
+DEPTH_LIMITS = ("min_depth", "max_depth")
+NUMBER_CHECKS = {"check_number", "_finite", "isfinite", "number", "interval", "above", "at_least"}
+
+
+def _depth_limit(node) -> bool:
+    """``min_depth``, ``x.max_depth``, ``x["min_depth"]`` or ``x.get("max_depth", ...)``."""
+    if isinstance(node, ast.Name):
+        return node.id in DEPTH_LIMITS
+    if isinstance(node, ast.Attribute):
+        return node.attr in DEPTH_LIMITS
+    if isinstance(node, ast.Subscript):
+        return isinstance(node.slice, ast.Constant) and node.slice.value in DEPTH_LIMITS
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
+        return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value in DEPTH_LIMITS
+    return False
+
+
+def depth_range_copies(source: str, rel: str) -> list[str]:
+    """Where ``source`` writes a rule of the depth range itself: a depth limit compared with a number or
+    with the other limit, a number check given a depth limit, or the rule's words in a string."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Compare):
+            operands = [node.left, *node.comparators]
+            limits = sum(map(_depth_limit, operands))
+            numbers = sum(isinstance(o, ast.Constant) and type(o.value) in (int, float) for o in operands)
+            if limits >= 2 or (limits and numbers):
+                found.append(f"{rel}:{node.lineno} compares a depth limit")
+        elif isinstance(node, ast.Call):
+            f = node.func
+            name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+            if name in NUMBER_CHECKS and any(map(_depth_limit, [*node.args, *(k.value for k in node.keywords)])):
+                found.append(f"{rel}:{node.lineno} {name}() of a depth limit")
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and \
+                ("min_depth <" in node.value or "< max_depth" in node.value):
+            found.append(f"{rel}:{node.lineno} the rule's words {node.value!r}")
+    return found
+
+
+def test_the_depth_range_finder_finds_copies():
+    assert depth_range_copies("if not 0 < min_depth < max_depth:\n    raise ValueError('no')\n", "a.py")
+    assert depth_range_copies("ok = cfg['min_depth'] < cfg['max_depth']\n", "a.py")
+    assert depth_range_copies("ok = img.get('max_depth', 6.0) > 0\n", "a.py")
+    assert depth_range_copies("lo = check_number('x', self.min_depth, low=0.0)\n", "a.py")
+    assert depth_range_copies("msg = f'need min_depth < max_depth, got {lo}'\n", "a.py")
+    assert depth_range_copies("valid = (frame >= self.min_depth).mean()\n", "a.py") == []
+    assert depth_range_copies("lo, hi = check_depth_range('x', min_depth, max_depth)\n", "a.py") == []
+
+
+def test_the_depth_range_rule_is_written_once():
+    """Only ``vertinav/envs/transforms.py`` (``check_depth_range``) writes the rule of the depth range; every
+    other module that takes one calls it."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = str(path.relative_to(ROOT))
+        if rel != "vertinav/envs/transforms.py":
+            found += depth_range_copies(path.read_text(), rel)
+    assert found == []
+
+
+def _range_error(where, lo, hi, **kw) -> str:
+    from vertinav.envs.transforms import check_depth_range
+
+    with pytest.raises(ValueError) as err:
+        check_depth_range(where, lo, hi, **kw)
+    return str(err.value)
+
+
+BAD_DEPTH_RANGES = [(5.0, 2.0), (2.0, 2.0), (-1.0, 6.0), (0.1, float("nan")), (0.1, 2000.0), ("near", 6.0)]
+
+
+@pytest.mark.parametrize("lo, hi", BAD_DEPTH_RANGES + [(0.0, 6.0)])
+def test_the_depth_estimator_refuses_a_depth_range_by_the_one_rule(tmp_path, lo, hi):
+    """OnnxDepthEstimator's range error is check_depth_range's (min_depth > 0 for an estimator)."""
+    pytest.importorskip("onnxruntime")
+    from vertinav.deploy.depth_estimation import OnnxDepthEstimator
+
+    model = tmp_path / "any.onnx"
+    model.write_bytes(b"not read before the range is checked")
+    with pytest.raises(ValueError) as err:
+        OnnxDepthEstimator(model, min_depth=lo, max_depth=hi)
+    assert str(err.value) == _range_error("OnnxDepthEstimator", lo, hi, min_open=True)
+
+
+@pytest.mark.parametrize("lo, hi", BAD_DEPTH_RANGES)
+def test_a_recordings_depth_range_is_checked_by_the_one_rule(lo, hi):
+    from vertinav.deploy.recording import RecordingError, check_metadata
+
+    with pytest.raises(RecordingError) as err:
+        check_metadata({"image": {"min_depth": lo, "max_depth": hi}}, "flight.mcap")
+    assert _range_error("image", lo, hi) in str(err.value)
+    assert check_metadata({"image": {"mode": "scale", "min_depth": 0.0, "max_depth": 6.0}}, "f") is not None
+
+
+def test_the_schemas_depth_range_words_are_the_rules():
+    from vertinav.envs.transforms import depth_range_rules
+
+    keys = config.schema_keys()
+    for name, words in depth_range_rules().items():
+        assert keys[f"env.image.{name}"][1]["rule"] == words

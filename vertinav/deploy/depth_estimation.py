@@ -30,7 +30,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-from vertinav.envs.transforms import MAX_DEPTH, MIN_DEPTH
+from vertinav.envs.transforms import MAX_DEPTH, MIN_DEPTH, check_depth_range
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -99,8 +99,8 @@ class OnnxDepthEstimator:
                                     f"of MiDaS small / Depth-Anything small taking {expected} (docs/deploy.md)")
         if output not in OUTPUT_MODES:
             raise ValueError(f"output must be one of {OUTPUT_MODES}, got {output!r}")
-        if not 0 < min_depth < max_depth:
-            raise ValueError(f"need 0 < min_depth < max_depth, got {min_depth}, {max_depth}")
+        # the depth range's one rule (a ConfigError, a ValueError), with min_depth > 0 for an estimator
+        min_depth, max_depth = check_depth_range("OnnxDepthEstimator", min_depth, max_depth, min_open=True)
         if not (np.isfinite(scale) and np.isfinite(shift)) or scale == 0:
             raise ValueError(f"scale must be finite and non-zero and shift finite, got {scale}, {shift}")
         self.output, self.scale, self.shift = output, float(scale), float(shift)

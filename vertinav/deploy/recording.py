@@ -157,9 +157,14 @@ def check_metadata(metadata: dict, path) -> dict:
         bad("frames", "an integer in [1, 64]")
     if "image" in metadata:
         image = metadata["image"]
-        if not isinstance(image, dict) or set(image) - set(IMAGE_KEYS) or \
-                not all(_finite(image.get(k, 1.0), low_open=k == "max_depth") for k in ("min_depth", "max_depth")):
+        if not isinstance(image, dict) or set(image) - set(IMAGE_KEYS):
             bad("image", f"a mapping of {list(IMAGE_KEYS)} (depths finite, in metres)")
+        from vertinav.envs.transforms import MAX_DEPTH, MIN_DEPTH, check_depth_range  # torch: only when needed
+
+        try:  # the depth range's one rule, a missing end as DepthToImage's default
+            check_depth_range("image", image.get("min_depth", MIN_DEPTH), image.get("max_depth", MAX_DEPTH))
+        except ValueError as err:
+            bad("image", f"a mapping of {list(IMAGE_KEYS)} with a depth range DepthToImage takes ({err})")
     return metadata
 
 

@@ -12,6 +12,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
 
+from vertinav.checks import number_rule
 from vertinav.envs.config import MAX_CAMERA_SIDE, ConfigError, check_choice, check_number, is_list, short
 
 #: ``DepthToImage`` modes: ``scale`` (near dark) or ``invert`` (near bright, disparity-like)
@@ -21,13 +22,21 @@ MIN_DEPTH, MAX_DEPTH = 0.1, 6.0
 MAX_DEPTH_LIMIT = 1000.0  # m, the largest depth either end of the range may be
 
 
-def check_depth_range(where: str, min_depth, max_depth) -> tuple[float, float]:
+def depth_range_rules(min_open: bool = False) -> dict[str, str]:
+    """The words of :func:`check_depth_range`'s rule, key by key, as ``--help`` prints them."""
+    return {"min_depth": f"{number_rule(0.0, MAX_DEPTH_LIMIT, low_open=min_open)} m",
+            "max_depth": f"> min_depth, {number_rule(0.0, MAX_DEPTH_LIMIT, low_open=True)} m"}
+
+
+def check_depth_range(where: str, min_depth, max_depth, min_open: bool = False) -> tuple[float, float]:
     """``(min_depth, max_depth)`` as floats, or ``ConfigError``: finite, ``0 <= min_depth < max_depth <= 1000`` m.
 
     The one check of the depth range: :class:`DepthToImage` applies it, and the configs that build
-    one (``make_env``'s ``image``, the training recipe's ``env.image``) call it with their key names.
+    one (``make_env``'s ``image``, the training recipe's ``env.image``), the depth estimator
+    (``vertinav.deploy.depth_estimation``) and a recording's metadata call it with their key names.
+    ``min_open``: ``min_depth`` must be > 0 (a depth estimator's range), not only >= 0.
     """
-    lo = check_number(f"{where}.min_depth", min_depth, low=0.0, high=MAX_DEPTH_LIMIT, unit="m")
+    lo = check_number(f"{where}.min_depth", min_depth, low=0.0, high=MAX_DEPTH_LIMIT, low_open=min_open, unit="m")
     hi = check_number(f"{where}.max_depth", max_depth, low=0.0, high=MAX_DEPTH_LIMIT, low_open=True, unit="m")
     if not lo < hi:
         raise ConfigError(f"{where}.max_depth={short(hi)}: must be > {where}.min_depth ({short(lo)}): the depth range "

@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from vertinav.checks import Check, above, at_least, interval, is_list, one_of, optional, short
 from vertinav.checks import ConfigError as BaseConfigError
 from vertinav.envs.factory import MAX_FRAMES
-from vertinav.envs.transforms import DEPTH_MODES, MAX_DEPTH_LIMIT, check_depth_range
+from vertinav.envs.transforms import DEPTH_MODES, check_depth_range, depth_range_rules
 from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS
 from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES
 from vertinav.objectives.direct import LOSS_IMPLS
@@ -84,8 +84,8 @@ class ImageConfig:
     mode: str = _key("depth -> uint8: 'scale' (near dark) or 'invert' (near bright, disparity-like)",
                      one_of(DEPTH_MODES))
     # the depth range is DepthToImage's: checked by its check_depth_range (validate calls it), in its words
-    min_depth: float = _key("depth clipped below this (m)", rule=f"in [0, {MAX_DEPTH_LIMIT:g}]")
-    max_depth: float = _key("depth clipped above this (m)", rule=f"> min_depth, at most {MAX_DEPTH_LIMIT:g}")
+    min_depth: float = _key("depth clipped below this (m)", rule=depth_range_rules()["min_depth"])
+    max_depth: float = _key("depth clipped above this (m)", rule=depth_range_rules()["max_depth"])
     size: Optional[List[int]] = _key("[height, width] the depth image is resized to; null: the camera's size",
                                      Check(lambda v: v is None or _ints_at_least_1(2, "")(v),
                                            "null or two integers >= 1"))
