@@ -7,6 +7,7 @@
 # OUT defaults to studies/data/tuning. Run it from the repository root with the venv active.
 # TRAIN_TREE=DIR trains with the code of another checkout (a worktree pinned at the protocol's commit,
 # so that every seed of a candidate trains with the same code); export and flights use this one.
+# SNAPSHOTS=0 skips the snapshots' flights (the learning curves fly seeds 0-2 only).
 set -euo pipefail
 reward=$1 cand=$2 seed=$3 out=${4:-studies/data/tuning}
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
@@ -27,6 +28,8 @@ python recipes/evaluate.py --config-name validation '~methods' "+methods={$name:
 mkdir -p "$out/snapshots" "$out/logs"
 cp "runs/tune_eval/$name/trials.csv" "$out/$name.csv"
 
+rm -rf "$out/logs/$name" && cp -r "$run/logs" "$out/logs/$name"
+if [ "${SNAPSHOTS:-1}" = 0 ]; then echo "$(date -u +%FT%TZ) end $name"; exit 0; fi
 group=${name%_s*}
 snaps=()
 for f in 50000 100000; do
@@ -37,5 +40,4 @@ done
 python recipes/evaluate.py --config-name validation '~methods' "+methods={${snaps[0]}, ${snaps[1]}}" \
     record.trials=0 jobs=1 threads=1 out_dir="runs/tune_eval/${name}_snapshots"
 cp "runs/tune_eval/${name}_snapshots/trials.csv" "$out/snapshots/$name.csv"
-rm -rf "$out/logs/$name" && cp -r "$run/logs" "$out/logs/$name"
 echo "$(date -u +%FT%TZ) end $name"
