@@ -82,3 +82,50 @@ def test_a_final_agent_is_its_rewards_winner_at_its_seed(path):
 def test_the_winner_rule_names_one_candidate_of_the_grid_for_every_reward():
     won, _ = winners()
     assert set(won) == set(REWARDS) and set(won.values()) <= set(CANDIDATES)
+
+
+INTERIM = ROOT / "docs" / "results" / "table1_tuned_interim"
+
+
+def test_the_interim_tuned_table_is_rebuilt_from_its_kept_trials_of_the_final_agents():
+    """docs/results/table1_tuned_interim.json (maps A, B, C with the final agents flown so far) is what
+    vertinav.eval.seed_table makes of the rows kept beside it; every row was flown by the final agent of its
+    name (``policy_sha256``), baseline and literal at seeds 0-9, proposed at least at the tuning seeds."""
+    import json
+    import math
+
+    from vertinav.eval.seed_table import seed_table
+
+    table = json.loads(INTERIM.with_suffix(".json").read_text())
+    proto = table["protocol"]
+    rows = read_trials([INTERIM.parent / f"{INTERIM.name}_trials.csv"])
+    again = seed_table(rows, proto["groups"], samples=proto["bootstrap"]["samples"],
+                       boot_seed=proto["bootstrap"]["seed"])
+    maps = [m for m in table if m != "protocol"]
+    assert maps == ["A", "B", "C"] == [m for m in again if m != "protocol"]
+    for m in maps:
+        assert table[m]["baseline"]["seeds"] == table[m]["literal"]["seeds"] == list(range(10))
+        assert set(SEEDS) <= set(table[m]["proposed"]["seeds"])
+        for row in ("baseline", "proposed", "literal"):
+            assert table[m][row]["seed_td_means"] == pytest.approx(again[m][row]["seed_td_means"], rel=1e-9)
+        for key in ("td_ratio", "t_ratio", "np_ratio", "literal_td_ratio"):
+            assert table[m][key]["value"] == pytest.approx(again[m][key]["value"], rel=1e-9)
+            assert table[m][key]["ci95"] == pytest.approx(again[m][key]["ci95"], rel=1e-9)
+        p, b = table[m]["proposed"]["seed_td_means"], table[m]["baseline"]["seed_td_means"]
+        assert table[m]["td_ratio"]["value"] == pytest.approx((math.fsum(p) / len(p)) / (math.fsum(b) / len(b)),
+                                                              rel=1e-9)
+    sha = {p.stem: file_sha256(p) for p in FILES}
+    agents = [r for r in rows if r["method"] != "random"]
+    assert agents and all(r["policy_sha256"] == sha[r["method"]] for r in agents)
+
+
+def test_a_final_proposed_agent_flies_its_interim_table_trial_again():
+    """proposed_s0's map A trial 0 of the interim table, flown again from checkpoints/table1_tuned to 60 s: the
+    same end, time and distance, or still flying at 60 s as kept."""
+    from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
+
+    kept = {t: r for t, r in kept_trials(INTERIM.parent / f"{INTERIM.name}_trials.csv", "proposed_s0",
+                                         "map_a").items() if t == 0}
+    assert kept and kept[0]["policy_sha256"] == file_sha256(FINAL / "proposed_s0.pt")
+    results = refly(FINAL / "proposed_s0.pt", "proposed_s0", "map_a", 1, 60.0)
+    assert reflight_mismatches(results, kept, 60.0)[0] == []
