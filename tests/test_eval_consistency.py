@@ -280,6 +280,12 @@ def test_ctrl_c_in_evaluate_is_one_line(default_policy, tmp_path, monkeypatch, c
     assert len((tmp_path / "trials.csv").read_text().splitlines()) == 1 + 1  # header + the finished job's trial
 
 
+def _sigint_as_at_a_terminal():
+    """In the child before exec: SIGINT at its default, as a terminal's shell starts a command. A test run started
+    in the background of a non-interactive shell inherits SIGINT ignored, and Python then installs no handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_from_the_shell_stops_the_workers_without_a_traceback(tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C) while two worker processes fly: status 130, one line."""
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
@@ -288,7 +294,7 @@ def test_ctrl_c_from_the_shell_stops_the_workers_without_a_traceback(tmp_path):
                              f"methods.baseline={ROOT / 'checkpoints' / 'd3qn_baseline.pt'}", "flight_time_cap=1000",
                              f"out_dir={tmp_path}", "jobs=2", "threads=1", "record.trials=0"],
                             cwd=ROOT, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_sigint_as_at_a_terminal)
     err: list[str] = []
 
     def read():  # tqdm's bar ends its lines with \r: read characters, not lines
