@@ -682,16 +682,22 @@ def test_replay_compares_a_frame_with_its_own_decision_not_a_watchdog_hover_at_i
     acts = dict(zip(got["action_stamps_ns"].tolist(), got["action"].tolist()))
     vels = dict(zip(got["command_stamps_ns"].tolist(), got["command"].tolist()))
     ns = np.round(np.asarray(stamps) * 1e9).astype(np.int64)
-    moved = workdir / "hover_at_a_frame.mcap"
-    with FlightRecorder(moved) as rec:
-        for k, (t, n) in enumerate(zip(stamps, ns.tolist())):
-            rec.write_depth(float(t), got["depth"][k])
-            if n in acts:
-                rec.write_velocity(float(t), *vels[n])
-                rec.write_action(float(t), acts[n])
-            if k == 5:  # the watchdog's hover, after the frame's decision, at the same stamp
-                rec.write_velocity(float(t), 0.0, 0.0, 0.0)
-                rec.write_action(float(t), -1, "hover", "inference_timeout")
+
+    def rewrite(name, action_at_5, hover_at_5):
+        """The flight again, frame 5's decision as ``action_at_5``, then (``hover_at_5``) a watchdog hover at its stamp."""
+        out = workdir / name
+        with FlightRecorder(out) as rec:
+            for k, (t, n) in enumerate(zip(stamps, ns.tolist())):
+                rec.write_depth(float(t), got["depth"][k])
+                if n in acts:
+                    rec.write_velocity(float(t), *vels[n])
+                    rec.write_action(float(t), action_at_5(acts[n]) if k == 5 else acts[n])
+                if k == 5 and hover_at_5:
+                    rec.write_velocity(float(t), 0.0, 0.0, 0.0)
+                    rec.write_action(float(t), -1, "hover", "inference_timeout")
+        return out
+
+    moved = rewrite("hover_at_a_frame.mcap", lambda a: a, hover_at_5=True)
     res = _replay_module().main([f"recording={moved}", f"checkpoint={ckpt}", f"out={workdir / 'hover_replay'}",
                                  "plot=false"])
     frames = [r for r in res["rows"] if r["source"] == "frame"]
@@ -700,13 +706,7 @@ def test_replay_compares_a_frame_with_its_own_decision_not_a_watchdog_hover_at_i
     assert five["rec_vx"] == pytest.approx(vels[int(ns[5])][0])
     assert res["agreement"] == 1.0
     # a recorded decision that is not the policy's is still a disagreement
-    wrong = workdir / "a_wrong_decision.mcap"
-    with FlightRecorder(wrong) as rec:
-        for k, (t, n) in enumerate(zip(stamps, ns.tolist())):
-            rec.write_depth(float(t), got["depth"][k])
-            if n in acts:
-                rec.write_velocity(float(t), *vels[n])
-                rec.write_action(float(t), (acts[n] + 1) % 10 if k == 5 else acts[n])
+    wrong = rewrite("a_wrong_decision.mcap", lambda a: (a + 1) % 10, hover_at_5=False)
     res = _replay_module().main([f"recording={wrong}", f"checkpoint={ckpt}", f"out={workdir / 'wrong_replay'}",
                                  "plot=false"])
     decided = [r for r in res["rows"] if r["source"] == "frame" and r["rec_action"] != ""]
