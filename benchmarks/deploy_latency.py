@@ -49,7 +49,7 @@ def default_checkpoint(path: Path, height: int = 36, width: int = 48) -> Path:
     torch.manual_seed(0)
     net = make_q_network(net_cfg, num_actions=10, frames=6, height=height, width=width)
     cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": {}}, "network": net_cfg}
+                   "sim": {}}, "network": net_cfg}
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
     return path
 

@@ -31,7 +31,7 @@ image pipeline and depth range make the network's input, its actions are the com
 are taken at the recording's size (resized as in training when the network's differs). A
 recording that names the env it was flown in (an evaluation trial: ``action_names``,
 ``camera``) must name the policy's: another action list or camera is refused, naming the key
-(``env.env.actions``, ``env.env.camera``). The recording's settings (``frame_timeout``,
+(``env.sim.actions``, ``env.sim.camera``). The recording's settings (``frame_timeout``,
 ``envelope``, ``twist_scale``) are checked as it is read; a bad one, a bad setting, a missing
 file or Ctrl-C ends with one line (``vertinav.cli.one_line_errors``).
 """
@@ -187,7 +187,7 @@ def check_recording_env(flight: dict, info: dict, checkpoint) -> None:
     names = [str(a.get("name", f"action{i}")) for i, a in enumerate(info["actions"])]
     if "action_names" in meta and list(meta["action_names"]) != names:
         raise RecordingError(f"{path} was flown with the actions {meta['action_names']}, but {checkpoint} was "
-                             f"trained with env.env.actions {names}: its recorded action indices are not this "
+                             f"trained with env.sim.actions {names}: its recorded action indices are not this "
                              "policy's; replay it with a policy of the same action list")
     if "camera" in meta:
         cam, want = dict(meta["camera"]), dict(info["camera"])
@@ -195,7 +195,7 @@ def check_recording_env(flight: dict, info: dict, checkpoint) -> None:
                         if float(cam.get(k, math.nan)) != float(want.get(k, math.nan)))
         if differ:
             raise RecordingError(f"{path} was flown with the depth camera {cam}, but {checkpoint} was trained with "
-                                 f"env.env.camera {want} (they differ in {', '.join(differ)}); replay it with a "
+                                 f"env.sim.camera {want} (they differ in {', '.join(differ)}); replay it with a "
                                  "policy of the same camera")
 
 

@@ -105,19 +105,19 @@ def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: 
 
 
 def check_simulator(run_name: str, run_cfg):
-    """The simulator's settings of a run (``env.env``), as the env would check them when built."""
+    """The simulator's settings of a run (``env.sim``), as the env would check them when built."""
     from omegaconf import OmegaConf
 
     from vertinav.envs.config import ConfigError as EnvConfigError, env_config
     from vertinav.envs.rewards import make_reward
 
     try:
-        sim = env_config(OmegaConf.to_container(run_cfg.env.env, resolve=True))
+        sim = env_config(OmegaConf.to_container(run_cfg.env.sim, resolve=True))
         make_reward(sim["reward"], sim["reward_params"], sim["reward_readings"])
     except EnvConfigError as err:
         raise SystemExit(f"{run_name}: env: {err}") from None
     except (ValueError, TypeError) as err:
-        raise SystemExit(f"{run_name}: env.env.reward / reward_params / reward_readings: {err}") from None
+        raise SystemExit(f"{run_name}: env.sim.reward / reward_params / reward_readings: {err}") from None
 
 
 def resolved_key(run_cfg) -> str:

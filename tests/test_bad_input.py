@@ -126,7 +126,7 @@ def test_unknown_make_env_key():
     with pytest.raises(ConfigError, match=r"make_env\.image\.colour"):
         make_env({"image": {"colour": True}})
     with pytest.raises(ConfigError, match=r"env\.bogus"):
-        make_env({"env": {"bogus": 1}})
+        make_env({"sim": {"bogus": 1}})
 
 
 def test_unknown_lidar_key():
@@ -214,7 +214,7 @@ def test_env_config_is_checked_before_the_world_is_built():
         with pytest.raises(ConfigError, match=r"env\.camera\.height must be in \[1, 1024\]"):
             make({"camera": {"height": 100000, "width": 100000}})
     with pytest.raises(ConfigError, match=r"env\.camera\.width"):
-        make_env({"env": {"camera": {"width": 100000}}})
+        make_env({"sim": {"camera": {"width": 100000}}})
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert time.perf_counter() - t0 < 5.0
@@ -251,8 +251,8 @@ def test_integral_floats_are_accepted_as_integers():
     ({"depth_noise": {"hole_prob": 2.0}}, r"make_env\.depth_noise\.hole_prob must be in \[0, 1\]"),
     ({"depth_noise": {"bogus": 1}}, r"make_env\.depth_noise\.bogus"),
     ({"depth_noise": 0.1}, r"make_env\.depth_noise must be a mapping"),
-    ({"env": {"max_steps": 0}}, r"env\.max_steps"),
-    ({"env": {"control_hz": 0}}, r"env\.control_hz"),
+    ({"sim": {"max_steps": 0}}, r"env\.max_steps"),
+    ({"sim": {"control_hz": 0}}, r"env\.control_hz"),
 ])
 def test_bad_pipeline_values(cfg, match):
     with pytest.raises(ConfigError, match=match):

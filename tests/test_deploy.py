@@ -45,7 +45,7 @@ def _write_checkpoint(path, seed=1, gain=30.0):
     with torch.no_grad():
         net.head.fc.weight.mul_(gain)
     cfg = {"env": {"frames": T, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": {}}, "network": NET_CFG}
+                   "sim": {}}, "network": NET_CFG}
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
     return path
 
@@ -434,7 +434,7 @@ def test_preprocessing_matches_the_training_pipeline(runner):
 
     from vertinav.envs import make_env
 
-    env = make_env({"env": {"map": "map_a"}})
+    env = make_env({"sim": {"map": "map_a"}})
     env.set_seed(0)
     td = env.reset()
     for k in range(8):

@@ -102,7 +102,7 @@ def test_make_env_default_six_frames():
     cats = [t for t in env.transform if isinstance(t, CatFrames)]
     assert len(cats) == 1 and cats[0].N == 6
     assert env.observation_spec["pixels"].shape[0] == 6
-    env2 = make_env({"frames": 3, "image": {"size": [18, 24]}, "env": SMALL_CAM})
+    env2 = make_env({"frames": 3, "image": {"size": [18, 24]}, "sim": SMALL_CAM})
     assert env2.observation_spec["pixels"].shape == (3, 18, 24)
     assert env2.reset()["pixels"].shape == (3, 18, 24)
 
@@ -134,8 +134,8 @@ def test_step_contents():
 
 def test_same_seed_same_rollout():
     cfg = SMALL_CAM
-    a = _fixed_rollout(make_env({"env": cfg}), 30, seed=7)
-    b = _fixed_rollout(make_env({"env": cfg}), 30, seed=7)
+    a = _fixed_rollout(make_env({"sim": cfg}), 30, seed=7)
+    b = _fixed_rollout(make_env({"sim": cfg}), 30, seed=7)
     assert a.batch_size == torch.Size([30])
     for key in ("pose", "pixels", "depth", "lidar"):
         assert torch.equal(a["next", key], b["next", key]), key
@@ -230,7 +230,7 @@ def _partial_reset_check(env):
 
 
 def test_make_env_serial_partial_reset():
-    env = make_env({"num_workers": 2, "parallel": False, "env": SMALL_CAM})
+    env = make_env({"num_workers": 2, "parallel": False, "sim": SMALL_CAM})
     try:
         assert env.batch_size == torch.Size([2])
         assert isinstance(env.base_env, SerialEnv)
@@ -277,7 +277,7 @@ def test_one_map_per_drone():
 
 
 def test_catframes_stacks_consecutive_frames():
-    env = make_env({"env": {**SMALL_CAM, "start_indices": [0]}})
+    env = make_env({"sim": {**SMALL_CAM, "start_indices": [0]}})
     img = DepthToImage()  # the pipeline's defaults
     env.set_seed(0)
     td = env.reset()
@@ -358,12 +358,12 @@ def test_depth_noise():
 
 
 def test_depth_noise_in_pipeline():
-    env = make_env({"depth_noise": {"seed": 0}, "env": SMALL_CAM})
+    env = make_env({"depth_noise": {"seed": 0}, "sim": SMALL_CAM})
     env.set_seed(0)
     td = env.rollout(5, break_when_any_done=False)
     assert torch.all(td["next", "depth"] >= 0)
     assert td["next", "pixels"].dtype == torch.uint8 and td["next", "pixels"].shape == (5, 6, 12, 16)
-    clean = make_env({"env": SMALL_CAM})
+    clean = make_env({"sim": SMALL_CAM})
     clean.set_seed(0)
     ref = clean.rollout(5, break_when_any_done=False)
     assert torch.equal(td["pose"][0], ref["pose"][0])  # same start pose ...
@@ -371,7 +371,7 @@ def test_depth_noise_in_pipeline():
 
 
 def test_depth_noise_pipeline_respects_depth_spec():
-    env = make_env({"depth_noise": {"seed": 0}, "env": SMALL_CAM})
+    env = make_env({"depth_noise": {"seed": 0}, "sim": SMALL_CAM})
     spec = env.observation_spec["depth"]
     env.set_seed(0)
     torch.manual_seed(0)

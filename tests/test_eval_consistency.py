@@ -37,11 +37,11 @@ IMAGE = {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}
 
 
 def write_policy(path, sim=None, num_actions=10, seed=0):
-    """A policy file (vertinav.policy's writer) of an untrained network 'trained' with ``sim`` (env.env)."""
+    """A policy file (vertinav.policy's writer) of an untrained network 'trained' with ``sim`` (env.sim)."""
     torch.manual_seed(seed)
     net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
     net = make_q_network(net_cfg, num_actions=num_actions, frames=6, height=36, width=48)
-    cfg = {"env": {"frames": 6, "image": dict(IMAGE), "env": dict(sim or {})}, "network": net_cfg}
+    cfg = {"env": {"frames": 6, "image": dict(IMAGE), "sim": dict(sim or {})}, "network": net_cfg}
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
     return path
 
@@ -116,7 +116,7 @@ def test_the_job_and_trial_env_carry_every_flight_key(fast_policy, default_polic
     assert fast["sim"]["control_hz"] == 10.0 and [a["name"] for a in fast["sim"]["actions"]] == \
         [a["name"] for a in FAST_ACTIONS]
     assert default["sim"] == {k: DEFAULT_ENV_CONFIG[k] for k in FLIGHT_SIM_KEYS}
-    assert set(flight_differences(fast, default)) == {"env.env.control_hz", "env.env.actions"}
+    assert set(flight_differences(fast, default)) == {"env.sim.control_hz", "env.sim.actions"}
     assert flight_differences(default, {"sim": {}, "frames": 6, "image": IMAGE}) == []
     env = trial_env("map_a", 2, 2.0, {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, fast["image"], fast["frames"],
                     sim=fast["sim"])
@@ -131,7 +131,7 @@ def test_the_job_and_trial_env_carry_every_flight_key(fast_policy, default_polic
         trial_env("map_a", 1, 1.0, {"xy": 0.0, "z": 0.0, "yaw_deg": 0.0}, IMAGE, 6, sim={"map": "map_b"})
     cfg = {"jobs": 1, "threads": 1, "seed": 1, "flight_time_cap": 0.4, "start_noise": {"xy": 0.0, "z": 0.0,
            "yaw_deg": 0.0}, "methods": {"fast": str(fast_policy)}, "epsilon": 0.0, "record": {"trials": 0}}
-    with pytest.raises(CheckpointError, match=r"env\.env\.control_hz.*env\.env\.actions|env\.env\.actions"):
+    with pytest.raises(CheckpointError, match=r"env\.sim\.control_hz.*env\.sim\.actions|env\.sim\.actions"):
         evaluate_job(("map_a", "fast", 1, cfg, IMAGE, 6, None, default["sim"]))
     with pytest.raises(CheckpointError, match=r"env\.frames"):
         evaluate_job(("map_a", "fast", 1, cfg, IMAGE, 4))
@@ -139,7 +139,7 @@ def test_the_job_and_trial_env_carry_every_flight_key(fast_policy, default_polic
 
 def test_agents_of_different_envs_are_refused_naming_the_key(fast_policy, default_policy, tmp_path, monkeypatch):
     monkeypatch.setattr(EVALUATE, "evaluate_job", lambda job: pytest.fail("flew before refusing"))
-    with pytest.raises(SystemExit, match=r"different observation pipelines.*env\.env\.control_hz"):
+    with pytest.raises(SystemExit, match=r"different simulator settings.*env\.sim\.control_hz"):
         EVALUATE.main(["trials=1", "maps=[map_a]", "generalisation=null", f"methods.baseline={default_policy}",
                        f"methods.proposed={fast_policy}", f"out_dir={tmp_path}"])
 
@@ -177,12 +177,12 @@ def test_replay_refuses_a_policy_of_another_action_list_or_camera(fast_policy, d
     path = tmp_path / "trial.mcap"
     TrialRecorder(tmp_path / "trial", 1, "map_a", parse_actions(DEFAULT_ACTIONS), video=False,
                   metadata={"camera": camera, "control_hz": 5.0}).write(path, steps, 0)
-    with pytest.raises(RecordingError, match=r"env\.env\.actions"):
+    with pytest.raises(RecordingError, match=r"env\.sim\.actions"):
         REPLAY.main([f"recording={path}", f"checkpoint={fast_policy}", "plot=false", f"out={tmp_path / 'a'}"])
     other = tmp_path / "other_camera.mcap"
     TrialRecorder(tmp_path / "o", 1, "map_a", parse_actions(DEFAULT_ACTIONS), video=False,
                   metadata={"camera": {**camera, "hfov_deg": 70.0}}).write(other, steps, 0)
-    with pytest.raises(RecordingError, match=r"env\.env\.camera.*hfov_deg"):
+    with pytest.raises(RecordingError, match=r"env\.sim\.camera.*hfov_deg"):
         REPLAY.main([f"recording={other}", f"checkpoint={default_policy}", "plot=false", f"out={tmp_path / 'b'}"])
     res = REPLAY.main([f"recording={path}", f"checkpoint={default_policy}", "plot=false", f"out={tmp_path / 'c'}"])
     assert len([r for r in res["rows"] if r["source"] == "frame"]) == 4

@@ -101,12 +101,12 @@ def test_trial_video(tmp_path):
 
 
 def save_untrained_checkpoint(path, height=36, width=48, sim=None):
-    """A recipe-shaped checkpoint of an untrained TSM net; ``sim``: the env.env overrides it was 'trained' with."""
+    """A recipe-shaped checkpoint of an untrained TSM net; ``sim``: the env.sim overrides it was 'trained' with."""
     torch.manual_seed(0)
     net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
     net = make_q_network(net_cfg, num_actions=10, frames=6, height=height, width=width)
     cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": sim or {}}, "network": net_cfg}
+                   "sim": sim or {}}, "network": net_cfg}
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
     return path
 
@@ -195,7 +195,7 @@ def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
     assert "map_a" in summary
     rec = read_flight(tmp_path / "rec" / "proposed_map_a_trial0.mcap")
     assert rec["depth"].shape[1:] == (24, 32)
-    with pytest.raises(SystemExit, match="different observation pipelines"):
+    with pytest.raises(SystemExit, match=r"different simulator settings.*env\.sim\.camera"):
         EVALUATE.main(["trials=2", "maps=[map_a]", "generalisation=null", f"methods.proposed={small}",
                        f"methods.baseline={tiny_checkpoint}", "flight_time_cap=3", f"out_dir={tmp_path / 'out2'}"])
 
@@ -320,7 +320,7 @@ def test_training_time_evaluation_flies_the_protocols_trials(tiny_checkpoint):
     from vertinav.training.evaluation import fly_greedy
 
     net, _ = load_q_network(tiny_checkpoint)
-    env_cfg = {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}, "env": {}}
+    env_cfg = {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None}, "sim": {}}
     env = make_eval_env(env_cfg, "map_a", 15, trials=3)
     actor = make_qvalue_actor(net, env.action_spec)
     got = fly_greedy(env, actor, 3, seed=7)

@@ -16,12 +16,14 @@ from vertinav.modules import make_q_network
 from vertinav.policy import (
     FORMAT,
     HASH_KEY,
+    RENAMED_KEYS,
     CheckpointError,
     content_hash,
     describe_policy,
     export_policy,
     load_checkpoint,
     load_q_network,
+    migrate_config,
     rehash_policy,
     remove_stale_tmp,
     save_atomic,
@@ -31,7 +33,7 @@ torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 NET_CFG = {"arch": "tsm", "shift": "forward", "channels": [4, 4, 4], "hidden": 8}
 CFG = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": [12, 16]},
-               "env": {}}, "network": NET_CFG}
+               "sim": {}}, "network": NET_CFG}
 
 
 def _policy(seed=0) -> dict:
@@ -222,7 +224,7 @@ def test_non_weight_values_may_be_infinite(tmp_path):
     (lambda c: c.__setitem__("config", 5), "YAML text"),
     (lambda c: c.__setitem__("config", yaml.safe_dump({**CFG, "env": {**CFG["env"], "frames": 0}})), "env.frames"),
     (lambda c: c.__setitem__("config", yaml.safe_dump({**CFG, "env": {**CFG["env"],
-                                                                      "env": {"camera": {"height": 0}}}})),
+                                                                      "sim": {"camera": {"height": 0}}}})),
      r"its config: env\.camera\.height"),
     (lambda c: c.__setitem__("config", yaml.safe_dump({**CFG, "network": {**NET_CFG, "bogus": 1}})),
      "does not build a network"),
@@ -298,3 +300,53 @@ def test_committed_checkpoints_carry_a_hash(name):
     net, info = load_q_network(path)
     assert info["frames"] == 6 and (info["height"], info["width"]) == (36, 48)
     assert all(torch.isfinite(p).all() for p in net.parameters())
+
+
+# ------------------------------------------------------------------ stored configs under today's keys
+OLD_KEY_FILES = [ROOT / "checkpoints" / "table1_tuned" / "proposed_s0.pt",
+                 ROOT / "checkpoints" / "tuning" / "baseline_default_s0.pt"]
+
+
+def test_migrate_config_renames_env_env_to_env_sim_in_a_copy():
+    old = {"name": "x", "env": {"frames": 6, "env": {"map": "train", "camera": {"height": 12}}}, "network": {}}
+    new = migrate_config(old)
+    assert new == {"name": "x", "env": {"frames": 6, "sim": {"map": "train", "camera": {"height": 12}}},
+                   "network": {}}
+    assert "env" in old["env"] and "sim" not in old["env"]  # the stored config itself is not changed
+    new["env"]["sim"]["camera"]["height"] = 1
+    assert old["env"]["env"]["camera"]["height"] == 12
+    assert migrate_config(new) == new  # today's keys pass as they are
+    assert migrate_config("text") == "text" and migrate_config({"env": None}) == {"env": None}
+    assert RENAMED_KEYS == {"env.env": "env.sim"}
+    with pytest.raises(CheckpointError, match=r"policy\.pt: holds both env\.env and env\.sim"):
+        migrate_config({"env": {"env": {}, "sim": {}}}, "policy.pt")
+
+
+def test_a_policy_file_saved_with_env_env_loads_exports_and_describes(tmp_path):
+    path = tmp_path / "old.pt"
+    old = {**CFG, "env": {**{k: v for k, v in CFG["env"].items() if k != "sim"},
+                          "env": {"camera": {"height": 24, "width": 32}, "reward": "baseline"}}}
+    save_atomic({**_policy(), "config": yaml.safe_dump(old)}, path)
+    _, info = load_q_network(path)
+    assert info["config"]["env"]["sim"] == old["env"]["env"] and "env" not in info["config"]["env"]
+    assert info["camera"]["height"] == 24 and info["camera"]["width"] == 32
+    assert "reward: baseline" in describe_policy(path)
+    dst = export_policy(path, tmp_path / "slim.pt")
+    assert load_checkpoint(dst)["config"] == yaml.safe_dump(old)  # copied as stored, read as today's
+    assert load_q_network(dst)[1]["config"]["env"]["sim"] == old["env"]["env"]
+
+
+@pytest.mark.parametrize("path", OLD_KEY_FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_a_committed_checkpoint_saved_with_env_env_loads_with_env_sim(path):
+    from vertinav.eval.protocol import policy_flight
+    from vertinav.policy import file_sha256
+
+    sha = file_sha256(path)
+    stored = yaml.safe_load(load_checkpoint(path)["config"])
+    assert "env" in stored["env"] and "sim" not in stored["env"]  # written under the old key
+    _, info = load_q_network(path)
+    env = info["config"]["env"]
+    assert "sim" in env and "env" not in env and env["sim"] == stored["env"]["env"]
+    assert policy_flight(info)["sim"]["actions"] == info["actions"]
+    assert f"reward: {stored['env']['env'].get('reward', 'proposed')}" in describe_policy(path)
+    assert file_sha256(path) == sha  # read, not rewritten

@@ -188,7 +188,7 @@ def test_every_remote_drone_and_episode_starts_from_a_pose_of_its_own(local_ray)
     """Seeded remote envs: no two drones of two collectors share a seed, and a drone's next episode does not
     repeat its first start pose (its generator is not restarted after the first reset)."""
     cfg = smoke_cfg(backend="ray", num_collectors=2, init_random_frames=0, total_frames=64, frames_per_batch=64)
-    cfg.env.env.max_steps = 4  # episodes of 4 steps: each drone starts 4 times in its 16 steps
+    cfg.env.sim.max_steps = 4  # episodes of 4 steps: each drone starts 4 times in its 16 steps
     make_env, _, _, policy = build(cfg)
     collector = make_collector(cfg, make_env, policy, seed=7)
     data = next(iter(collector))

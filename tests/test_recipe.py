@@ -132,7 +132,7 @@ def test_make_model_names_both_numbers_on_a_mismatch():
     from vertinav.envs import make_env
     from vertinav.training.builders import make_model
 
-    env = make_env({"env": {"camera": {"height": 12, "width": 16}}})
+    env = make_env({"sim": {"camera": {"height": 12, "width": 16}}})
     with pytest.raises(ValueError, match="network.frames=4 but the env stacks 6"):
         make_model({"frames": 4, "hidden": 8, "channels": [4, 4, 4]}, env)
     with pytest.raises(ValueError, match="network.num_actions=7 but the env has 10"):
@@ -171,9 +171,9 @@ def test_describe_policy_names_reward_readings_and_input():
 
 
 # The combined reading with a 48 x 64 camera, as overrides (the named configs are in studies/config).
-COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
-            "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
-CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64", "env.image.size=null"]  # as studies/config/combined_cam64.yaml
+COMBINED = ["env.sim.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
+            "{face_toward_cruise:{min_span_deg:36}}]", "env.sim.terminate_on_lidar=false"]
+CAM64 = ["+env.sim.camera.height=48", "+env.sim.camera.width=64", "env.image.size=null"]  # as studies/config/combined_cam64.yaml
 
 
 def test_cam64_recipe_trains_on_48x64_frames(tmp_path):

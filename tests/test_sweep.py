@@ -66,7 +66,7 @@ def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_pa
     assert settings.recipe_cmd[-2:] == ["--config-dir", str(ROOT / "studies" / "config")]
     with initialize_config_dir(str(ROOT / "studies" / "config"), version_base="1.3"):
         literal = compose("literal", overrides=[f"hydra.searchpath=[file://{ROOT / 'recipes' / 'config'}]"])
-    assert list(literal.env.env.reward_readings) == [] and literal.env.env.terminate_on_lidar is True
+    assert list(literal.env.sim.reward_readings) == [] and literal.env.sim.terminate_on_lidar is True
 
 
 @pytest.mark.parametrize("args,message", [
@@ -84,7 +84,7 @@ def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_pa
      r"\['procedural:90001', 'procedural:90002', 'procedural:90003'\] are generalisation maps, test maps of the Table I"),
     (["grid={recipe: [smoke, smokey]}"], "smokey: not a training recipe"),
     # the simulator's own rules, before Ray: the baseline reward takes none of the proposed reward's readings
-    (["grid={env.env.reward: [proposed, baseline]}"], "baseline_s0: env.env.reward .*takes no readings"),
+    (["grid={env.sim.reward: [proposed, baseline]}"], "baseline_s0: env.sim.reward .*takes no readings"),
     # the sweep's own keys are typed (SweepConfig): "did you mean", the type, the rule
     (["resources.num_cpu=2"], r"resources.num_cpu is not a setting of this recipe \(did you mean resources.num_cpus\?\)"),
     (["resources.threads=two"], r"resources.threads must be an integer, in \[1, 256\]"),
@@ -104,7 +104,7 @@ def test_override_values_are_written_in_hydras_grammar():
     assert override_value([1, "a b", None, True]) == "[1,'a b',null,true]"
     assert override_value({"swept_path": {"half_width": 0.5}}) == "{swept_path:{half_width:0.5}}"
     with pytest.raises(SweepError, match="get the same run name 'x-y'"):
-        plan_runs([0], {"env.env.reward": ["x y", "x-y"]}, "/tmp/x", "g", 1)
+        plan_runs([0], {"env.sim.reward": ["x y", "x-y"]}, "/tmp/x", "g", 1)
     with pytest.raises(SweepError, match="-1 is not an integer >= 0"):
         plan_runs([0, -1], None, "/tmp/x", "g", 1)
 

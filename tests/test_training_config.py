@@ -13,7 +13,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from vertinav.training.config import (ConfigError, OptimConfig, TrainConfig, check_config_name, check_overrides,
-                                      flatten, schema_keys, training_differences, validate)
+                                      check_recipe_keys, flatten, schema_keys, training_differences, validate)
 
 ROOT = Path(__file__).resolve().parent.parent
 RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
@@ -85,7 +85,7 @@ def test_the_studies_recipes_compose_on_the_schema(name):
     ("seed=-1", "seed=-1: must be in [0, 2^31)"),
     ("name=../elsewhere", "name='../elsewhere': must be a non-empty name without '..'"),
     ("buffer.size=100000000000", "does not fit in this machine's"),
-    ("+env.env.flight_only=true", "env.env.flight_only=True: evaluation's simulator (no Lidar read, every reward 0) "
+    ("+env.sim.flight_only=true", "env.sim.flight_only=True: evaluation's simulator (no Lidar read, every reward 0) "
                                   "cannot train"),
 ])
 def test_a_value_out_of_range_names_the_key_and_the_rule(override, message):
@@ -134,8 +134,8 @@ def test_a_value_of_the_wrong_type_names_key_and_type():
 
 
 def test_the_simulator_keys_and_hydra_keys_pass_to_their_owners():
-    check_overrides(["+env.env.camera.height=48", "env.env.map=map_a", "hydra.run.dir=x", "optim.lr=1e-4",
-                     "seed=1,2", "name=${seed}", "+env.env.disturbance={force_std: 0.05, time_constant: 1.0}",
+    check_overrides(["+env.sim.camera.height=48", "env.sim.map=map_a", "hydra.run.dir=x", "optim.lr=1e-4",
+                     "seed=1,2", "name=${seed}", "+env.sim.disturbance={force_std: 0.05, time_constant: 1.0}",
                      "env.depth_noise={scale_error: 0.1}", "checkpoint.init_from=null"])
 
 
@@ -160,8 +160,8 @@ def test_only_resumable_keys_may_change_on_resume():
         "checkpoint.interval=5", "checkpoint.interval_minutes=1", "checkpoint.save_buffer=true"]), resolve=True)
     assert training_differences(saved, allowed) == []
     changed = OmegaConf.to_container(compose_recipe("smoke", ["optim.lr=1e-4", "env.num_envs=4",
-                                                              "+env.env.camera.height=48"]), resolve=True)
-    assert training_differences(saved, changed) == ["env.env.camera.height: <unset> -> 48", "env.num_envs: 2 -> 4",
+                                                              "+env.sim.camera.height=48"]), resolve=True)
+    assert training_differences(saved, changed) == ["env.num_envs: 2 -> 4", "env.sim.camera.height: <unset> -> 48",
                                                     "optim.lr: 0.00025 -> 0.0001"]
 
 
@@ -179,6 +179,51 @@ def test_a_run_from_before_a_key_existed_resumes_at_its_default():
     assert training_differences(old, normed) == ["network.norm: 'none' -> 'layer'"]
     del old["optim"]["lr"]  # a key with no default of its own stays a difference
     assert training_differences(old, now) == ["optim.lr: <unset> -> 0.00025"]
+
+
+# ----------------------------------------------------------------------- env.env, renamed env.sim
+@pytest.mark.parametrize("override, fix", [
+    ("env.env.map=train", "env.sim.map=train"),
+    ("+env.env.x=1", "+env.sim.x=1"),
+    ("~env.env.reward_readings", "~env.sim.reward_readings"),
+    ("env.env={map: train}", "env.sim={map: train}"),
+])
+def test_an_env_env_override_is_refused_naming_env_sim(override, fix):
+    with pytest.raises(ConfigError) as err:
+        check_overrides(["optim.lr=1e-4", override])
+    assert str(err.value) == f"'{override}': env.env was renamed env.sim: write {fix}"
+
+
+def test_a_recipe_yaml_with_env_env_is_refused_naming_env_sim(tmp_path):
+    (tmp_path / "mine.yaml").write_text("defaults:\n  - d3qn\n  - _self_\nname: mine\nenv:\n  env:\n    map: map_a\n")
+    (tmp_path / "child.yaml").write_text("defaults:\n  - mine\n  - _self_\nname: child\n")
+    for name in ("mine", "child"):  # the yaml itself, or one its defaults lead through
+        with pytest.raises(ConfigError) as err:
+            check_recipe_keys(name, [str(tmp_path)])
+        assert "mine.yaml: env.env was renamed env.sim: write `env: {sim: ...}` in place of `env: {env: ...}`" \
+            in str(err.value)
+    for name in (None, "d3qn", "smoke", "baseline"):  # the recipes say env.sim
+        check_recipe_keys(name)
+    for name in ("combined", "combined_cam64", "literal"):
+        check_recipe_keys(name, [str(STUDIES)])
+
+
+def test_validate_names_env_env_as_renamed():
+    plain = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    plain["env"]["env"] = plain["env"].pop("sim")
+    with pytest.raises(ConfigError) as err:
+        validate(plain)
+    assert str(err.value) == "env.env was renamed env.sim: write env.sim"
+
+
+def test_a_config_saved_with_env_env_compares_as_env_sim():
+    now = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    old = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    old["env"]["env"] = old["env"].pop("sim")
+    assert training_differences(old, now) == []
+    assert "env" in old["env"]  # compared, not changed
+    changed = OmegaConf.to_container(compose_recipe("smoke", ["env.sim.max_steps=9"]), resolve=True)
+    assert training_differences(old, changed) == ["env.sim.max_steps: 500 -> 9"]
 
 
 # --------------------------------------------------------------------------------- the command line
@@ -200,6 +245,13 @@ def _run_all(commands: dict[str, list[str]], env_extra=None) -> dict[str, subpro
     return out
 
 
+def _old_recipe(folder: Path) -> Path:
+    """A user's recipe yaml that sets the simulator under env.env."""
+    (folder / "old").mkdir()
+    (folder / "old" / "old.yaml").write_text("defaults:\n  - smoke\n  - _self_\nenv:\n  env:\n    map: train\n")
+    return folder / "old"
+
+
 @pytest.fixture(scope="module")
 def cli(tmp_path_factory):
     run = tmp_path_factory.mktemp("cli")
@@ -208,6 +260,8 @@ def cli(tmp_path_factory):
         "range": ["--config-name", "smoke", f"run_dir={run}/b", "optim.lr=inf"],
         "range_full": ["--config-name", "smoke", f"run_dir={run}/c", "optim.lr=inf"],
         "recipe": ["--config-name", "smok"],
+        "old_key": ["--config-name", "smoke", f"run_dir={run}/d", "env.env.map=train"],
+        "old_yaml": ["--config-dir", str(_old_recipe(run)), "--config-name", "old", f"run_dir={run}/e"],
         "help": ["--help", "--config-dir", "studies/config"],
     })
 
@@ -216,12 +270,21 @@ def cli(tmp_path_factory):
     ("typo", "error: 'optim.lrr=1e-3': optim.lrr is not a setting of this recipe (did you mean optim.lr?)"),
     ("range", "error: optim.lr=inf: must be > 0 and finite"),
     ("recipe", "error: --config-name smok: not a training recipe (did you mean smoke?)"),
+    ("old_key", "error: 'env.env.map=train': env.env was renamed env.sim: write env.sim.map=train"),
+    ("old_yaml", "error: "),
 ])
 def test_bad_input_on_the_command_line_is_one_line_without_traceback(cli, case, line):
     out = cli[case]
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().splitlines()[0].startswith(line), out.stderr
     assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
+def test_a_recipe_yaml_with_env_env_fails_before_training_naming_env_sim(cli):
+    out = cli["old_yaml"]
+    assert out.returncode == 2 and out.stdout == "", (out.stdout, out.stderr)
+    assert out.stderr.strip().endswith("old.yaml: env.env was renamed env.sim: write `env: {sim: ...}` in place of "
+                                       "`env: {env: ...}`"), out.stderr
 
 
 def test_hydra_full_error_shows_the_traceback(cli):

@@ -13,7 +13,7 @@ from vertinav.envs import make_env
 from vertinav.policy import save_atomic, load_checkpoint
 from vertinav.training.checkpoint import env_state, load_env_state
 
-CFG = {"num_envs": 2, "env": {"camera": {"height": 12, "width": 16}, "max_steps": 7,
+CFG = {"num_envs": 2, "sim": {"camera": {"height": 12, "width": 16}, "max_steps": 7,
                               "disturbance": {"force_std": 0.05, "time_constant": 1.0}},
        "depth_noise": {"scale_error": 0.1, "noise_std": 0.02, "hole_prob": 0.01}}
 
@@ -32,7 +32,7 @@ def _fly(env, td, actions):
     return out, td
 
 
-@pytest.mark.parametrize("cfg", [CFG, {"num_envs": 2, "env": {"camera": {"height": 12, "width": 16}, "max_steps": 5,
+@pytest.mark.parametrize("cfg", [CFG, {"num_envs": 2, "sim": {"camera": {"height": 12, "width": 16}, "max_steps": 5,
                                                               "dynamics": "kinematic"}}])
 def test_a_restored_env_flies_on_bit_for_bit(cfg, tmp_path):
     a = make_env(cfg)

@@ -63,3 +63,15 @@ def test_the_command_writes_the_picture_and_names_bad_folders(tmp_path, capsys):
     with pytest.raises(SystemExit):
         PLOT.main(["mode=runs", f"inputs=[{tmp_path / 'nope'}]"])
     assert "no logs/scalars in" in capsys.readouterr().err
+
+
+def test_a_run_whose_config_says_env_env_is_read_as_env_sim(tmp_path):
+    """A run folder's hydra/config.yaml that names the simulator env.env is read through migrate_config."""
+    from vertinav.eval.report import run_info
+
+    run = fake_run(tmp_path / "old_baseline_s2", "baseline", 2, 1.0)
+    path = run / "hydra" / "config.yaml"
+    path.write_text(path.read_text().replace("\n  sim:\n", "\n  env:\n"))
+    assert "\n  env:\n    map: train\n" in path.read_text()
+    info = run_info(run)
+    assert (info["reward"], info["map"], info["seed"]) == ("baseline", "train", 2)

@@ -297,6 +297,28 @@ def test_a_fitting_checkpoint_resumes(base_run, tmp_path):
     assert train(run, *TINY, "collector.total_frames=48")["frames"] == 48
 
 
+def _saved_with_env_env(ckpt):
+    """The checkpoint's config as a run saved it under the simulator's old key, env.env."""
+    import yaml
+
+    cfg = yaml.safe_load(ckpt["config"])
+    cfg["env"]["env"] = cfg["env"].pop("sim")
+    ckpt["config"] = yaml.safe_dump(cfg)
+
+
+def test_a_checkpoint_saved_with_env_env_resumes_as_env_sim(base_run, tmp_path):
+    import yaml
+
+    run = copy_run(base_run, tmp_path)
+    reseal(run, _saved_with_env_env)
+    assert "env" in yaml.safe_load(load_checkpoint(run / "checkpoint.pt")["config"])["env"]
+    with pytest.raises(ConfigError, match=r"trained with another config \(env\.sim\.max_steps: 500 -> 9\)"):
+        train(run, *TINY, "collector.total_frames=48", "env.sim.max_steps=9")  # compared key by key, as env.sim
+    assert train(run, *TINY, "collector.total_frames=48")["frames"] == 48  # resumed: 32 frames were in it
+    saved = yaml.safe_load(load_checkpoint(run / "checkpoint.pt")["config"])["env"]
+    assert "sim" in saved and "env" not in saved  # the resumed run writes today's keys
+
+
 def test_an_adam_moment_of_another_shape_is_refused_not_a_native_crash(base_run, tmp_path):
     """The fused Adam kernel reads a moment by its parameter's size: one of another shape was a SIGSEGV."""
     run = copy_run(base_run, tmp_path)
@@ -322,18 +344,18 @@ def own_map(tmp_path):
 
 def test_a_resume_refuses_a_changed_map_file_naming_it(tmp_path, own_map):
     run = tmp_path / "run"
-    train(run, *TINY, f"env.env.map={own_map}")
+    train(run, *TINY, f"env.sim.map={own_map}")
     stored = load_checkpoint(run / "checkpoint.pt")["maps"]
     assert list(stored) == [str(own_map)] and len(stored[str(own_map)]) == 64
     own_map.write_text("# a comment changes no world\n" + own_map.read_text())
-    assert train(run, *TINY, f"env.env.map={own_map}", "collector.total_frames=48")["frames"] == 48
+    assert train(run, *TINY, f"env.sim.map={own_map}", "collector.total_frames=48")["frames"] == 48
     text = own_map.read_text()
     own_map.write_text(text.replace("{type: pillar, s: 62.0, d: 0.0, radius: 0.3}",
                                     "{type: pillar, s: 62.0, d: 0.0, radius: 0.35}"))
     assert own_map.read_text() != text
     before = (run / "checkpoint.pt").read_bytes()
     with pytest.raises(ConfigError, match=rf"was trained on {own_map}, whose content has changed since"):
-        train(run, *TINY, f"env.env.map={own_map}", "collector.total_frames=64")
+        train(run, *TINY, f"env.sim.map={own_map}", "collector.total_frames=64")
     assert (run / "checkpoint.pt").read_bytes() == before
 
 
@@ -346,7 +368,7 @@ def test_a_checkpoint_without_map_hashes_still_resumes(base_run, tmp_path):
 
 def test_a_map_path_longer_than_the_file_system_allows_is_one_line(tmp_path, capsys):
     long_map = f"{tmp_path}/{'m' * 300}.yaml"
-    code, err = one_line(capsys, train, tmp_path / "run", *TINY, f"env.env.map={long_map}")
+    code, err = one_line(capsys, train, tmp_path / "run", *TINY, f"env.sim.map={long_map}")
     assert code == 2 and "too long" in err.lower()
     with pytest.raises(SystemExit) as exit_:
         load_script("recipes/sweep.py").main(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path / 's'}",
@@ -506,7 +528,7 @@ def test_a_recipe_writing_under_a_file_is_one_line(tmp_path, capsys):
 
 def test_a_sweep_refuses_to_resume_a_run_whose_map_file_changed(tmp_path, own_map):
     sweep_dir = tmp_path / "sweep"
-    overrides = [*TINY, f"env.env.map={own_map}"]
+    overrides = [*TINY, f"env.sim.map={own_map}"]
     train(sweep_dir / "smoke_s0", *overrides, "seed=0", "name=smoke_s0")  # the run the sweep would resume
     sweep = load_script("recipes/sweep.py")
     argv = ["--config-name", "smoke", "seeds=[0]", f"sweep_dir={sweep_dir}", "evaluation.maps=[map_a]", *overrides]

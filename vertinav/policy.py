@@ -14,6 +14,10 @@ the full checkpoint adds target network, optimizer and RNG states) and ``content
   never read with changed values. Network weights (``model``, ``loss``) must be finite, when
   written and when read.
 - **Safe**: files are read with ``weights_only=True``: loading never runs code from the file.
+- **Read under today's keys**: every reader of a stored recipe config (a policy file's or
+  checkpoint's ``config``, a run's ``hydra/config.yaml``) takes it through :func:`migrate_config`,
+  which moves the keys of :data:`RENAMED_KEYS` (``env.env`` -> ``env.sim``) to their present names
+  in memory; the file is not changed (its content hash stays).
 
 A file without ``content_sha256`` (written before files carried one) is refused with the
 command that rewrites it: ``python recipes/export_policy.py mode=rehash src=OLD.pt dst=NEW.pt``.
@@ -40,6 +44,9 @@ HASH_KEY = "content_sha256"
 WEIGHT_KEYS = ("model", "loss")  # network weights: finite or refused
 MAX_CONFIG_CHARS = 1 << 20  # the YAML config string inside a policy file
 _TMP_RE = re.compile(r".+\.[a-z0-9_]{8}\.tmp")  # tempfile.mkstemp(prefix=NAME + ".", suffix=".tmp")
+#: keys of the recipe config that were renamed, old dotted key -> present one. Stored configs are read with them
+#: renamed (:func:`migrate_config`); the recipe refuses the old ones (``vertinav.training.config``).
+RENAMED_KEYS = {"env.env": "env.sim"}  # the simulator's settings, under the observation pipeline's ``env``
 
 
 class CheckpointError(ValueError, RuntimeError):
@@ -245,6 +252,45 @@ def load_checkpoint(path: str | Path, allow_unhashed: bool = False) -> dict:
     return ckpt
 
 
+def renamed_key(key: str) -> tuple[str, str] | None:
+    """``(old, new)`` when dotted ``key`` is, or lies under, a key of :data:`RENAMED_KEYS`; else ``None``."""
+    for old, new in RENAMED_KEYS.items():
+        if key == old or key.startswith(old + "."):
+            return old, new
+    return None
+
+
+def migrate_config(cfg, where: str = "config"):
+    """A stored recipe config (parsed YAML) with every key of :data:`RENAMED_KEYS` under its present name.
+
+    The one place where stored configs meet renamed keys: policy files and checkpoints (:func:`load_q_network`;
+    ``vertinav.training.config.training_differences``, the comparison of a resume and of a sweep) and a run's
+    ``hydra/config.yaml`` (``vertinav.eval.report.run_info``) are read through it. Returns a copy
+    (the input is not changed); anything not a mapping is returned as it is. A config holding a key under
+    both its old and its new name is a :class:`CheckpointError` (``where`` names the file).
+    """
+    import copy
+
+    if not isinstance(cfg, Mapping):
+        return cfg
+    out = copy.deepcopy(dict(cfg))
+    for old, new in RENAMED_KEYS.items():
+        *parents, old_leaf = old.split(".")
+        *new_parents, new_leaf = new.split(".")
+        node = out
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or old_leaf not in node:
+            continue
+        if new_parents != parents:  # every rename so far keeps its section; a move would need its own code
+            raise NotImplementedError(f"renaming {old} to {new} moves it to another section")
+        if new_leaf in node:
+            raise CheckpointError(f"{where}: holds both {old} and {new} (the same settings under the old and "
+                                  f"the new name); keep {new}")
+        node[new_leaf] = node.pop(old_leaf)
+    return out
+
+
 def _checkpoint_config(ckpt: dict, path) -> dict:
     """The recipe config stored in a checkpoint, parsed (no YAML aliases), with its ``env`` and ``network``."""
     from vertinav.envs.maps import MapLoader
@@ -269,7 +315,7 @@ def _checkpoint_config(ckpt: dict, path) -> dict:
         if not isinstance(cfg.get(key), dict):
             raise CheckpointError(f"checkpoint {path}: its config has no '{key}' section (the recipe's {key} "
                                   "settings are needed to rebuild the policy)")
-    return cfg
+    return migrate_config(cfg, f"checkpoint {path}: its config")
 
 
 def load_q_network(path: str | Path):
@@ -288,7 +334,7 @@ def load_q_network(path: str | Path):
     ckpt = load_checkpoint(path)
     cfg = _checkpoint_config(ckpt, path)
     try:
-        sim = env_config(cfg["env"].get("env") or {})
+        sim = env_config(cfg["env"].get("sim") or {})
         image = check_image("env.image", {**DEFAULT_PIPELINE["image"], **(cfg["env"].get("image") or {})})
         frames = check_number("env.frames", cfg["env"].get("frames", DEFAULT_PIPELINE["frames"]), low=1,
                               high=MAX_FRAMES, integer=True)
@@ -348,7 +394,7 @@ def describe_policy(path: str | Path) -> str:
 
     net, info = load_q_network(path)
     cfg, ckpt = info["config"], load_checkpoint(path)
-    sim = cfg["env"].get("env", {}) or {}
+    sim = cfg["env"].get("sim", {}) or {}
     params = sum(p.numel() for p in net.parameters())
     counters = ", ".join(f"{k} {v}" for k, v in sorted(info["counters"].items(), key=str)) or "none"
     cam = info["camera"]

@@ -21,7 +21,7 @@ env:                       # vertinav.envs.make_env pipeline
   num_envs: 4              # drones flown side by side in one env: batched stepping and inference
   num_workers: 1           # > 1: ParallelEnv processes, each with num_envs drones
   parallel: true
-  env:                     # the simulator (vertinav.envs.config.DEFAULT_ENV_CONFIG)
+  sim:                     # the simulator (vertinav.envs.config.DEFAULT_ENV_CONFIG)
     map: train
     reward: proposed
     reward_params: {}      # the paper's parameters (vertinav/envs/rewards/paper.py)

@@ -7,7 +7,7 @@ defaults:
 name: d3qn_baseline_cam64
 env:
   image: {size: null}      # the camera's own size, as the kept results were trained (the recipes resize to 24 x 32)
-  env:
+  sim:
     camera: {height: 48, width: 64}
 optim:
   updates_per_batch: 8    # update-to-data ratio 0.5, as its kept results were trained (the recipe's 0.25 came after)

@@ -8,7 +8,7 @@ defaults:
   - _self_
 name: d3qn_clearance_cruise
 env:
-  env:
+  sim:
     reward_readings: [clearance_gating, cruise_altitude]    # a list replaces d3qn.yaml's whole
     terminate_on_lidar: true
 optim:

@@ -12,7 +12,7 @@ defaults:
 name: d3qn_combined
 env:
   image: {size: null}      # the camera's own size, as the kept results were trained (the recipes resize to 24 x 32)
-  env:
+  sim:
     # the readings of d3qn.yaml, written out: the kept results' reading whatever the recipe's default becomes
     reward_readings:
       - clearance_gating

@@ -7,5 +7,5 @@ defaults:
   - _self_
 name: d3qn_combined_cam64
 env:
-  env:
+  sim:
     camera: {height: 48, width: 64}

@@ -7,7 +7,7 @@ defaults:
   - _self_
 name: d3qn_literal
 env:
-  env:
+  sim:
     reward_readings: []    # a list replaces d3qn.yaml's whole
     terminate_on_lidar: true
 optim:

@@ -19,9 +19,9 @@ ROOT = Path(__file__).resolve().parents[2]
 STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" / "config"
 
 # the overrides that trained the kept results, in the present keys (studies/journal.md's preamble maps the old ones)
-COMBINED = ["env.env.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
-            "{face_toward_cruise:{min_span_deg:36}}]", "env.env.terminate_on_lidar=false"]
-CAM64 = ["+env.env.camera.height=48", "+env.env.camera.width=64"]
+COMBINED = ["env.sim.reward_readings=[clearance_gating,cruise_altitude,{swept_path:{half_width:0.5}},"
+            "{face_toward_cruise:{min_span_deg:36}}]", "env.sim.terminate_on_lidar=false"]
+CAM64 = ["+env.sim.camera.height=48", "+env.sim.camera.width=64"]
 # they flew the camera's own size: the recipes' default image was null (the camera's size) then, 24 x 32 now
 NATIVE = ["env.image.size=null"]
 # and they took 8 gradient steps per 16 frames (UTD 0.5), the recipes' 4 (UTD 0.25) came after
@@ -29,9 +29,9 @@ UTD05 = ["optim.updates_per_batch=8"]
 NAMED = [("combined", "d3qn", NATIVE + COMBINED + UTD05), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64 + UTD05),
          ("baseline_cam64", "baseline", NATIVE + CAM64 + UTD05),
          # the protocol's readings 1 and 2 (studies/table1_v1/protocol.md); 3, the chosen, is d3qn.yaml's
-         ("literal", "d3qn", ["env.env.reward_readings=[]", "env.env.terminate_on_lidar=true", *UTD05]),
-         ("clearance_cruise", "d3qn", ["env.env.reward_readings=[clearance_gating,cruise_altitude]",
-                                       "env.env.terminate_on_lidar=true", *UTD05])]
+         ("literal", "d3qn", ["env.sim.reward_readings=[]", "env.sim.terminate_on_lidar=true", *UTD05]),
+         ("clearance_cruise", "d3qn", ["env.sim.reward_readings=[clearance_gating,cruise_altitude]",
+                                       "env.sim.terminate_on_lidar=true", *UTD05])]
 
 
 def compose_study(name: str):
@@ -61,7 +61,7 @@ def test_the_training_command_reads_a_studies_config():
     assert out.returncode == 0, out.stderr
     printed = yaml.safe_load(out.stdout)
     assert printed == OmegaConf.to_container(compose_study("combined_cam64"))
-    assert printed["name"] == "d3qn_combined_cam64" and printed["env"]["env"]["camera"] == {"height": 48, "width": 64}
+    assert printed["name"] == "d3qn_combined_cam64" and printed["env"]["sim"]["camera"] == {"height": 48, "width": 64}
 
 
 def test_the_studies_configs_do_not_shadow_a_recipe():
@@ -83,7 +83,7 @@ def test_the_simulator_flies_the_named_readings(config_name, readings):
 
     from vertinav.envs.rewards import BaselineReward, make_reward
 
-    env = OmegaConf.to_container(compose_study(config_name).env.env)
+    env = OmegaConf.to_container(compose_study(config_name).env.sim)
     reward = make_reward(env["reward"], env["reward_params"], env["reward_readings"])
     if readings is None:
         assert isinstance(reward, BaselineReward)
@@ -104,4 +104,4 @@ def test_the_recipe_trains_the_reading_the_validation_table_chose():
     stage.env.image.size = [24, 32]
     stage.optim.updates_per_batch = 4
     stage.name = recipe.name
-    assert recipe == stage and recipe.env.env.terminate_on_lidar is False
+    assert recipe == stage and recipe.env.sim.terminate_on_lidar is False

@@ -198,7 +198,7 @@ def node_files(tmp_path_factory):
     with torch.no_grad():
         net.head.fc.weight.mul_(30.0)  # the greedy action then depends on the frames
     cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": None},
-                   "env": {}}, "network": net_cfg}
+                   "sim": {}}, "network": net_cfg}
     ckpt = d / "checkpoint.pt"
     save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, ckpt)
     files = {"checkpoint": ckpt}

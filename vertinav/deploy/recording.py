@@ -689,7 +689,7 @@ def record_sim_flight(path, checkpoint_or_runner, steps: int = 50, seed: int = 0
         PolicyRunner(checkpoint_or_runner, **runner_kwargs)
     if fly not in ("envelope", "sim"):
         raise ValueError(f"fly must be 'envelope' or 'sim', got {fly!r}")
-    ckpt_env = dict(((runner.info.get("config") or {}).get("env") or {}).get("env") or {})
+    ckpt_env = dict(((runner.info.get("config") or {}).get("env") or {}).get("sim") or {})
     ckpt_env.pop("actions", None)
     cfg = {**{k: v for k, v in ckpt_env.items() if k in ("dynamics", "camera", "control_hz", "physics_dt",
                                                          "controller_decimation")},

@@ -134,7 +134,8 @@ class PolicyRunner:
         twist_scale: keyword arguments of :func:`~vertinav.deploy.envelope.to_twist`
             (``max_linear``, ``max_angular``, ``max_vertical``).
         input_shape: the (H, W) of the depth frames :meth:`step` accepts; default the
-            network's. When it differs from the network's, frames are resized with
+            policy's training camera (``env.sim.camera``: the frames its training env rendered).
+            When it differs from the network's input, frames are resized with
             ``cv2.INTER_AREA``, as ``DepthToImage(size=...)`` does in training.
         control_period: the training control period in seconds (default from the
             checkpoint: ``1 / env.control_hz``); see :meth:`due`.
@@ -209,7 +210,9 @@ class PolicyRunner:
         self.info = info
         self.frames = int(info["frames"])
         self.height, self.width = int(info["height"]), int(info["width"])
-        self.input_shape = tuple(int(s) for s in (input_shape or (self.height, self.width)))
+        camera = info.get("camera") or {}
+        trained = (camera["height"], camera["width"]) if "height" in camera else (self.height, self.width)
+        self.input_shape = tuple(int(s) for s in (input_shape or trained))
         if len(self.input_shape) != 2 or min(self.input_shape) < 1:
             raise ValueError(f"input_shape must be (H, W), got {input_shape!r}")
         image = info.get("image", {})
@@ -220,7 +223,7 @@ class PolicyRunner:
         self.envelope.check_twist_scale(self.actions, **self.twist_scale)  # rule 1, before any flight
         self.num_actions = len(self.actions)
         if control_period is None:
-            env_cfg = ((info.get("config") or {}).get("env") or {}).get("env") or {}
+            env_cfg = ((info.get("config") or {}).get("env") or {}).get("sim") or {}
             control_period = 1.0 / float(env_cfg.get("control_hz", 5.0))
         self.control_period = float(control_period)
         self._lock = threading.Lock()

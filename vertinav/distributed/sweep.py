@@ -172,7 +172,7 @@ def check_resumable(run: Run, cfg) -> int | None:
         raise SweepError(f"{run.name}: {path} was trained with other settings ({'; '.join(diffs)}); "
                          "resuming it would mix them: use another sweep_dir")
     try:
-        changed = changed_maps(ckpt.get("maps"), map_hashes(cfg.env.env), path)
+        changed = changed_maps(ckpt.get("maps"), map_hashes(cfg.env.sim), path)
     except CheckpointError as err:
         raise SweepError(f"{run.name}: {err}") from None
     if changed:

@@ -27,7 +27,7 @@ from vertinav.envs.transforms import (
 )
 
 DEFAULT_PIPELINE = {
-    "env": {},  # simulator settings, see vertinav.envs.config.DEFAULT_ENV_CONFIG
+    "sim": {},  # the simulator's settings, see vertinav.envs.config.DEFAULT_ENV_CONFIG
     "frames": 6,  # §IV-A: a sequence of six observations
     "image": {"mode": DEPTH_MODES[0], "min_depth": MIN_DEPTH, "max_depth": MAX_DEPTH, "size": None},  # DepthToImage
     "depth_noise": None,  # a dict of DepthNoise arguments turns the noise model on
@@ -73,7 +73,7 @@ def check_pipeline(cfg: dict) -> dict:
         cfg["num_envs"] = check_number(f"{w}.num_envs", cfg["num_envs"], low=1, high=MAX_DRONES, integer=True)
     cfg["num_workers"] = check_number(f"{w}.num_workers", cfg["num_workers"], low=1, high=MAX_WORKERS, integer=True)
     check_bool(f"{w}.parallel", cfg["parallel"])
-    env_config(cfg["env"])  # the simulator's keys, before any process or world is made
+    env_config(cfg["sim"])  # the simulator's keys, before any process or world is made
     return cfg
 
 
@@ -110,5 +110,5 @@ def make_env(cfg: dict | None = None) -> TransformedEnv:
     cfg = merge_config(DEFAULT_PIPELINE, cfg, where="make_env")
     transforms = make_transforms(cfg)  # checks frames, image and depth_noise; builds nothing costly
     cfg = check_pipeline(cfg)
-    base = make_base_env(cfg["env"], cfg["num_envs"], int(cfg["num_workers"]), bool(cfg["parallel"]))
+    base = make_base_env(cfg["sim"], cfg["num_envs"], int(cfg["num_workers"]), bool(cfg["parallel"]))
     return TransformedEnv(base, transforms)

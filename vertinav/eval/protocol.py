@@ -22,7 +22,7 @@ from vertinav.eval.progress import circuit_progress
 from vertinav.modules import make_qvalue_actor
 from vertinav.policy import CheckpointError, file_sha256, load_q_network
 
-# The simulator keys of a policy's env config (``env.env``) that shape what it sees and does in flight: its
+# The simulator keys of a policy's env config (``env.sim``) that shape what it sees and does in flight: its
 # decision rate and physics step, its dynamics, its action list and its depth camera. A trial flies the
 # policy's values; every other simulator key (map, start poses and noise, episode cap, Lidars, reward,
 # disturbance) is the evaluation protocol's.
@@ -34,17 +34,17 @@ def policy_flight(info: Mapping) -> dict:
 
     ``{"sim": {control_hz, physics_dt, controller_decimation, dynamics, actions, camera}, "frames": N,
     "image": {mode, min_depth, max_depth, size}}``: the simulator settings of :data:`FLIGHT_SIM_KEYS`
-    (the defaults merged under the stored ``env.env``), the frame stack and the depth-to-image pipeline
+    (the defaults merged under the stored ``env.sim``), the frame stack and the depth-to-image pipeline
     (the depth range included). :func:`trial_env` takes them as ``sim``, ``frames`` and ``image_cfg``.
     """
-    sim = env_config(copy.deepcopy(((info.get("config") or {}).get("env") or {}).get("env") or {}))
+    sim = env_config(copy.deepcopy(((info.get("config") or {}).get("env") or {}).get("sim") or {}))
     return {"sim": {k: copy.deepcopy(sim[k]) for k in FLIGHT_SIM_KEYS}, "frames": int(info["frames"]),
             "image": dict(info["image"])}
 
 
 def _config_key(key: str) -> str:
-    """The policy config key of a :func:`policy_flight` entry (``control_hz`` -> ``env.env.control_hz``)."""
-    return f"env.env.{key}" if key in FLIGHT_SIM_KEYS else f"env.{key}"
+    """The policy config key of a :func:`policy_flight` entry (``control_hz`` -> ``env.sim.control_hz``)."""
+    return f"env.sim.{key}" if key in FLIGHT_SIM_KEYS else f"env.{key}"
 
 
 def _image_key(image: Mapping | None, camera: Mapping | None) -> tuple | None:
@@ -59,7 +59,7 @@ def _image_key(image: Mapping | None, camera: Mapping | None) -> tuple | None:
 
 
 def flight_differences(a: Mapping, b: Mapping) -> list[str]:
-    """The policy config keys on which two :func:`policy_flight` settings differ, e.g. ``env.env.control_hz``.
+    """The policy config keys on which two :func:`policy_flight` settings differ, e.g. ``env.sim.control_hz``.
 
     Missing parts (``None``) compare equal to anything; an image compares by its effective size.
     """
@@ -117,7 +117,7 @@ def trial_env(map_name, trials, cap_s, start_noise, image_cfg, frames, depth_noi
     step_time = 1.0 / float(flight.get("control_hz", DEFAULT_ENV_CONFIG["control_hz"]))
     env_cfg = {**flight, "map": map_name, "max_steps": int(round(cap_s / step_time)), "terminate_on_lidar": False,
                "start_noise": start_noise, "disturbance": disturbance, "flight_only": bool(flight_only)}
-    env = make_env({"env": env_cfg, "num_envs": trials, "frames": frames, "image": image_cfg,
+    env = make_env({"sim": env_cfg, "num_envs": trials, "frames": frames, "image": image_cfg,
                     "depth_noise": depth_noise})
     assign_trial_starts(env, map_name, trials)
     return env

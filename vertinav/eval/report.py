@@ -68,11 +68,14 @@ def smooth(y, k=5):
 
 def run_info(run: Path) -> dict:
     """What the curves need to say from a run's config: reward, seed, maps, the evaluation's size."""
-    try:
-        cfg = yaml.safe_load((run / "hydra" / "config.yaml").read_text()) or {}
-    except (OSError, yaml.YAMLError):
+    from vertinav.policy import CheckpointError, migrate_config
+
+    try:  # under today's keys (an older run's config says env.env: read as env.sim)
+        cfg = migrate_config(yaml.safe_load((run / "hydra" / "config.yaml").read_text()) or {},
+                             f"{run / 'hydra' / 'config.yaml'}")
+    except (OSError, yaml.YAMLError, CheckpointError):
         cfg = {}
-    sim = (cfg.get("env") or {}).get("env") or {}
+    sim = (cfg.get("env") or {}).get("sim") or {}
     log = cfg.get("logger") or {}
     reward = sim.get("reward", "proposed") if cfg else None
     return {"reward": reward, "seed": cfg.get("seed"), "map": sim.get("map", "train"),
@@ -259,8 +262,13 @@ def picture_name(map_name: str) -> str:
 
 def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
     """With ``seed_table`` set: Table I over seeds (vertinav/eval/seed_table.py) from the methods named
-    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``, with the trial rows it read as ``<name>_trials.csv``;
-    the generalisation maps as ``<name>_generalisation``.
+    ``<group>_s<seed>``, as ``<name>.json``, ``.md`` and ``.png``, with the trial rows it read as ``<name>_trials.csv``.
+
+    Without ``seed_table.tuning``: the maps' table, and the generalisation maps' as ``<name>_generalisation``.
+    With ``seed_table.tuning`` (a JSON file with the ``"tuning"`` and ``"winner"`` blocks, ``recipes/tables.py
+    mode=tuning``): the tuned Table I (:func:`~vertinav.eval.seed_table.final_table`), every map but the fresh test
+    maps (:data:`~vertinav.eval.splits.FRESH_TEST_MAPS`) in one table, the fresh maps' beside it under ``"fresh"``:
+    what ``recipes/tables.py mode=final`` makes of the same rows.
 
     They go to ``seed_table.out_dir`` when it is set (``recipes/config/table1_seeds.yaml``: docs/results, while
     the trials and per-method tables stay in the run's ``out_dir``), else beside the other outputs."""
@@ -273,13 +281,23 @@ def write_seed_tables(out: Path, cfg: dict, rows: list[dict]):
     name = st.get("name") or "table1_seeds"
     groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
     protocol = {k: cfg.get(k) for k in ("maps", "trials", "flight_time_cap", "seed", "start_noise", "epsilon")}
-    for suffix, part in (("", [r for r in rows if r["map"] in cfg["maps"]]),
-                         ("_generalisation", [r for r in rows if r["map"] not in cfg["maps"]])):
-        if not part:
-            continue
-        gen = {"maps": sorted({r["map"] for r in part}), "trials": (cfg.get("generalisation") or {}).get(
-            "trials", cfg["trials"])} if suffix else {}
-        table = seed_table(part, groups, protocol={**protocol, **gen})
+    if st.get("tuning"):
+        from vertinav.eval.seed_table import final_table
+        from vertinav.eval.splits import FRESH_TEST_MAPS
+
+        data = json.loads(Path(st["tuning"]).read_text())
+        protocol["generalisation"] = cfg.get("generalisation")
+        parts = [("", final_table(rows, groups, {k: data[k] for k in ("tuning", "winner") if k in data},
+                                  FRESH_TEST_MAPS, protocol=protocol), rows)]
+    else:
+        parts = []
+        for suffix, part in (("", [r for r in rows if r["map"] in cfg["maps"]]),
+                             ("_generalisation", [r for r in rows if r["map"] not in cfg["maps"]])):
+            if part:
+                gen = {"maps": sorted({r["map"] for r in part}), "trials": (cfg.get("generalisation") or {}).get(
+                    "trials", cfg["trials"])} if suffix else {}
+                parts.append((suffix, seed_table(part, groups, protocol={**protocol, **gen}), part))
+    for suffix, table, part in parts:
         (out / f"{name}{suffix}.json").write_text(json.dumps(table, indent=1))
         (out / f"{name}{suffix}.md").write_text(render_seed_table(table))
         plot_seed_spread(table, out / f"{name}{suffix}.png")

@@ -3,7 +3,7 @@
 A choice -- a reward reading, a hyper-parameter, a snapshot of a run -- is made on the
 *validation* maps and reported on the *test* maps, never made on the test maps. The roles:
 
-* ``TRAINING_MAPS``: the maze the recipes train in (``env.env.map``);
+* ``TRAINING_MAPS``: the maze the recipes train in (``env.sim.map``);
 * ``VALIDATION_MAPS``: procedural maps (``vertinav.envs.procedural``, fixed seeds 80001-80003)
   that appear neither in training nor in the Table I protocol. The training recipe's periodic
   greedy evaluation (``logger.eval_map``) flies the first of them;

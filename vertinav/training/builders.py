@@ -46,9 +46,9 @@ def make_eval_env(env_cfg, map_name: str, max_steps: int, trials: int = 1):
     from vertinav.eval.protocol import assign_trial_starts
 
     cfg = to_dict(env_cfg)
-    sim = dict(cfg.get("env", {}))
+    sim = dict(cfg.get("sim", {}))
     sim.update(map=map_name, max_steps=int(max_steps), terminate_on_lidar=False, start_indices=None)
-    cfg["env"] = sim
+    cfg["sim"] = sim
     cfg["num_envs"] = int(trials)
     cfg["num_workers"] = 1
     env = _build_env(cfg, f"logger.eval_map={map_name!r}")
@@ -71,7 +71,7 @@ def make_model(net_cfg, env) -> tuple[torch.nn.Module, torch.nn.Module]:
         raise ValueError(f"network.frames={want_frames} but the env stacks {frames} frames (env.frames)")
     want_actions = cfg.pop("num_actions", None)
     if want_actions is not None and int(want_actions) != n_actions:
-        raise ValueError(f"network.num_actions={want_actions} but the env has {n_actions} actions (env.env.actions)")
+        raise ValueError(f"network.num_actions={want_actions} but the env has {n_actions} actions (env.sim.actions)")
     net = make_q_network(cfg, num_actions=n_actions, frames=frames, height=height, width=width)
     actor = make_qvalue_actor(net, env.action_spec)
     return net, actor

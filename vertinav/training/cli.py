@@ -1,7 +1,8 @@
 """The training recipe's command line: checks before Hydra runs, one-line errors, the resume hint.
 
 ``check_command_line`` runs before ``@hydra.main``: an unknown ``--config-name`` lists the recipes,
-a mistyped key gets "did you mean", a value of the wrong type names the key and its type.
+a mistyped key gets "did you mean", a value of the wrong type names the key and its type, a renamed
+key (``env.env``, now ``env.sim``) its new name, on the command line and in the recipe's yaml files.
 ``one_line_errors`` (:mod:`vertinav.cli`) wraps the task: the library's own errors (bad config,
 checkpoint, map, a non-finite loss) and the file system's end the process with one line on stderr
 and exit status 2, Ctrl-C with status 130; with ``HYDRA_FULL_ERROR=1`` errors raise with their traceback.
@@ -14,7 +15,7 @@ import shlex
 import sys
 
 from vertinav.cli import fail, one_line_errors  # noqa: F401  (one_line_errors: the recipe's wrapper)
-from vertinav.training.config import ConfigError, check_config_name, check_overrides
+from vertinav.training.config import ConfigError, check_config_name, check_overrides, check_recipe_keys
 
 _NO_CHECK_FLAGS = ("--hydra-help", "--version", "--shell-completion", "-sc", "--info", "-i")
 
@@ -30,7 +31,9 @@ def check_command_line(argv: list[str]) -> None:
     except SystemExit:  # argparse already printed the usage error
         raise
     try:
-        check_config_name(args.config_name, [args.config_dir] if args.config_dir else [])
+        dirs = [args.config_dir] if args.config_dir else []
+        check_config_name(args.config_name, dirs)
+        check_recipe_keys(args.config_name, dirs)  # a renamed key in the recipe's yaml files: its new name
         check_overrides(list(args.overrides or []))
     except ConfigError as err:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":

@@ -7,8 +7,11 @@ module (``recipes/d3qn.py`` does) registers :class:`TrainConfig` under that name
 every yaml value and every command-line override, and a key the schema does not have is an error.
 :func:`validate` then checks ranges and the rules that tie keys together, before anything is built.
 
-The simulator's own settings (``env.env``) stay a free-form mapping here: the simulator validates
-them (:mod:`vertinav.envs.config`).
+The simulator's own settings (``env.sim``) stay a free-form mapping here: the simulator validates
+them (:mod:`vertinav.envs.config`). A renamed key (:data:`vertinav.policy.RENAMED_KEYS`: ``env.env``,
+now ``env.sim``) is refused with its new name, on the command line (:func:`check_overrides`), in a
+recipe yaml (:func:`check_recipe_keys`) and by :func:`validate`; stored configs are read under the new
+names (:func:`vertinav.policy.migrate_config`).
 """
 
 from __future__ import annotations
@@ -30,11 +33,12 @@ from vertinav.envs.transforms import DEPTH_MODES, check_depth_range, depth_range
 from vertinav.modules.q_network import ARCHS, GEOMETRIES, NORMS, SHIFTS
 from vertinav.objectives.d3qn import LOSS_FUNCTIONS, TARGET_UPDATES
 from vertinav.objectives.direct import LOSS_IMPLS
+from vertinav.policy import RENAMED_KEYS, migrate_config, renamed_key
 from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, RAY_RULES, collector_settings
 from vertinav.training.errors import ConfigError
 
 __all__ = ["ConfigError", "TrainConfig", "RESUMABLE_KEYS", "RULES", "check_config_name", "check_overrides",
-           "schema_defaults", "schema_keys", "training_differences", "validate"]
+           "check_recipe_keys", "schema_defaults", "schema_keys", "training_differences", "validate"]
 
 
 def _meta(doc: str, check: Check | None, rule: str) -> dict:
@@ -100,7 +104,7 @@ class EnvConfig:
     num_envs: Optional[int] = _key("drones flown side by side in one env; null: one drone", optional(at_least(1)))
     num_workers: int = _key("> 1: that many env processes, each with num_envs drones", at_least(1))
     parallel: bool = _key("num_workers > 1 in processes (ParallelEnv) or in this one (SerialEnv)")
-    env: Dict[str, Any] = _key("the simulator's settings (vertinav/envs/config.py), checked by the simulator")
+    sim: Dict[str, Any] = _key("the simulator's settings (vertinav/envs/config.py), checked by the simulator")
 
 
 @dataclass
@@ -273,7 +277,7 @@ def schema_keys(cls=TrainConfig, prefix: str = "") -> dict[str, tuple[Any, dict]
 
 
 def _free_prefixes() -> list[str]:
-    """Keys whose value is a free-form mapping (``env.env``, ``env.depth_noise``): any sub-key goes."""
+    """Keys whose value is a free-form mapping (``env.sim``, ``env.depth_noise``): any sub-key goes."""
     return [k for k, (tp, _) in schema_keys().items() if _is_mapping(tp)]
 
 
@@ -304,13 +308,63 @@ def suggest(key: str) -> str:
     return f" (did you mean {match[0]}?)" if match else ""
 
 
+def renamed_message(key: str, line: str | None = None) -> str:
+    """``env.env was renamed env.sim: write env.sim.map=train`` for a renamed ``key`` (``line``: as typed)."""
+    old, new = renamed_key(key)
+    fix = line.replace(old, new, 1) if line else new + key[len(old):]
+    return f"{old} was renamed {new}: write {_clip(fix)}"
+
+
+def _renamed_in(data, prefix: str = "") -> list[str]:
+    """The dotted keys of a nested mapping that :data:`~vertinav.policy.RENAMED_KEYS` renamed (``env.env``)."""
+    out = []
+    for key, value in data.items() if isinstance(data, dict) else ():
+        dotted = f"{prefix}{key}"
+        if dotted in RENAMED_KEYS:
+            out.append(dotted)
+        elif isinstance(value, dict):
+            out += _renamed_in(value, dotted + ".")
+    return out
+
+
+def _nested(key: str) -> str:
+    """``env.sim`` as yaml: ``env: {sim: ...}``."""
+    head, _, rest = key.partition(".")
+    return f"{head}: {{{_nested(rest)}}}" if rest else f"{head}: ..."
+
+
+def check_recipe_keys(name: str | None, config_dirs=()) -> None:
+    """A renamed key (``env: {env: ...}``) in the training recipe ``name`` or a yaml its defaults lead through
+    is a :class:`ConfigError` naming the file and the new key, before Hydra composes it."""
+    import yaml
+
+    recipes = training_recipes(config_dirs)
+    todo, seen = [(name or SCHEMA_NAME).removesuffix(".yaml")], set()
+    while todo:
+        stem = todo.pop()
+        if stem in seen or stem not in recipes:
+            continue
+        seen.add(stem)
+        path = recipes[stem]
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except (yaml.YAMLError, OSError, UnicodeDecodeError):
+            continue  # Hydra reports a file it cannot read
+        for old in _renamed_in({k: v for k, v in data.items() if k != "defaults"} if isinstance(data, dict) else {}):
+            new = RENAMED_KEYS[old]
+            raise ConfigError(f"{_rel(path)}: {old} was renamed {new}: write `{_nested(new)}` in place of "
+                              f"`{_nested(old)}`")
+        todo += _defaults_of(path)
+
+
 def check_overrides(overrides: list[str]) -> None:
     """Command-line overrides against the schema, before Hydra composes anything.
 
     A key the recipe does not have is a :class:`ConfigError` with a suggestion (``optim.lrr`` ->
     ``optim.lr``), also with ``+`` (which would only add a key nothing reads); a value of the wrong
-    type names the key and the type. Keys under ``env.env`` / ``env.depth_noise`` and ``hydra.*``
+    type names the key and the type. Keys under ``env.sim`` / ``env.depth_noise`` and ``hydra.*``
     pass through (their owners check them); what the override grammar cannot parse is left to Hydra.
+    A renamed key (``env.env.map=train``, ``+env.env.x=1``, ``~env.env.x``) is refused with its new name.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf.errors import OmegaConfBaseException
@@ -323,6 +377,8 @@ def check_overrides(overrides: list[str]) -> None:
     sections = {k.rsplit(".", 1)[0] for k in keys if "." in k} | {k.split(".")[0] for k in keys}
     for o in parsed:
         key = o.key_or_group
+        if renamed_key(key):
+            raise ConfigError(f"'{_clip(o.input_line)}': {renamed_message(key, o.input_line)}")
         if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
             continue
         if any(key == p or key.startswith(p + ".") for p in free):
@@ -366,7 +422,9 @@ def validate(cfg) -> None:
     """
     plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
     keys = schema_keys()
-    errors = []
+    old_keys = _renamed_in(plain)
+    errors = [renamed_message(old) for old in old_keys]
+    renamed_to = {RENAMED_KEYS[old] for old in old_keys}
 
     def get(key):
         node = plain
@@ -380,6 +438,8 @@ def validate(cfg) -> None:
         try:
             get(key)
         except KeyError:
+            if key in renamed_to:  # named above under its old name
+                continue
             errors.append(f"{key}: missing (every recipe extends recipes/config/d3qn.yaml, which sets it)")
     if errors:
         raise ConfigError("\n".join(errors))
@@ -397,8 +457,8 @@ def validate(cfg) -> None:
         check_depth_range("env.image", image["min_depth"], image["max_depth"])
     except BaseConfigError as err:
         errors.append(str(err))
-    flight_only = (env.get("env") or {}).get("flight_only") if isinstance(env.get("env"), dict) else None
-    check(not flight_only, f"env.env.flight_only={flight_only!r}: evaluation's simulator "
+    flight_only = (env.get("sim") or {}).get("flight_only") if isinstance(env.get("sim"), dict) else None
+    check(not flight_only, f"env.sim.flight_only={flight_only!r}: evaluation's simulator "
                            "(no Lidar read, every reward 0) cannot train; leave it false")
     net = plain["network"]
     check(not (net["arch"] == "stacked" and net["shift"] != "none"),
@@ -455,7 +515,7 @@ def _memory_errors(plain: dict) -> list[str]:
     from vertinav.envs import config as sim_config
 
     env = plain["env"]
-    camera = {**sim_config.DEFAULT_ENV_CONFIG["camera"], **((env.get("env") or {}).get("camera") or {})}
+    camera = {**sim_config.DEFAULT_ENV_CONFIG["camera"], **((env.get("sim") or {}).get("camera") or {})}
     h, w = env["image"]["size"] or (camera.get("height"), camera.get("width"))
     side = getattr(sim_config, "MAX_CAMERA_SIDE", math.inf)
     if not (_is_num(h) and _is_num(w)) or max(h, w) > side:
@@ -501,9 +561,10 @@ def training_differences(saved: dict, now: dict) -> list[str]:
 
     A key that a run's saved config lacks but whose schema field has a default of its own (a key
     added after the run started, e.g. ``network.norm``) counts as that default: the run resumes
-    unless the new config sets it to something else.
+    unless the new config sets it to something else. ``saved`` is read under today's keys
+    (:func:`~vertinav.policy.migrate_config`: a run saved with ``env.env`` compares as ``env.sim``).
     """
-    a, b = flatten(saved), flatten(now)
+    a, b = flatten(migrate_config(saved, "the saved config")), flatten(now)
     for key, default in schema_defaults().items():
         a.setdefault(key, default)
     unset = object()

@@ -15,8 +15,10 @@ the last accepted start). :meth:`RunDir.open` decides, before anything is built 
 Before any of that the folder is locked (``train.lock``, :class:`vertinav.training.lock.FolderLock`)
 until :meth:`RunDir.close`: a second run on the same ``run_dir`` is refused with the pid of the one
 that trains there. A resume also refuses a training map whose content changed since the checkpoint
-was written: the checkpoint stores a hash of each map of ``env.env.map`` (``maps``,
-:func:`map_hashes`); a checkpoint without one has nothing to compare.
+was written: the checkpoint stores a hash of each map of ``env.sim.map`` (``maps``,
+:func:`map_hashes`); a checkpoint without one has nothing to compare. The checkpoint's config is
+compared under today's keys (:func:`~vertinav.training.config.training_differences` reads it through
+:func:`vertinav.policy.migrate_config`: a run saved with ``env.env`` resumes as ``env.sim``).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ TRAINING_KEYS = ("loss", "optimizer", "exploration", "counters", "rng")
 
 # ---------------------------------------------------------------------------------------- maps
 def map_hashes(env_cfg) -> dict[str, str]:
-    """``{map as the config names it: SHA-256 of its content}`` for every training map of ``env.env.map``.
+    """``{map as the config names it: SHA-256 of its content}`` for every training map of ``env.sim.map``.
 
     The content is the map's YAML data (a file's, by name or path) or the generated map of
     ``procedural:<seed>``, hashed as canonical JSON: an edit of the world changes it, a comment does not.
@@ -69,7 +71,7 @@ def map_hashes(env_cfg) -> dict[str, str]:
 
 
 def map_file(name: str) -> str:
-    """Where a map of ``env.env.map`` is read from (its name for ``procedural:<seed>``)."""
+    """Where a map of ``env.sim.map`` is read from (its name for ``procedural:<seed>``)."""
     from vertinav.envs.maps import MAPS_DIR
 
     if name.startswith("procedural:") or name.lower().endswith((".yaml", ".yml")):
@@ -119,7 +121,7 @@ class RunDir:
         """Lock the folder, then accept or refuse this start; returns the checkpoint to resume from
         (``None``: a fresh start)."""
         self.lock.acquire()
-        self.maps = map_hashes(cfg.env.env)
+        self.maps = map_hashes(cfg.env.sim)
         ckpt = None
         if self.checkpoint.exists():
             if not cfg.checkpoint.resume:
