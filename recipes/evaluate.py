@@ -16,14 +16,15 @@ maps', ``generalisation=null`` flies none.
 Outputs go to ``out_dir``: ``runs/eval/<date_time>/`` by default (git-ignored); ``trials.csv``
 grows as each job ends. The committed tables in ``docs/results/`` are rewritten only by the
 named configs that own them, as they stand: ``python recipes/evaluate.py --config-name table1`` (the
-committed pair) and ``--config-name table1_seeds`` (the seed-level table from the committed seeds'
+committed pair) and ``--config-name table1_seeds`` (the tuned seed-level Table I from the final agents'
 checkpoints); those take only ``jobs``, ``threads``, ``backend`` and ``record.*`` overrides. Any other
 output folder inside ``docs/`` (``out_dir``, ``seed_table.out_dir``, ``record.dir``) is refused before
 anything flies.
 
 Every method flies the env its policy file's config describes (control rate, physics step, dynamics,
-actions, camera, frame stack, image pipeline and depth range: ``vertinav.eval.protocol.policy_flight``);
-agents trained in different envs are refused, naming the keys, and the random policy flies the agents' env.
+actions, camera, frame stack, image pipeline and depth range: ``vertinav.eval.protocol.policy_flight``):
+agents of different observation pipelines each see their own; agents of different simulator settings
+(``env.sim``) are refused, naming the keys, and the random policy flies the agents' simulator.
 
 Every method flies the same trials: trial i starts from the map's start pose
 ``i mod n`` with a seeded perturbation (``start_noise``). Policies see the
@@ -36,6 +37,7 @@ Outputs (``out_dir``): table1.md, table1.json, summary.json, trials.csv, picture
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 import sys
@@ -101,10 +103,10 @@ def check_config(cfg: dict) -> dict:
     st = cfg.get("seed_table")
     if st is not None:
         shape = ("evaluation config: seed_table must be null or {name: NAME, groups: {baseline: GROUP, proposed: "
-                 "GROUP[, ROW: GROUP ...]}, out_dir: DIR}")
-        if not isinstance(st, dict) or not st or set(st) - {"name", "groups", "out_dir"}:
+                 "GROUP[, ROW: GROUP ...]}, out_dir: DIR[, tuning: FILE.json]}")
+        if not isinstance(st, dict) or not st or set(st) - {"name", "groups", "out_dir", "tuning"}:
             raise SystemExit(f"{shape}, got {st!r:.80}")
-        for key in ("name", "out_dir"):
+        for key in ("name", "out_dir", "tuning"):
             if st.get(key) is not None and (not isinstance(st[key], str) or not st[key].strip()):
                 raise SystemExit(f"{shape}: {key} must be null or a non-empty string, got {st[key]!r:.40}")
         groups = st.get("groups") or {"baseline": "baseline", "proposed": "proposed"}
@@ -116,6 +118,9 @@ def check_config(cfg: dict) -> dict:
         for row, group in groups.items():
             if group not in seeded:  # found now, not after the flights
                 raise SystemExit(f"evaluation config: seed_table row {row}: no method is named {group}_s<seed>")
+        if st.get("tuning"):
+            check_tuning_table(st["tuning"], groups, [*cfg["maps"], *(f"procedural:{g}" for g in
+                                                                    (cfg.get("generalisation") or {}).get("seeds", []))])
     gen = cfg.get("generalisation") or {}
     flown = [*cfg["maps"], *(f"procedural:{g}" for g in gen.get("seeds", []))]
     try:  # choices are made on validation maps: no test map, no training maze, no generalisation map
@@ -123,6 +128,27 @@ def check_config(cfg: dict) -> dict:
     except ValueError as err:
         raise SystemExit(f"evaluation config (role: {cfg.get('role', 'test')!s:.20}): {err}") from None
     return cfg
+
+
+def check_tuning_table(path: str, groups: dict, flown: list[str]) -> None:
+    """``seed_table.tuning``: a JSON file with the ``"tuning"`` and ``"winner"`` blocks that names a winner for
+    every row, and the fresh test maps among the maps flown (the tuned Table I has a ``"fresh"`` block)."""
+    from vertinav.eval.splits import FRESH_TEST_MAPS
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"evaluation config: seed_table.tuning={path}: not a readable JSON file ({err})") from None
+    if not isinstance(data, dict) or not {"tuning", "winner"} <= set(data):
+        raise SystemExit(f"evaluation config: seed_table.tuning={path} holds no 'tuning' and 'winner' blocks "
+                         "(python recipes/tables.py mode=tuning writes them)")
+    missing = sorted(set(groups) - set(data["winner"]))
+    if missing:
+        raise SystemExit(f"evaluation config: seed_table.tuning={path} names no winner for {', '.join(missing)}")
+    unflown = [m for m in FRESH_TEST_MAPS if m not in flown]
+    if unflown:
+        raise SystemExit(f"evaluation config: seed_table.tuning makes the tuned Table I, whose fresh test maps "
+                         f"{', '.join(unflown)} are not among the maps flown")
 
 
 def apply_quick(cfg: dict, given: set[str]) -> dict:
@@ -145,23 +171,28 @@ def apply_quick(cfg: dict, given: set[str]) -> dict:
     return cfg
 
 
-def agents_flight(infos: dict) -> dict:
-    """The env every method flies (``vertinav.eval.protocol.policy_flight``): the one the agents' policy files
-    describe (control rate, physics step, dynamics, actions, camera, frames, image and depth range).
+def method_flights(methods: dict, infos: dict) -> dict:
+    """The env each method flies (``vertinav.eval.protocol.policy_flight``): an agent the one its policy file
+    describes (control rate, physics step, dynamics, actions, camera, frames, image and depth range).
 
-    ``infos``: method -> ``load_q_network``'s info. Agents trained in different envs are refused, naming the
-    config keys that differ; with no agent (the random policy alone) the defaults fly.
+    ``methods``: the config's methods (name -> file, None for the random policy); ``infos``: agent ->
+    ``load_q_network``'s info. Agents may differ in their observation pipeline (frame stack, image size, depth
+    range): each sees its own. Agents of different simulator settings fly different trials, so they are refused,
+    naming the config keys that differ. The random policy, which reads no observation, flies the agents'
+    simulator (with no agent, the defaults).
     """
-    if not infos:
-        return policy_flight({"config": {}, "frames": 6, "image": dict(DEFAULT_PIPELINE["image"])})
-    (first, info0), *others = infos.items()
-    flight = policy_flight(info0)
-    for method, info in others:
-        differ = flight_differences(flight, policy_flight(info))
-        if differ:
-            raise SystemExit(f"the agents were trained with different observation pipelines or envs ({first} and "
-                             f"{method} differ in {', '.join(differ)}); evaluate them separately")
-    return flight
+    default = policy_flight({"config": {}, "frames": 6, "image": dict(DEFAULT_PIPELINE["image"])})
+    flights = {m: policy_flight(info) for m, info in infos.items()}
+    if flights:
+        (first, flight0), *others = flights.items()
+        for method, flight in others:
+            differ = [k for k in flight_differences(flight0, flight) if k.startswith("env.sim.")]
+            if differ:
+                raise SystemExit(f"the agents were trained with different simulator settings ({first} and {method} "
+                                 f"differ in {', '.join(differ)}): they would fly different trials; evaluate them "
+                                 "separately")
+        default = flight0
+    return {m: flights.get(m, default) for m in methods}
 
 
 def _worker_pool(n: int):
@@ -205,15 +236,15 @@ def fly(cfg: dict, config: Path, pristine: dict) -> dict:
     agents = {}
     for method, path in cfg["methods"].items():
         agents[method] = None if path is None else load_q_network(path)  # fails early on a bad checkpoint
-    flight = agents_flight({m: a[1] for m, a in agents.items() if a is not None})
-    frames, image, camera, sim = flight["frames"], flight["image"], flight["sim"]["camera"], flight["sim"]
+    flights = method_flights(cfg["methods"], {m: a[1] for m, a in agents.items() if a is not None})
 
     t_start = time.perf_counter()
     eval_maps = [(m, cfg["trials"]) for m in cfg["maps"]]
     if cfg.get("generalisation"):
         eval_maps += [(f"procedural:{s}", cfg["generalisation"]["trials"]) for s in cfg["generalisation"]["seeds"]]
     # one job per (map, method); agents first, since they fly longest
-    jobs = [(m, method, trials, cfg, image, frames, camera, sim) for m, trials in eval_maps for method in agents]
+    jobs = [(m, method, trials, cfg, flights[method]["image"], flights[method]["frames"],
+             flights[method]["sim"]["camera"], flights[method]["sim"]) for m, trials in eval_maps for method in agents]
     jobs.sort(key=lambda j: cfg["methods"][j[1]] is None)
     n_jobs = max(1, min(int(cfg["jobs"]), len(jobs)))
     backend = cfg.get("backend", "local")

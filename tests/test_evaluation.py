@@ -180,6 +180,42 @@ def test_a_trial_flies_the_flight_only_simulator_unless_it_is_recorded(record_tr
     assert (tmp_path / "rec").exists() == (not flight_only)
 
 
+def save_resized_checkpoint(path, size):
+    """A recipe-shaped untrained checkpoint whose 36 x 48 training camera is resized to ``size`` for its net."""
+    torch.manual_seed(0)
+    net_cfg = {"arch": "tsm", "shift": "forward", "channels": [8, 16, 16], "hidden": 32}
+    net = make_q_network(net_cfg, num_actions=10, frames=6, height=size[0], width=size[1])
+    cfg = {"env": {"frames": 6, "image": {"mode": "scale", "min_depth": 0.1, "max_depth": 6.0, "size": list(size)},
+                   "sim": {}}, "network": net_cfg}
+    save_atomic({"format": "vertinav-d3qn-1", "config": yaml.safe_dump(cfg), "model": net.state_dict()}, path)
+    return path
+
+
+def test_agents_of_different_observation_pipelines_fly_one_evaluation_each_its_own(tmp_path):
+    """Agents that see different image sizes of the same simulator (the tuned Table I's 12 x 16 and 24 x 32
+    agents) fly in one evaluation, each through its own pipeline: its trials are those it flies alone."""
+    small = save_resized_checkpoint(tmp_path / "small.pt", (12, 16))
+    mid = save_resized_checkpoint(tmp_path / "mid.pt", (24, 32))
+    common = ["trials=2", "maps=[map_a]", "generalisation=null", "flight_time_cap=4", "record.trials=0", "jobs=1",
+              "~methods"]
+    both = EVALUATE.main([*common, f"+methods={{small_s0: {small}, mid_s0: {mid}, random: null}}",
+                          f"out_dir={tmp_path / 'both'}"])
+    alone = {m: EVALUATE.main([*common, f"+methods={{{m}: {p}}}", f"out_dir={tmp_path / m}"])
+             for m, p in (("small_s0", small), ("mid_s0", mid))}
+    for m in ("small_s0", "mid_s0"):
+        assert both["map_a"][m] == alone[m]["map_a"][m]
+    rows = csv_rows(tmp_path / "both" / "trials.csv")
+    flown = {m: [(r["end"], r["flight_time"]) for r in rows if r["method"] == m] for m in ("small_s0", "mid_s0")}
+    assert flown["small_s0"] != flown["mid_s0"]  # two networks, two different flights
+
+
+def csv_rows(path):
+    import csv
+
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
 def test_agent_flies_the_camera_it_was_trained_with(tmp_path, tiny_checkpoint):
     """A checkpoint trained with a non-default depth camera is evaluated through that camera, not resized."""
     camera = {"height": 24, "width": 32, "hfov_deg": 70.0}

@@ -197,6 +197,22 @@ def test_headless_runner_writes_trials_rows(tmp_path):
     assert [b["method"] for b in back] == ["sitl_s0", "sitl_s0"]
 
 
+@pytest.mark.parametrize("ckpt", ["checkpoints/table1_tuned/proposed_s0.pt", "checkpoints/table1_tuned/baseline_s0.pt"])
+def test_an_agent_whose_net_sees_a_resized_camera_flies_sitl(ckpt):
+    """The final Table I's agents resize their 36 x 48 training camera to 12 x 16 or 24 x 32 for the net: the
+    runner takes the camera's frames and resizes them as training did, so the drone flies, with no fault."""
+    from vertinav.deploy.runner import PolicyRunner
+    from vertinav.deploy.sitl import load_envelope
+    from vertinav.policy import load_q_network
+
+    info = load_q_network(ckpt)[1]
+    runner = PolicyRunner(ckpt)
+    assert runner.input_shape == (info["camera"]["height"], info["camera"]["width"]) != (runner.height, runner.width)
+    rows = fly_sitl_trials(ckpt, "map_a", trials=1, cap_s=4.0, seed=1234, takeoff_settle=0.0,
+                           envelope=load_envelope("ros/sitl_training_envelope.yaml"))
+    assert rows[0]["end"] in ("time cap", "collision") and rows[0]["travel_distance"] > 0.5
+
+
 def test_stamps_from_clock_stamp_commands_with_the_decision_time():
     from vertinav.deploy.controller import FlightController
     from vertinav.deploy.runner import PolicyRunner
