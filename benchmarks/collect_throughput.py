@@ -23,24 +23,18 @@ import argparse
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
 from vertinav.training.builders import make_policy
 from vertinav.training.collectors import make_collector, train_env_fn
-
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
+from vertinav.training.config import compose_recipe
 
 
 def recipe_cfg(name: str, **collector):
-    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = OmegaConf.create(OmegaConf.to_container(compose(name), resolve=True))
-    for key, value in collector.items():
-        cfg.collector[key] = value
+    cfg = compose_recipe(name, resolve=True)
+    cfg.collector.merge_with(collector)
     return cfg
 
 

@@ -1,19 +1,21 @@
 """Train a grid of runs as Ray tasks, fly each through the Table I protocol, one table (docs/scale-out.md).
 
-    python recipes/sweep.py [--config-name RECIPE] [--config-dir DIR] [sweep keys] [recipe overrides]
-    python recipes/sweep.py --config-name smoke 'seeds=[0,1]' sweep_dir=runs/sweep_smoke
+    python recipes/sweep.py [recipe=NAME] [recipe_dir=DIR] ['train=["KEY=VALUE",...]'] [KEY=VALUE ...]
+    python recipes/sweep.py recipe=smoke 'seeds=[0,1]' sweep_dir=runs/sweep_smoke
     python recipes/sweep.py 'seeds=[0,1,2,3]' 'grid={recipe: [d3qn, baseline]}' evaluation.trials=12
-    python recipes/sweep.py --config-name smoke 'seeds=[0,1]' 'grid={optim.lr: [1e-4, 2.5e-4], loss.n_steps: [1, 3]}'
-    python recipes/sweep.py --config-name smoke address=auto ...        # join this machine's `ray start` cluster
-    python recipes/sweep.py --config-name smoke address=HEAD_IP:6379 ... # join that Ray cluster (docs/scale-out.md)
+    python recipes/sweep.py recipe=smoke 'seeds=[0,1]' 'grid={optim.lr: [1e-4, 2.5e-4], loss.n_steps: [1, 3]}'
+    python recipes/sweep.py recipe=combined recipe_dir=studies/config 'train=["env.image.size=[12,16]","network.geometry=patch4"]'
+    python recipes/sweep.py recipe=smoke address=auto ...        # join this machine's `ray start` cluster
+    python recipes/sweep.py recipe=smoke address=HEAD_IP:6379 ... # join that Ray cluster (docs/scale-out.md)
 
-RECIPE is a config of the training recipe (recipes/config: d3qn, baseline, smoke, ...; with
-``--config-dir studies/config`` also those). The sweep keys are those of
-recipes/config/sweep.yaml (seeds, grid, sweep_dir, address, ray, resources, evaluation,
-eval_generalisation, compare), typed by ``SweepConfig`` (``vertinav/eval/config.py``; ``--help`` lists
-each with its type and rule, a mistyped one gets "did you mean"; ``evaluation.KEY`` is a key of
-evaluate.py's ``EvalConfig``); every other ``key=value`` is an override of the recipe, given to
-every run (not ``@hydra.main``: its ``--config-name`` is the training recipe's, not a sweep config's).
+``@hydra.main`` over recipes/config/sweep.yaml, typed by ``SweepConfig`` (``vertinav/eval/config.py``;
+``--help`` lists each key with its type and rule, a mistyped one gets "did you mean"; ``evaluation.KEY`` is
+a key of evaluate.py's ``EvalConfig``). ``recipe`` is the training config (recipes/config: d3qn, baseline,
+smoke, ...; with ``recipe_dir=studies/config`` also those), ``train`` its overrides given to every run, each
+a quoted string (Hydra's grammar takes no ``=`` in an unquoted list item): ``'train=["optim.lr=1e-4"]'``;
+each is a key of the training schema, checked before anything runs. The old command line is refused
+with the new form: ``--config-name smoke`` is ``recipe=smoke``, ``--config-dir DIR`` is ``recipe_dir=DIR``,
+a bare ``optim.lr=1e-4`` is ``'train=["optim.lr=1e-4"]'``.
 A grid key ``recipe`` picks the training config of its points (``{recipe: [d3qn, baseline]}``),
 every other grid key is a recipe override. Each (grid point, seed) is one run,
 ``sweep_dir/<group>_s<seed>``, trained by
@@ -26,8 +28,9 @@ interval) and ``trials.csv`` (``table_name`` renames them). The last line printe
 ``seeds_done=N``: runs trained and evaluated. Exit status 0 when every run got there, 1 when a run
 failed (an ``error:`` line on stderr names them), 130 when stopped by Ctrl-C (every training run writes
 its checkpoint first), 2 for a refused start: ``sweep_dir`` in use by another sweep (its pid), a file
-system error (read-only, full, a name too long), bad input. Grid points are keyed by their resolved
-values: a value given twice, or two points that compose the same training config, are refused.
+system error (read-only, full, a name too long), a bad key or value of the command line; other bad input
+ends with its message and status 1. Grid points are keyed by their resolved values: a value given twice,
+or two points that compose the same training config, are refused.
 """
 
 from __future__ import annotations
@@ -39,67 +42,109 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from vertinav.eval.config import SweepConfig  # registers the schemas of sweep.yaml and of its evaluation
+import hydra
+
+from vertinav.eval.config import SweepConfig, call_hydra, check_command_line, keep_outcome  # registers the schemas
 
 RECIPES = Path(__file__).resolve().parent
 CONFIG_DIR = RECIPES / "config"
-SWEEP_KEYS = tuple(f.name for f in fields(SweepConfig))  # the sweep's own keys; any other is the recipe's
+SWEEP_KEYS = tuple(f.name for f in fields(SweepConfig))  # the sweep's own keys; the recipe's go in train
 PER_RUN = {"seed": "seeds=[...]", "name": "the grid point and seed", "run_dir": "sweep_dir",
            "threads": "resources.threads"}
-_KEY = re.compile(r"^[~+]*([A-Za-z_][A-Za-z0-9_]*)")
+OLD_FLAGS = {"--config-name": "recipe", "-cn": "recipe", "--config-dir": "recipe_dir", "-cd": "recipe_dir",
+             "--config-path": "recipe_dir", "-cp": "recipe_dir"}
+_KEY = re.compile(r"^[~+]*([A-Za-z_][A-Za-z0-9_]*)((?:\.[A-Za-z_][A-Za-z0-9_]*)*)")
+HELP = "`python recipes/sweep.py --help` lists every key"
 
 
-def parse_args(argv: list[str]) -> tuple[str, str | None, list[str], list[str]]:
-    """(config name, config dir, sweep overrides, recipe overrides)."""
-    name, config_dir, sweep, train = "d3qn", None, [], []
-    it = iter(argv)
+def _quoted(items: list[str]) -> str:
+    return "'train=[" + ",".join('"' + i.replace('"', '\\"') + '"' for i in items) + "]'"
+
+
+def check_argv(argv: list[str]) -> list[str]:
+    """The sweep overrides of ``argv``; the old command line (``--config-name``, ``--config-dir``, a bare
+    override of the training recipe) is a :class:`ConfigError` that gives the new form."""
+    from vertinav.checks import ConfigError
+    from vertinav.eval.config import EvalConfig, check_overrides, suggest
+
+    overrides, it = [], iter(argv)
     for arg in it:
-        if arg in ("-h", "--help"):
-            from vertinav.eval.config import help_text
-
-            print(__doc__ + "\n" + help_text("sweep", hydra=False))  # every sweep key, its type and rule
-            raise SystemExit(0)
-        if arg.startswith("--config-name") or arg.startswith("--config-dir"):
-            flag, _, value = arg.partition("=")
-            value = value or next(it, None)
-            if not value:
-                raise SystemExit(f"{flag} needs a value")
-            if flag == "--config-name":
-                name = value
-            elif flag == "--config-dir":
-                config_dir = str(Path(value).resolve())
-            else:
-                raise SystemExit(f"unknown option {arg!r}")
-            continue
+        flag, eq, value = arg.partition("=")
+        if flag in OLD_FLAGS:
+            value = value if eq else next(it, "NAME" if OLD_FLAGS[flag] == "recipe" else "DIR")
+            key = OLD_FLAGS[flag]
+            raise ConfigError(f"{flag} {value}: the training recipe is a sweep key now: give {key}={value} "
+                              + ("(the training config)" if key == "recipe" else
+                                 "(a folder of more training configs, e.g. studies/config)") + f"; {HELP}")
         if arg.startswith("-"):
-            raise SystemExit(f"unknown option {arg!r} (options: --config-name, --config-dir)")
+            continue  # --help, --cfg, ...: Hydra's (check_command_line refuses any other)
         m = _KEY.match(arg)
-        if m is None or "=" not in arg and not arg.startswith("~"):
-            raise SystemExit(f"{arg!r} is not a key=value override")
-        key = m.group(1)
-        if key in SWEEP_KEYS:
-            sweep.append(arg)
-        elif key in PER_RUN:
-            raise SystemExit(f"{key} is set for each run by the sweep ({PER_RUN[key]}); do not give {arg!r}")
-        else:
-            train.append(arg)
-    return name, config_dir, sweep, train
+        if m is None:
+            continue  # not KEY=VALUE: check_command_line says so
+        top, dotted = m.group(1), m.group(1) + m.group(2)
+        if top in PER_RUN:
+            raise ConfigError(f"{top} is set for each run by the sweep ({PER_RUN[top]}); do not give {arg!r}")
+        if top not in SWEEP_KEYS:
+            raise ConfigError(f"'{arg}': {dotted} is not a sweep key{suggest(SweepConfig, dotted)}; an override of "
+                              f"the training recipe goes in train, each quoted: {_quoted([arg])}; {HELP}")
+        if top == "train":
+            train_items(arg)  # a grammar error of the list gets the quoted form
+        overrides.append(arg)
+    try:  # evaluation.KEY: a key of evaluate.py's schema
+        check_overrides(EvalConfig, [re.sub(r"^([~+]*)evaluation\.", r"\1", o) for o in overrides
+                                     if re.match(r"^[~+]*evaluation\.", o)], "evaluate")
+    except ConfigError as err:
+        raise ConfigError(f"evaluation.KEY is a key of evaluate.py: {err}") from None
+    return overrides
 
 
-def compose(config_dir: Path | str, name: str, overrides: list[str], extra_dir: str | None = None):
-    from hydra import compose as hydra_compose, initialize_config_dir
+def train_items(arg: str) -> list[str]:
+    """The items of a ``train=[...]`` override; one Hydra cannot read is a :class:`ConfigError` with the quoted form."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from vertinav.checks import ConfigError
+
+    try:
+        value = OverridesParser.create().parse_overrides([arg])[0].value()
+    except Exception:  # noqa: BLE001 - Hydra's grammar error
+        value = None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"'{arg[:60]}': train is a list of quoted KEY=VALUE strings, e.g. "
+                          f"{_quoted(['optim.lr=1e-4', 'env.image.size=[12,16]'])}")
+    return value
+
+
+def check_train(train: list[str]) -> None:
+    """Each of the sweep's ``train`` overrides: KEY=VALUE, a key of the training schema, not set per run."""
+    from vertinav.eval.config import suggest
+    from vertinav.training.config import ConfigError, check_overrides
+
+    for item in train:
+        m = _KEY.match(item)
+        if m is None or "=" not in item and not item.startswith("~"):
+            raise ConfigError(f"train: {item!r} is not a KEY=VALUE override of the training recipe")
+        top = m.group(1)
+        if top in PER_RUN:
+            raise ConfigError(f"train: {top} is set for each run by the sweep ({PER_RUN[top]}); do not give {item!r}")
+        if top in SWEEP_KEYS:
+            raise ConfigError(f"train: {item!r}: {top} is a sweep key: give it outside train")
+    try:
+        check_overrides(list(train))
+    except ConfigError as err:  # a key of neither: maybe a mistyped sweep key
+        hint = next((h for h in (suggest(SweepConfig, _KEY.match(o).group(1)) for o in train if _KEY.match(o))
+                     if h), "")
+        raise ConfigError(f"train: {err}" + (f"; or a sweep key{hint}" if hint else "")) from None
+
+
+def compose(name: str, overrides: list[str], extra_dir: str | None = None):
+    """The training recipe ``name`` as recipes/d3qn.py [--config-dir extra_dir] composes it; an error is one line."""
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    if extra_dir:  # as recipes/d3qn.py --config-dir DIR: the recipes of DIR and of recipes/config are both found
-        if (Path(config_dir) / f"{name}.yaml").exists():
-            beside = CONFIG_DIR                                   # DIR's recipe, whose defaults name recipes/config's
-        else:
-            config_dir, beside = CONFIG_DIR, Path(extra_dir).resolve()   # recipes/config's (d3qn, baseline)
-        overrides = [*overrides, f"hydra.searchpath=[file://{beside}]"]
+    from vertinav.training.config import compose_recipe
+
     try:
-        with initialize_config_dir(str(config_dir), version_base="1.3"):
-            return hydra_compose(name, overrides=list(overrides))
+        return compose_recipe(name, overrides, extra_dir=extra_dir)
     except (HydraException, OmegaConfBaseException) as err:
         raise SystemExit(f"config {name}: {err}") from None
 
@@ -133,7 +178,29 @@ def resolved_key(run_cfg) -> str:
 
 
 def prepare(argv: list[str]):
-    """(runs, SweepSettings) of a command line: every config composed and checked, nothing started."""
+    """(runs, SweepSettings) of a command line, as :func:`main` reads it: every config composed and checked,
+    nothing started; a refusal is a ``SystemExit`` with its message."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from vertinav.checks import ConfigError as SettingError
+    from vertinav.eval.config import check_overrides
+    from vertinav.training.config import compose_recipe
+
+    try:
+        overrides = check_argv(list(argv))
+        check_overrides(SweepConfig, overrides, "sweep")  # a mistyped sweep key gets "did you mean"
+    except SettingError as err:
+        raise SystemExit(f"sweep: {err}") from None
+    try:
+        cfg = compose_recipe("sweep", overrides)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise SystemExit(f"sweep: {err}") from None
+    return plan_sweep(cfg)
+
+
+def plan_sweep(cfg):
+    """(runs, SweepSettings) of the composed sweep config: every run's config composed and checked."""
     from omegaconf import OmegaConf
 
     from vertinav.envs.maps import MapError, load_map
@@ -143,44 +210,34 @@ def prepare(argv: list[str]):
     from vertinav.distributed.sweep import RECIPE_KEY, Run, SweepError, SweepSettings, check_resumable, plan_runs
 
     from vertinav.checks import ConfigError as SettingError
-    from vertinav.eval.config import TRIAL_METRICS, EvalConfig, check_values, suggest
-    from vertinav.eval.config import check_overrides as check_sweep_overrides
+    from vertinav.eval.config import TRIAL_METRICS, check_values
 
-    name, config_dir, sweep_ovr, train_ovr = parse_args(list(argv))
-    recipe_dir = config_dir or str(CONFIG_DIR)
-    try:  # a mistyped sweep key gets "did you mean", a value of the wrong type its key's type
-        check_sweep_overrides(SweepConfig, sweep_ovr, "sweep")
-    except SettingError as err:
-        raise SystemExit(f"sweep: {err}") from None
-    try:  # evaluation.KEY: a key of evaluate.py's schema
-        check_sweep_overrides(EvalConfig, [re.sub(r"^([~+]*)evaluation\.", r"\1", o) for o in sweep_ovr
-                                           if re.match(r"^[~+]*evaluation\.", o)], "evaluate")
-    except SettingError as err:
-        raise SystemExit(f"sweep: evaluation.KEY is a key of evaluate.py: {err}") from None
-    # importing vertinav.training.config registered the recipes' schema: keys and types are checked as d3qn.py does
-    cfg = compose(CONFIG_DIR, "sweep", sweep_ovr)
     s = OmegaConf.to_container(cfg, resolve=True)
     try:
         check_values("sweep", s)  # each sweep key's rule (SweepConfig's checks)
     except SettingError as err:
         raise SystemExit(f"sweep: {err}") from None
+    name, train_ovr = str(s["recipe"]), [str(t) for t in s["train"]]
+    config_dir = str(Path(s["recipe_dir"]).resolve()) if s["recipe_dir"] else None
+    if config_dir and not Path(config_dir).is_dir():
+        raise SystemExit(f"recipe_dir={s['recipe_dir']}: not a folder (a folder of training configs, "
+                         "e.g. studies/config)")
     recipes = [str(r) for r in (s["grid"] or {}).get(RECIPE_KEY, [name])]
     try:
+        check_config_name(name, [config_dir] if config_dir else [], flag="recipe=")
         for recipe in recipes:
-            check_config_name(recipe, [config_dir] if config_dir else [])
-        check_overrides(train_ovr)
-    except ConfigError as err:  # a key of neither: maybe a mistyped sweep key
-        hint = next((h for h in (suggest(SweepConfig, _KEY.match(o).group(1)) for o in train_ovr if _KEY.match(o))
-                     if h), "")
-        raise SystemExit(f"training recipe: {err}" + (f"; or a sweep key{hint}" if hint else "")) from None
-    base = compose(recipe_dir, name, train_ovr, config_dir)
+            check_config_name(recipe, [config_dir] if config_dir else [], flag="grid.recipe: ")
+        check_train(train_ovr)
+    except ConfigError as err:
+        raise SystemExit(f"training recipe: {err}") from None
+    base = compose(name, train_ovr, config_dir)
     sweep_dir = Path(s["sweep_dir"] or f"runs/sweep_{name}").resolve()
     try:
         runs = plan_runs(s["seeds"], s["grid"], sweep_dir, str(base.name), int(s["resources"]["threads"]), name)
         trained: dict[str, Run] = {}  # each run's resolved training config (its folder aside) -> the run
         for run in runs:  # every run's config composes and validates, before Ray starts
             check_overrides(run.overrides)
-            run_cfg = compose(recipe_dir, run.recipe, train_ovr + run.overrides, config_dir)
+            run_cfg = compose(run.recipe, train_ovr + run.overrides, config_dir)
             validate(run_cfg)
             check_simulator(run.name, run_cfg)
             same = trained.setdefault(resolved_key(run_cfg), run)
@@ -237,20 +294,41 @@ def prepare(argv: list[str]):
     return runs, settings
 
 
+@hydra.main(config_path=str(CONFIG_DIR), config_name="sweep", version_base="1.3")
+def hydra_main(cfg) -> None:
+    keep_outcome(lambda c: c)(cfg)  # the composed config leaves Hydra: the sweep runs outside it (main)
+
+
 def main(argv=None) -> int:
-    from vertinav.cli import one_line_errors
+    """``argv``: the overrides (default: ``sys.argv[1:]``); returns the exit status. A bad key or value, or the
+    old command line, ends in one line and status 2 before anything is composed."""
+    from vertinav.checks import ConfigError
+    from vertinav.cli import fail, one_line_errors
     from vertinav.distributed.sweep import SweepError
 
+    command = argv is None
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    try:
+        check_argv(sys.argv[1:])
+    except ConfigError as err:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        fail(str(err))
+    check_command_line("sweep", sys.argv[1:])  # unknown key ("did you mean"), wrong type: before Hydra
+    cfg = call_hydra(hydra_main)
+    if cfg is None:  # --help, --cfg, ...: Hydra printed it
+        return 0
     # bad input, the file system (read-only, full, a name too long) and Ctrl-C: one line, never a traceback
     with one_line_errors("sweep", extra=(SweepError,)):
-        return sweep(argv)
+        return sweep(cfg, command)
 
 
-def sweep(argv=None) -> int:
+def sweep(cfg, command: bool = False) -> int:
     from vertinav.distributed import sweep as machinery
 
-    runs, settings = prepare(sys.argv[1:] if argv is None else argv)
-    if argv is None:  # a command: Ctrl-C stops the sweep even if its parent ignored or blocked SIGINT
+    runs, settings = plan_sweep(cfg)
+    if command:  # a command: Ctrl-C stops the sweep even if its parent ignored or blocked SIGINT
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         signal.signal(signal.SIGINT, signal.default_int_handler)
     done, table = machinery.run_sweep(runs, settings)

@@ -28,11 +28,10 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
 from vertinav.distributed.cluster import ADDRESS, check_address, ray_init_args
 from vertinav.training.collectors import collector_settings
+from vertinav.training.config import compose_recipe
 
 try:
     import ray
@@ -47,10 +46,8 @@ SMOKE_FRAMES = 320
 
 def smoke_cfg(**collector):
     """The smoke recipe as a plain config, with collector keys set."""
-    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
-        cfg = OmegaConf.create(OmegaConf.to_container(compose("smoke"), resolve=True))
-    for key, value in collector.items():
-        cfg.collector[key] = value
+    cfg = compose_recipe("smoke", resolve=True)
+    cfg.collector.merge_with(collector)
     return cfg
 
 
@@ -269,7 +266,7 @@ def test_ray_collectors_given_the_clusters_address_collect_on_both_nodes(cluster
 
 @needs_ray
 def test_a_sweep_given_the_clusters_address_trains_one_run_on_each_node(cluster, tmp_path):
-    cmd = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--config-name", "smoke", "seeds=[0,1]",
+    cmd = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "recipe=smoke", "seeds=[0,1]",
            f"address={cluster['address']}", f"sweep_dir={tmp_path}", "resources.num_cpus=1", "evaluation.trials=1",
            "evaluation.maps=[map_a]", "evaluation.flight_time_cap=3.0"]
     t0 = time.monotonic()

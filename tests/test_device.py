@@ -13,21 +13,18 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from vertinav.policy import load_checkpoint, load_q_network
-from vertinav.training.config import ConfigError, training_differences, validate
+from vertinav.training.config import ConfigError, compose_recipe, training_differences, validate
 from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = str(ROOT / "recipes" / "config")
 CUDA = torch.cuda.is_available()
 
 
 def compose_smoke(*overrides):
-    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
-        return compose("smoke", overrides=list(overrides))
+    return compose_recipe("smoke", overrides)
 
 
 @pytest.fixture
@@ -116,9 +113,8 @@ def test_the_learning_phase_makes_every_tensor_on_the_learners_device(tmp_path, 
             phases.append(device)
             return real(state, loss_fn, device, *args)
     monkeypatch.setattr(recipe, "learn", learn_with_meta_default)
-    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
-        cfg = compose("smoke", overrides=[f"run_dir={tmp_path}", "logger.eval_interval=0", "collector.total_frames=128",
-                                          f"loss.impl={impl}", "augment.random_shift=2", "optim.reset_interval=2"])
+    cfg = compose_smoke(f"run_dir={tmp_path}", "logger.eval_interval=0", "collector.total_frames=128",
+                        f"loss.impl={impl}", "augment.random_shift=2", "optim.reset_interval=2")
     counters = recipe.main(cfg)
     assert counters["frames"] == 128 and counters["updates"] == len(phases) * cfg.optim.updates_per_batch > 0
     q = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["model"]
@@ -129,8 +125,7 @@ def test_the_learning_phase_makes_every_tensor_on_the_learners_device(tmp_path, 
 def test_the_smoke_recipe_trains_on_cuda_resumes_and_exports_cpu_weights(tmp_path):
     recipe = load_script("recipes/d3qn.py")
     run_dir = tmp_path / "gpu"
-    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):
-        cfg = compose("smoke", overrides=[f"run_dir={run_dir}", "device=cuda", "collector.total_frames=160"])
+    cfg = compose_smoke(f"run_dir={run_dir}", "device=cuda", "collector.total_frames=160")
     counters = recipe.main(cfg)
     assert counters["frames"] == 160 and counters["updates"] > 0
     raw = torch.load(run_dir / "checkpoint.pt", weights_only=True)  # no map_location: as written
@@ -139,8 +134,7 @@ def test_the_smoke_recipe_trains_on_cuda_resumes_and_exports_cpu_weights(tmp_pat
     assert all(t.device.type == "cpu" for s in raw["optimizer"]["state"].values() for t in s.values()
                if isinstance(t, torch.Tensor))
     load_checkpoint(run_dir / "checkpoint.pt")  # its content hash holds
-    with initialize_config_dir(CONFIG_DIR, version_base="1.3"):  # resume there, on to 320 frames
-        cfg = compose("smoke", overrides=[f"run_dir={run_dir}", "device=cuda"])
+    cfg = compose_smoke(f"run_dir={run_dir}", "device=cuda")  # resume there, on to 320 frames
     assert recipe.main(cfg)["frames"] == 320
     net, _ = load_q_network(run_dir / "snapshots" / "frames_0000320.pt")  # a slim file flies on the CPU
     q = net(torch.zeros(1, *cfg_pixels(cfg), dtype=torch.uint8))

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
 from vertinav.training.builders import make_policy
 from vertinav.training.collectors import collector_settings, make_collector, train_env_fn
+from vertinav.training.config import compose_recipe
 from script_loader import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,11 +18,9 @@ GREEDY_ACTION = 3
 
 
 def smoke_cfg(**collector):
-    """The smoke recipe as a plain config (no schema), with collector keys set."""
-    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
-        cfg = OmegaConf.create(OmegaConf.to_container(compose("smoke"), resolve=True))
-    for key, value in collector.items():
-        cfg.collector[key] = value
+    """The smoke recipe as a plain config (every value resolved), with collector keys set."""
+    cfg = compose_recipe("smoke", resolve=True)
+    cfg.collector.merge_with(collector)
     return cfg
 
 

@@ -1,7 +1,5 @@
 """Map roles (vertinav/eval/splits.py): validation maps are neither training nor test maps."""
 
-from pathlib import Path
-
 import pytest
 from omegaconf import OmegaConf
 
@@ -51,7 +49,7 @@ def test_a_sweep_with_a_misspelt_role_is_refused_before_anything_trains():
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "recipes/sweep.py", "--config-name", "smoke", "evaluation.role=valdiation"],
+    out = subprocess.run([sys.executable, "recipes/sweep.py", "recipe=smoke", "evaluation.role=valdiation"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode != 0
     assert "evaluation.role=valdiation: role must be one of test, validation" in out.stderr
@@ -59,10 +57,8 @@ def test_a_sweep_with_a_misspelt_role_is_refused_before_anything_trains():
 
 @pytest.mark.parametrize("bad", ["map_a", "procedural:95001", "procedural:700001", "train"])
 def test_the_training_recipes_evaluation_map_is_refused_when_it_is_not_a_validation_map(bad):
-    from script_loader import load_script
+    from vertinav.training.config import ConfigError, compose_recipe, validate
 
-    from vertinav.training.config import ConfigError, validate
-
-    cfg = load_script("recipes/sweep.py").compose(Path("recipes/config").resolve(), "d3qn", [f"logger.eval_map={bad}"])
+    cfg = compose_recipe("d3qn", [f"logger.eval_map={bad}"])
     with pytest.raises(ConfigError, match=rf"logger.eval_map='{bad}': must be a map name or path, not a test"):
         validate(cfg)

@@ -22,8 +22,13 @@ SMOKE_FRAMES = 320
 KILLED_FRAMES = 1600  # the killed sweep's runs
 # two seeds of the smoke recipe on a 2-CPU local Ray; a checkpoint every 64 frames leaves time to kill mid-run;
 # 2 short trials on one map
-SWEEP = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "--config-name", "smoke", "seeds=[0,1]", "ray.num_cpus=2",
-         "evaluation.trials=2", "evaluation.maps=[map_a]", "evaluation.flight_time_cap=3.0", "checkpoint.interval=64"]
+SWEEP = [sys.executable, str(ROOT / "recipes" / "sweep.py"), "recipe=smoke", "seeds=[0,1]", "ray.num_cpus=2",
+         "evaluation.trials=2", "evaluation.maps=[map_a]", "evaluation.flight_time_cap=3.0"]
+
+
+def train(*overrides: str) -> str:
+    """The sweep's ``train`` override: the smoke runs' checkpoint every 64 frames, and ``overrides``."""
+    return "train=[" + ",".join(f'"{o}"' for o in ("checkpoint.interval=64", *overrides)) + "]"
 
 
 def _sweep_module():
@@ -32,8 +37,8 @@ def _sweep_module():
 
 # ------------------------------------------------------------------------ the plan and the table (no Ray)
 def test_a_grid_gives_one_group_per_point_and_one_run_per_seed(tmp_path):
-    runs, settings = _sweep_module().prepare(["--config-name", "smoke", "seeds=[0,3]", f"sweep_dir={tmp_path}",
-                                              "grid={optim.lr: [1e-4, 2.5e-4]}", "loss.n_steps=1",
+    runs, settings = _sweep_module().prepare(["recipe=smoke", "seeds=[0,3]", f"sweep_dir={tmp_path}",
+                                              "grid={optim.lr: [1e-4, 2.5e-4]}", 'train=["loss.n_steps=1"]',
                                               "resources.threads=2"])
     assert [r.name for r in runs] == ["lr-0.0001_s0", "lr-0.0001_s3", "lr-0.00025_s0", "lr-0.00025_s3"]
     assert runs[2].overrides == ["optim.lr=0.00025", "seed=0", "name=lr-0.00025_s0",
@@ -46,7 +51,7 @@ def test_a_grid_gives_one_group_per_point_and_one_run_per_seed(tmp_path):
 
 
 def test_a_grid_of_recipes_trains_each_config(tmp_path):
-    runs, settings = _sweep_module().prepare(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
+    runs, settings = _sweep_module().prepare(["recipe=smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
                                               "grid={recipe: [smoke, no_shift]}"])
     assert [(r.name, r.recipe, r.total_frames) for r in runs] == [("smoke_s0", "smoke", SMOKE_FRAMES),
                                                                   ("no_shift_s0", "no_shift", 150000)]
@@ -55,25 +60,34 @@ def test_a_grid_of_recipes_trains_each_config(tmp_path):
 
 
 def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_path):
-    """studies/table1_v1/protocol.md's final sweep: --config-dir studies/config, and a grid of d3qn and baseline (recipes/config)
-    with literal (studies/config), each composed as recipes/d3qn.py --config-dir would compose it."""
-    from hydra import compose, initialize_config_dir
+    """studies/table1_v1/protocol.md's final sweep: recipe_dir=studies/config, and a grid of d3qn and baseline
+    (recipes/config) with literal (studies/config), each composed as recipes/d3qn.py --config-dir would compose it."""
+    from vertinav.training.config import compose_recipe
 
-    runs, settings = _sweep_module().prepare(["--config-dir", str(ROOT / "studies" / "config"), "seeds=[0]",
+    runs, settings = _sweep_module().prepare([f"recipe_dir={ROOT / 'studies' / 'config'}", "seeds=[0]",
                                               f"sweep_dir={tmp_path}", "grid={recipe: [d3qn, baseline, literal]}"])
     assert [(r.name, r.recipe) for r in runs] == [("d3qn_s0", "d3qn"), ("baseline_s0", "baseline"),
                                                   ("literal_s0", "literal")]
     assert settings.recipe_cmd[-2:] == ["--config-dir", str(ROOT / "studies" / "config")]
-    with initialize_config_dir(str(ROOT / "studies" / "config"), version_base="1.3"):
-        literal = compose("literal", overrides=[f"hydra.searchpath=[file://{ROOT / 'recipes' / 'config'}]"])
+    literal = compose_recipe("literal", extra_dir=ROOT / "studies" / "config")
     assert list(literal.env.sim.reward_readings) == [] and literal.env.sim.terminate_on_lidar is True
 
 
 @pytest.mark.parametrize("args,message", [
     (["seeds=[0,0]"], "a seed is given twice"),
     (["seed=3"], "seed is set for each run by the sweep"),
-    (["optim.lrr=1"], "did you mean optim.lr"),
-    (["--config-name", "smokey"], "did you mean smoke"),
+    (['train=["optim.lrr=1"]'], "did you mean optim.lr"),
+    (['train=["seed=3"]'], "seed is set for each run by the sweep"),
+    (['train=["seeds=[1]"]'], "seeds is a sweep key: give it outside train"),
+    (["train=[optim.lr=1e-4]"], r"train is a list of quoted KEY=VALUE strings, e.g. 'train=\[\"optim.lr=1e-4\""),
+    (["recipe=smokey"], r"recipe=smokey: not a training recipe \(did you mean smoke\?\)"),
+    (["recipe_dir=no/such/folder"], "recipe_dir=no/such/folder: not a folder"),
+    # the old command line: the new form
+    (["--config-name", "baseline"], "--config-name baseline: the training recipe is a sweep key now: give "
+                                    "recipe=baseline"),
+    (["--config-dir=studies/config"], "give recipe_dir=studies/config"),
+    (["optim.lr=1e-4"], r"optim.lr is not a sweep key; an override of the training recipe goes in train, each "
+                        r"quoted: 'train=\[\"optim.lr=1e-4\"\]'"),
     (["grid={optim.lr: []}"], "grid.optim.lr: must be a non-empty list"),
     (["compare.pair=[a,b]"], r"compare.pair=\['a', 'b'\]: must name two of the groups \['smoke'\]"),
     (["compare.metric=speed"], "compare.metric='speed'"),
@@ -91,10 +105,11 @@ def test_a_config_dir_grid_mixes_its_recipes_with_those_of_recipes_config(tmp_pa
     (["resources.num_cpus=0"], r"resources.num_cpus must be > 0 and finite, got 0"),
     (["ray.num_cpus=0"], r"ray.num_cpus must be in \[1, inf\), got 0"),
     (["evaluation.trails=3"], r"evaluation.KEY is a key of evaluate.py: .*\(did you mean trials\?\)"),
-    (["sweep_dri=x"], r"; or a sweep key \(did you mean sweep_dir\?\)"),
+    (["sweep_dri=x"], r"sweep_dri is not a sweep key \(did you mean sweep_dir\?\)"),
+    (['train=["sweep_dri=x"]'], r"; or a sweep key \(did you mean sweep_dir\?\)"),
 ])
 def test_bad_sweep_settings_are_refused_before_anything_runs(tmp_path, args, message):
-    argv = ["--config-name", "smoke", f"sweep_dir={tmp_path}", *args]
+    argv = ["recipe=smoke", f"sweep_dir={tmp_path}", *args]
     with pytest.raises(SystemExit, match=message):
         _sweep_module().prepare(argv)
     assert not any(tmp_path.iterdir())
@@ -168,7 +183,7 @@ def _wait_for_a_checkpoint(proc, sweep_dir: Path, log: Path, timeout: float):
 def test_a_killed_sweep_resumes_each_run_from_its_checkpoint(tmp_path):
     # 1600 frames: the runs are ~1500 frames from their end when the first checkpoint (64 frames) is seen, so the
     # kill lands mid-run even on a fast machine (with 320 frames both runs could finish before their SIGTERM came)
-    cmd = [*SWEEP, f"sweep_dir={tmp_path}", f"collector.total_frames={KILLED_FRAMES}"]
+    cmd = [*SWEEP, f"sweep_dir={tmp_path}", train(f"collector.total_frames={KILLED_FRAMES}")]
     with open(tmp_path / "killed.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, process_group=0)
         try:
@@ -218,7 +233,7 @@ def test_ctrl_c_stops_the_running_runs_and_cancels_the_queued_ones(tmp_path):
     """Three runs on two CPUs: the third is queued when Ctrl-C comes; the two running ones checkpoint and
     stop, the queued one never starts (no folder), and the sweep exits 130 without a traceback."""
     cmd = [*SWEEP[:SWEEP.index("seeds=[0,1]")], "seeds=[0,1,2]", *SWEEP[SWEEP.index("seeds=[0,1]") + 1:],
-           f"sweep_dir={tmp_path}", "collector.total_frames=3200"]  # long enough that the Ctrl-C lands mid-run
+           f"sweep_dir={tmp_path}", train("collector.total_frames=3200")]  # long enough that the Ctrl-C lands mid-run
     with open(tmp_path / "sweep.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
         try:

@@ -27,8 +27,10 @@ PROTOCOL_OVERRIDES = ["optim.updates_per_batch=8"]
 
 
 def row_recipe(row: str, seed: int) -> dict:
-    """The row's training config at ``seed``, composed by the protocol's sweep (``--config-dir studies/config``)."""
-    cfg = load_script("recipes/sweep.py").compose(STUDIES, row, [f"seed={seed}", *PROTOCOL_OVERRIDES], str(STUDIES))
+    """The row's training config at ``seed``, composed by the protocol's sweep (``recipe_dir=studies/config``)."""
+    from vertinav.training.config import compose_recipe
+
+    cfg = compose_recipe(row, [f"seed={seed}", *PROTOCOL_OVERRIDES], extra_dir=STUDIES)
     return OmegaConf.to_container(cfg, resolve=True)
 
 

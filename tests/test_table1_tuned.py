@@ -37,8 +37,9 @@ def parse(stem: str) -> tuple[str, int]:
 @lru_cache(maxsize=None)
 def recipe(reward: str, cand: str, seed: int) -> dict:
     """The reward's recipe under the candidate at ``seed``, composed as recipes/d3qn.py would."""
-    cfg = load_script("recipes/sweep.py").compose(STUDIES, REWARDS[reward][1], [f"seed={seed}", *overrides(cand)],
-                                                  str(STUDIES))
+    from vertinav.training.config import compose_recipe
+
+    cfg = compose_recipe(REWARDS[reward][1], [f"seed={seed}", *overrides(cand)], extra_dir=STUDIES)
     return OmegaConf.to_container(cfg, resolve=True)
 
 

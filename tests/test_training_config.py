@@ -8,21 +8,20 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
+from vertinav.training import config as training_config
 from vertinav.training.config import (ConfigError, OptimConfig, TrainConfig, check_config_name, check_overrides,
                                       check_recipe_keys, flatten, schema_keys, training_differences, validate)
 
 ROOT = Path(__file__).resolve().parent.parent
-RECIPES, STUDIES = ROOT / "recipes" / "config", ROOT / "studies" / "config"
+STUDIES = ROOT / "studies" / "config"
 RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update", "fast"]
 
 
 def compose_recipe(name="smoke", overrides=()):
-    with initialize_config_dir(str(RECIPES), version_base="1.3"):
-        return compose(name, overrides=list(overrides))
+    return training_config.compose_recipe(name, overrides)
 
 
 @pytest.mark.parametrize("name", RECIPE_NAMES)
@@ -48,8 +47,7 @@ def test_the_fast_recipe_is_the_trained_command():
 @pytest.mark.parametrize("name", ["combined", "combined_cam64", "baseline_cam64"])
 def test_the_studies_recipes_compose_on_the_schema(name):
     """--config-dir studies/config: the studies' recipes extend d3qn / baseline and get the same checks."""
-    with initialize_config_dir(str(STUDIES), version_base="1.3"):
-        cfg = compose(name, overrides=[f"hydra.searchpath=[file://{RECIPES}]"])
+    cfg = training_config.compose_recipe(name, extra_dir=STUDIES)
     assert OmegaConf.get_type(cfg) is TrainConfig
     validate(cfg)
 

@@ -98,7 +98,7 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
     run = tmp_path / "run"
     long_run = ["collector.total_frames=100000", "logger.eval_interval=0", "checkpoint.interval=16",
                 "checkpoint.snapshots=false"]
-    first = subprocess.Popen([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *long_run],
+    first = subprocess.Popen([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *long_run],
                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait(lambda: (run / "checkpoint.pt").exists(), first)  # it trains: its checkpoint is there
@@ -108,7 +108,7 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
         with pytest.raises(TrainingError, match=rf"run_dir={run} is in use: pid {first.pid} \(train\)"):
             train(run, *short)
         # from the command line: one line, exit status 2, nothing of the first run touched
-        second = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *short],
+        second = subprocess.run([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *short],
                                 cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert second.returncode == 2, second.stderr[-2000:]
         assert second.stderr.strip().splitlines() == [
@@ -162,7 +162,7 @@ def test_a_second_sweep_on_a_sweep_dir_is_refused_naming_the_first_ones_pid(tmp_
     holder = _hold(tmp_path, "sweep")
     try:
         with pytest.raises(SystemExit) as exit_:
-            load_script("recipes/sweep.py").main(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
+            load_script("recipes/sweep.py").main(["recipe=smoke", "seeds=[0]", f"sweep_dir={tmp_path}",
                                                   "evaluation.maps=[map_a]"])
     finally:
         holder.send_signal(signal.SIGKILL)
@@ -182,7 +182,7 @@ def test_a_second_sweep_on_a_sweep_dir_is_refused_naming_the_first_ones_pid(tmp_
 ])
 def test_equal_sweep_points_are_refused_before_anything_runs(tmp_path, grid, message):
     with pytest.raises(SystemExit, match=message):
-        load_script("recipes/sweep.py").prepare(["--config-name", "smoke", "seeds=[0,1]", f"sweep_dir={tmp_path}", grid])
+        load_script("recipes/sweep.py").prepare(["recipe=smoke", "seeds=[0,1]", f"sweep_dir={tmp_path}", grid])
     assert not any(tmp_path.iterdir())
 
 
@@ -193,7 +193,7 @@ def test_two_recipes_that_compose_the_same_config_are_one_point(tmp_path):
     (config / "smoke_again.yaml").write_text("defaults:\n  - smoke\n  - _self_\n")
     sweep_dir = tmp_path / "sweep"
     with pytest.raises(SystemExit, match=r"compose the same training config \(smoke_s0 and smoke_again_s0"):
-        load_script("recipes/sweep.py").prepare(["--config-dir", str(config), "--config-name", "smoke", "seeds=[0]",
+        load_script("recipes/sweep.py").prepare([f"recipe_dir={config}", "recipe=smoke", "seeds=[0]",
                                                  f"sweep_dir={sweep_dir}", "grid={recipe: [smoke, smoke_again]}"])
     assert not sweep_dir.exists()
 
@@ -208,7 +208,7 @@ def test_a_sweep_with_failed_runs_says_which_on_stderr(tmp_path, capsys, monkeyp
 
     monkeypatch.setattr(machinery, "run_sweep", half_done)
     tmp_path.mkdir(exist_ok=True)
-    rc = load_script("recipes/sweep.py").main(["--config-name", "smoke", "seeds=[0,1]", f"sweep_dir={tmp_path}",
+    rc = load_script("recipes/sweep.py").main(["recipe=smoke", "seeds=[0,1]", f"sweep_dir={tmp_path}",
                                                "evaluation.maps=[map_a]"])
     out = capsys.readouterr()
     assert rc == 1 and out.out.strip().splitlines()[-1] == "seeds_done=1"
@@ -323,7 +323,7 @@ def test_an_adam_moment_of_another_shape_is_refused_not_a_native_crash(base_run,
     """The fused Adam kernel reads a moment by its parameter's size: one of another shape was a SIGSEGV."""
     run = copy_run(base_run, tmp_path)
     before = reseal(run, _set("optimizer.state.6.exp_avg", lambda t: t[:, :100].contiguous()))
-    out = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *TINY,
+    out = subprocess.run([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *TINY,
                           "collector.total_frames=48"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 2, (out.returncode, out.stderr[-2000:])
     lines = out.stderr.strip().splitlines()
@@ -371,7 +371,7 @@ def test_a_map_path_longer_than_the_file_system_allows_is_one_line(tmp_path, cap
     code, err = one_line(capsys, train, tmp_path / "run", *TINY, f"env.sim.map={long_map}")
     assert code == 2 and "too long" in err.lower()
     with pytest.raises(SystemExit) as exit_:
-        load_script("recipes/sweep.py").main(["--config-name", "smoke", "seeds=[0]", f"sweep_dir={tmp_path / 's'}",
+        load_script("recipes/sweep.py").main(["recipe=smoke", "seeds=[0]", f"sweep_dir={tmp_path / 's'}",
                                               f"evaluation.maps=[{long_map}]"])
     err = capsys.readouterr().err
     assert exit_.value not in (0, None) and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
@@ -457,8 +457,7 @@ def test_a_read_only_run_dir_is_one_line_fresh_and_on_resume(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------- every recipe
-RECIPES = ["sweep", "export_policy", "tables", "plots", "make_pictures"]
-HYDRA_RECIPES = ("export_policy", "tables", "plots", "make_pictures")  # @hydra.main: the error comes from the task, after the typed config
+RECIPES = ["sweep", "export_policy", "tables", "plots", "make_pictures"]  # @hydra.main: the error comes from the task
 
 
 @pytest.mark.parametrize("name", RECIPES)
@@ -468,19 +467,11 @@ HYDRA_RECIPES = ("export_policy", "tables", "plots", "make_pictures")  # @hydra.
     (KeyboardInterrupt(), 130, "{name}: interrupted"),
 ])
 def test_every_recipe_ends_os_errors_and_ctrl_c_in_one_line(name, error, status, line, monkeypatch, capsys):
-    import argparse
-
     def fail(*a, **k):
         raise error
 
     module = load_script(f"recipes/{name}.py")
-    if name not in HYDRA_RECIPES:
-        monkeypatch.setattr(argparse.ArgumentParser, "parse_args", fail)
-        monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", fail)
-    if name == "sweep":
-        monkeypatch.setattr(module, "parse_args", fail)
-    if name in HYDRA_RECIPES:
-        monkeypatch.setattr(module, "validate", fail)
+    monkeypatch.setattr(module, "plan_sweep" if name == "sweep" else "validate", fail)  # the task, after the config
     with pytest.raises(SystemExit) as exit_:
         module.main([])
     assert exit_.value.code == status
@@ -531,7 +522,8 @@ def test_a_sweep_refuses_to_resume_a_run_whose_map_file_changed(tmp_path, own_ma
     overrides = [*TINY, f"env.sim.map={own_map}"]
     train(sweep_dir / "smoke_s0", *overrides, "seed=0", "name=smoke_s0")  # the run the sweep would resume
     sweep = load_script("recipes/sweep.py")
-    argv = ["--config-name", "smoke", "seeds=[0]", f"sweep_dir={sweep_dir}", "evaluation.maps=[map_a]", *overrides]
+    argv = ["recipe=smoke", "seeds=[0]", f"sweep_dir={sweep_dir}", "evaluation.maps=[map_a]",
+            "train=[" + ",".join(f'"{o}"' for o in overrides) + "]"]
     runs, _ = sweep.prepare(argv)
     assert runs[0].frames == 32  # resumable as it stands
     own_map.write_text(own_map.read_text().replace("radius: 0.3}", "radius: 0.35}"))

@@ -35,7 +35,9 @@ def parse(stem: str) -> tuple[str, str, int]:
 def recipe(reward: str, cand: str, seed: int) -> dict:
     """The reward's recipe under the candidate at ``seed``, composed as recipes/d3qn.py would."""
     name = REWARDS[reward][1]
-    cfg = load_script("recipes/sweep.py").compose(STUDIES, name, [f"seed={seed}", *overrides(cand)], str(STUDIES))
+    from vertinav.training.config import compose_recipe
+
+    cfg = compose_recipe(name, [f"seed={seed}", *overrides(cand)], extra_dir=STUDIES)
     return OmegaConf.to_container(cfg, resolve=True)
 
 

@@ -12,11 +12,11 @@ import math
 import re
 import reprlib
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Dict, List, get_args, get_origin
 
 __all__ = ["Check", "ConfigError", "UnknownKeyError", "above", "at_least", "check_bool", "check_choice",
-           "check_mapping", "check_number", "interval", "is_list", "number_rule", "one_of", "optional",
-           "override_value", "short"]
+           "check_mapping", "check_number", "interval", "is_list", "is_mapping_type", "number_rule", "one_of",
+           "optional", "override_value", "short", "type_name"]
 
 
 class ConfigError(ValueError):
@@ -183,3 +183,27 @@ def interval(low, high, low_open=False, high_open=False) -> Check:
 def optional(check: Check) -> Check:
     """``null`` or what ``check`` accepts."""
     return Check(lambda v: v is None or check(v), f"null or {check.rule}", check.choices)
+
+
+# ------------------------------------------------------------------------- a schema field's type in words
+def is_mapping_type(tp) -> bool:
+    """Whether the type hint ``tp`` is a mapping (``Dict[...]``, ``Optional[Dict[...]]``)."""
+    args = [a for a in get_args(tp) if a is not type(None)]
+    return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
+
+
+def type_name(tp) -> str:
+    """``an integer``, ``a list of strings or null``, ``a mapping``: a schema field's type in the words of
+    every recipe's ``--help`` and of its type errors."""
+    one = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    many = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
+    args = [a for a in get_args(tp) if a is not type(None)]
+    optional = type(None) in get_args(tp)
+    base = args[0] if optional and len(args) == 1 else tp
+    if get_origin(base) in (list, List):
+        text = f"a list of {many.get(get_args(base)[0], 'values')}"
+    elif is_mapping_type(base):
+        text = "a mapping"
+    else:
+        text = one.get(base, "a value" if base is Any else str(base))
+    return text + (" or null" if optional else "")

@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-import vertinav.training.config  # noqa: F401  registers the schema the recipes compose on, as recipes/d3qn.py does
+from vertinav.training.config import compose_recipe  # composes on the schema, as recipes/d3qn.py does
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDIES_CONFIG, RECIPES_CONFIG = ROOT / "studies" / "config", ROOT / "recipes" / "config"
@@ -36,13 +35,7 @@ NAMED = [("combined", "d3qn", NATIVE + COMBINED + UTD05), ("combined_cam64", "d3
 
 def compose_study(name: str):
     """A config of studies/config, its defaults (d3qn, baseline) found in recipes/config as with --config-dir."""
-    with initialize_config_dir(str(STUDIES_CONFIG), version_base="1.3"):
-        return compose(name, overrides=[f"hydra.searchpath=[file://{RECIPES_CONFIG}]"])
-
-
-def compose_recipe(name: str, overrides: list[str]):
-    with initialize_config_dir(str(RECIPES_CONFIG), version_base="1.3"):
-        return compose(name, overrides=overrides)
+    return compose_recipe(name, extra_dir=STUDIES_CONFIG)
 
 
 @pytest.mark.parametrize("config_name,base,overrides", NAMED)

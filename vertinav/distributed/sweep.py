@@ -55,7 +55,7 @@ class Run:
     seed: int
     run_dir: str
     overrides: list[str]      # training overrides of this run (the grid point's, then seed, name, run_dir, threads)
-    recipe: str = ""          # the training config (--config-name): the sweep's, or the grid point's ``recipe``
+    recipe: str = ""          # the training config: the sweep's ``recipe``, or the grid point's
     total_frames: int = 0     # collector.total_frames of the composed config
     frames: int | None = None  # frames of its checkpoint when the sweep starts (None: none)
     grid_point: dict = field(default_factory=dict)

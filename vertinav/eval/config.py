@@ -18,11 +18,12 @@ from __future__ import annotations
 import difflib
 import os
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
-from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hints
+from typing import Any, Dict, List, Optional, get_type_hints
 
 from omegaconf import OmegaConf
 
-from vertinav.checks import Check, ConfigError, above, at_least, check_number, number_rule, one_of, short
+from vertinav.checks import Check, ConfigError, above, at_least, check_number, number_rule, one_of, short, type_name
+from vertinav.checks import is_mapping_type as _is_mapping
 from vertinav.distributed.cluster import ADDRESS
 from vertinav.eval.splits import ROLES
 
@@ -101,30 +102,9 @@ def schema_keys(cls, prefix: str = "") -> dict[str, tuple[Any, dict]]:
     return out
 
 
-def _is_mapping(tp) -> bool:
-    args = [a for a in get_args(tp) if a is not type(None)]
-    return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
-
-
 def _is_free(tp) -> bool:
     """A mapping or an untyped value (``Any``): keys under it are the value's, not the schema's."""
     return tp is Any or _is_mapping(tp)
-
-
-def type_name(tp) -> str:
-    """``an integer``, ``a list of strings or null``, ``a mapping``: the type in the words of ``--help``."""
-    one = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
-    many = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
-    args = [a for a in get_args(tp) if a is not type(None)]
-    optional = type(None) in get_args(tp)
-    base = args[0] if optional and len(args) == 1 else tp
-    if get_origin(base) in (list, List):
-        text = f"a list of {many.get(get_args(base)[0], 'values')}"
-    elif _is_mapping(base):
-        text = "a mapping"
-    else:
-        text = one.get(base, "a value" if base is Any else str(base))
-    return text + (" or null" if optional else "")
 
 
 def suggest(cls, key: str) -> str:
@@ -570,14 +550,22 @@ class SweepCompare:
 
 @dataclass
 class SweepConfig:
-    """recipes/sweep.py's own keys (recipes/config/sweep.yaml, which holds their values); every other key of
-    its command line is an override of the training recipe, typed by the training schema."""
+    """recipes/sweep.py's settings (recipes/config/sweep.yaml, which holds their values); ``recipe`` names the
+    training config and ``train`` holds its overrides, typed by the training schema."""
+    recipe: str = setting(REQUIRED, "the training config every run trains (recipes/config or recipe_dir: d3qn, "
+                          "baseline, smoke, ...); a grid key recipe picks one per point",
+                          rule="a training recipe (`python recipes/d3qn.py --help` lists them)")
+    recipe_dir: Optional[str] = setting(REQUIRED, "a folder of more training configs, as d3qn.py's --config-dir "
+                                        "(e.g. studies/config); null: recipes/config only")
+    train: List[str] = setting(REQUIRED, "overrides of the training recipe given to every run, each a quoted "
+                               "KEY=VALUE string: 'train=[\"optim.lr=1e-4\",\"env.image.size=[12,16]\"]'",
+                               rule="keys of the training schema; not seed, name, run_dir or threads")
     seeds: List[int] = setting(REQUIRED, "the seeds every grid point trains", rule="at least one, each an "
                                "integer >= 0, none twice")
     grid: Any = setting(REQUIRED, "{KEY: [values]}: one group per point (KEY recipe: the training config); "
                         "null: one group", rule="null or a mapping of non-empty lists")
     sweep_dir: Optional[str] = setting(REQUIRED, "the runs' folder (<group>_s<seed> each); null: "
-                                       "runs/sweep_<config name>")
+                                       "runs/sweep_<recipe>")
     table_name: str = setting(REQUIRED, "the table's file names in sweep_dir (.md, .json, trials.csv)",
                               rule="letters, digits, '_', '.' and '-'")
     address: Optional[str] = setting(REQUIRED, "the Ray cluster joined; null: RAY_ADDRESS's, else a local Ray",
@@ -613,7 +601,9 @@ register("plots", PlotsConfig,
          "Training plots: python recipes/plots.py mode=curves|runs inputs=[...] [KEY=VALUE ...]",
          ["curves: vertinav/eval/curves.py; runs: vertinav/eval/report.py (training_figure).", ""])
 register("sweep", SweepConfig,
-         "A grid of training runs, each evaluated, one table: python recipes/sweep.py [--config-name RECIPE] "
-         "[--config-dir DIR] [KEY=VALUE ...]",
-         ["--config-name names the training recipe (d3qn, baseline, smoke, ...); a key that is not one of these",
-          "is an override of that recipe (`python recipes/d3qn.py --help`).", ""])
+         "A grid of training runs, each evaluated, one table: python recipes/sweep.py [recipe=NAME] "
+         "[recipe_dir=DIR] ['train=[\"KEY=VALUE\",...]'] [KEY=VALUE ...]",
+         ["recipe names the training config (d3qn, baseline, smoke, ...); its overrides go in train, each quoted:",
+          "'train=[\"optim.lr=1e-4\",\"network.geometry=patch4\"]' (their keys: `python recipes/d3qn.py --help`).",
+          "The grid's keys are overrides of the recipe too: 'grid={optim.lr: [1e-4, 2.5e-4]}', 'grid={recipe: [d3qn, baseline]}'.",
+          ""])

@@ -21,12 +21,13 @@ import math
 import re
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, get_args, get_origin, get_type_hints
+from typing import Any, Dict, List, Optional, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
 
-from vertinav.checks import Check, above, at_least, interval, is_list, one_of, optional, short
+from vertinav.checks import Check, above, at_least, interval, is_list, one_of, optional, short, type_name
+from vertinav.checks import is_mapping_type as _is_mapping
 from vertinav.checks import ConfigError as BaseConfigError
 from vertinav.envs.factory import MAX_FRAMES
 from vertinav.envs.transforms import DEPTH_MODES, check_depth_range, depth_range_rules
@@ -38,7 +39,7 @@ from vertinav.training.collectors import BACKENDS, RAY_DEFAULTS, RAY_RULES, coll
 from vertinav.training.errors import ConfigError
 
 __all__ = ["ConfigError", "TrainConfig", "RESUMABLE_KEYS", "RULES", "check_config_name", "check_overrides",
-           "check_recipe_keys", "schema_defaults", "schema_keys", "training_differences", "validate"]
+           "compose_recipe", "check_recipe_keys", "schema_defaults", "schema_keys", "training_differences", "validate"]
 
 
 def _meta(doc: str, check: Check | None, rule: str) -> dict:
@@ -259,11 +260,6 @@ def _fields(cls) -> dict:
     return {f.name: (hints[f.name], f) for f in fields(cls)}
 
 
-def _is_mapping(tp) -> bool:
-    args = [a for a in get_args(tp) if a is not type(None)]
-    return get_origin(tp) in (dict, Dict) or any(get_origin(a) in (dict, Dict) for a in args)
-
-
 def schema_keys(cls=TrainConfig, prefix: str = "") -> dict[str, tuple[Any, dict]]:
     """Every leaf key of the schema, dotted, with its type and metadata (doc, rule)."""
     out = {}
@@ -279,21 +275,6 @@ def schema_keys(cls=TrainConfig, prefix: str = "") -> dict[str, tuple[Any, dict]
 def _free_prefixes() -> list[str]:
     """Keys whose value is a free-form mapping (``env.sim``, ``env.depth_noise``): any sub-key goes."""
     return [k for k, (tp, _) in schema_keys().items() if _is_mapping(tp)]
-
-
-def _type_name(tp) -> str:
-    one = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
-    many = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
-    args = [a for a in get_args(tp) if a is not type(None)]
-    optional = type(None) in get_args(tp)
-    base = args[0] if optional and len(args) == 1 else tp
-    if get_origin(base) in (list, List):
-        text = f"a list of {many.get(get_args(base)[0], 'values')}"
-    elif _is_mapping(base):
-        text = "a mapping"
-    else:
-        text = one.get(base, str(base))
-    return text + (" or null" if optional else "")
 
 
 def suggest(key: str) -> str:
@@ -402,7 +383,7 @@ def check_overrides(overrides: list[str]) -> None:
                 raise ConfigError(f"'{_clip(o.input_line)}': {first}") from None
             tp, meta = keys[key]
             rule = f", {meta['rule']}" if meta.get("rule") else ""
-            raise ConfigError(f"'{_clip(o.input_line)}': {key} must be {_type_name(tp)}{rule}") from None
+            raise ConfigError(f"'{_clip(o.input_line)}': {key} must be {type_name(tp)}{rule}") from None
 
 
 # ------------------------------------------------------------------------------------ range rules
@@ -612,8 +593,9 @@ def training_recipes(config_dirs=()) -> dict[str, Path]:
     return {name: path for name, path in files.items() if trains(name)}
 
 
-def check_config_name(name: str | None, config_dirs=()) -> None:
-    """An unknown ``--config-name`` is a :class:`ConfigError` listing the recipes there are."""
+def check_config_name(name: str | None, config_dirs=(), flag: str = "--config-name ") -> None:
+    """An unknown ``--config-name`` is a :class:`ConfigError` listing the recipes there are (``flag``: how the
+    command line names it, ``recipe=`` for recipes/sweep.py)."""
     if name is None:
         return
     recipes = training_recipes(config_dirs)
@@ -623,7 +605,39 @@ def check_config_name(name: str | None, config_dirs=()) -> None:
     listing = ", ".join(f"{n} ({_rel(p.parent)})" for n, p in sorted(recipes.items()))
     close = difflib.get_close_matches(stem, list(recipes), n=1)
     hint = f" (did you mean {close[0]}?)" if close else ""
-    raise ConfigError(f"--config-name {_clip(name)}: not a training recipe{hint}; the recipes: {listing}")
+    raise ConfigError(f"{flag}{_clip(name)}: not a training recipe{hint}; the recipes: {listing}")
+
+
+def compose_recipe(name: str = "d3qn", overrides=(), config_dir=None, extra_dir=None, resolve: bool = False):
+    """The training recipe ``name`` with ``overrides``, composed on the schema as ``recipes/d3qn.py`` would.
+
+    ``config_dir``: the folder of ``name`` (default: recipes/config). ``extra_dir``: as d3qn.py's
+    ``--config-dir DIR``: the recipes of DIR and of recipes/config are both found (a recipe of DIR whose
+    defaults name recipes/config's, or recipes/config's own). ``resolve``: a plain config, every
+    interpolation resolved and no schema. Hydra's errors (an unknown key, a wrong type) are raised as they are.
+    Callable inside a running Hydra app (``@hydra.main``): its global state is put back after.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.initialize import get_gh_backup, restore_gh_from_backup
+
+    config_dir = Path(config_dir or RECIPES_DIR).resolve()
+    overrides = list(overrides)
+    if extra_dir:
+        extra = Path(extra_dir).resolve()
+        if (extra / f"{name}.yaml").exists():
+            config_dir, beside = extra, RECIPES_DIR      # DIR's recipe, whose defaults name recipes/config's
+        else:
+            beside = extra                               # recipes/config's (d3qn, baseline)
+        overrides.append(f"hydra.searchpath=[file://{beside}]")
+    backup = get_gh_backup()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(str(config_dir), version_base="1.3"):
+            cfg = compose(name, overrides=overrides)
+    finally:
+        restore_gh_from_backup(backup)
+    return OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)) if resolve else cfg
 
 
 def _rel(path: Path) -> str:
@@ -657,7 +671,7 @@ def help_text(config_sources=None) -> str:
             section = top
             lines.append(f"  {top}:" if top else "")
         rule = f", {meta['rule']}" if meta.get("rule") else ""
-        lines.append(f"    {key:<30} {meta['doc']} ({_type_name(tp)}{rule})")
+        lines.append(f"    {key:<30} {meta['doc']} ({type_name(tp)}{rule})")
     lines += ["",
               "Resuming: a run continues from run_dir/checkpoint.pt; it may change only "
               + ", ".join(RESUMABLE_KEYS) + " (docs/training.md).",
