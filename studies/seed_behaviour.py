@@ -1,6 +1,6 @@
 """What each seed's agent does on a set of maps: the diagnosis behind a seed-level table.
 
-    python studies/seed_behaviour.py docs/results/table1_seeds_trials.csv [--maps map_a,map_b,map_c]
+    python studies/seed_behaviour.py studies/table1_v1/results/table1_seeds_trials.csv [--maps map_a,map_b,map_c]
 
 One line per run (``method`` of the trials, e.g. ``baseline_s3``), over all its trials on the
 chosen maps: mean TD, mean flight time T, mean |net progress| along the circuit, mean bars

@@ -18,6 +18,7 @@ from vertinav.training.config import training_differences
 
 ROOT = Path(__file__).resolve().parents[1]
 KEPT = ROOT / "checkpoints" / "table1_seeds"
+V1 = ROOT / "studies" / "table1_v1" / "results"  # the untuned seed-level table, kept as history
 STUDIES = ROOT / "studies" / "config"
 FILES = sorted(KEPT.glob("*.pt"))
 
@@ -51,10 +52,10 @@ def test_a_kept_seed_is_its_rows_recipe_at_its_seed_fully_trained(path):
 
 
 def test_the_named_evaluation_flies_every_committed_seed_by_the_table1_protocol():
-    """``python recipes/evaluate.py --config-name table1_seeds`` rebuilds the table from exactly these files, on
+    """``python recipes/evaluate.py --config-dir studies/config --config-name table1_v1`` rebuilds the table from exactly these files, on
     Table I's trials (evaluate.yaml's protocol keys), with the generalisation maps of studies/table1_v1/protocol.md."""
     evaluate = load_script("recipes/evaluate.py")
-    cfg = evaluate.load_config(ROOT / "recipes" / "config" / "table1_seeds.yaml", [])
+    cfg = evaluate.load_config(STUDIES / "table1_v1.yaml", [])
     evaluate.check_config(cfg)
     table1 = evaluate.load_config(ROOT / "recipes" / "config" / "evaluate.yaml", [])
     assert cfg["methods"] == {"random": None, **{p.stem: f"checkpoints/table1_seeds/{p.name}" for p in FILES}}
@@ -63,7 +64,7 @@ def test_the_named_evaluation_flies_every_committed_seed_by_the_table1_protocol(
     assert set(cfg) == set(table1)
     assert cfg["trials"] == cfg["generalisation"]["trials"] == 12
     assert cfg["generalisation"]["seeds"] == [95001, 95002, 95003]
-    assert cfg["seed_table"] == {"name": "table1_seeds", "out_dir": "docs/results",
+    assert cfg["seed_table"] == {"name": "table1_seeds", "out_dir": "studies/table1_v1/results",
                                  "groups": {"baseline": "baseline", "proposed": "d3qn", "literal": "literal"}}
 
 
@@ -86,10 +87,10 @@ def test_a_committed_seed_flies_its_kept_validation_trials_again():
 
 
 def test_a_committed_seed_flies_its_table1_trials_again():
-    """Table I's flights of the recipe's seed 1 (docs/results/table1_seeds_trials.csv, the rows the seed-level
+    """Table I's flights of the recipe's seed 1 (studies/table1_v1/results/table1_seeds_trials.csv, the rows the seed-level
     table was made from) from the committed slim file: the first 4 trials on map C to 80 s, two of which end in a
     collision before it (at 21.2 and 72.8 s), the same end, time and distance; the other two still fly at 80 s."""
-    kept = kept_trials(ROOT / "docs" / "results" / "table1_seeds_trials.csv", "d3qn_s1", "map_c")
+    kept = kept_trials(V1 / "table1_seeds_trials.csv", "d3qn_s1", "map_c")
     assert len(kept) == 12
     results = refly(KEPT / "d3qn_s1.pt", "d3qn_s1", "map_c", 4, 80.0)
     assert reflight_mismatches(results, kept, 80.0) == ([], 2)
@@ -97,14 +98,14 @@ def test_a_committed_seed_flies_its_table1_trials_again():
 
 @pytest.mark.parametrize("name", ["table1_seeds", "table1_seeds_generalisation"])
 def test_the_committed_seed_tables_are_rebuilt_from_their_kept_trials(name):
-    """docs/results/<name>.json is what vertinav.eval.seed_table makes of the trial rows kept beside it: ten seeds
+    """studies/table1_v1/results/<name>.json is what vertinav.eval.seed_table makes of the trial rows kept beside it: ten seeds
     of each reward per map, and each ratio the mean of one row's seed means over the baseline's."""
     import json
     import math
 
     from vertinav.eval.seed_table import read_trials, seed_table
 
-    results = ROOT / "docs" / "results"
+    results = V1
     table = json.loads((results / f"{name}.json").read_text())
     proto = table["protocol"]
     again = seed_table(read_trials([results / f"{name}_trials.csv"]), proto["groups"],
@@ -125,12 +126,12 @@ def test_the_committed_seed_tables_are_rebuilt_from_their_kept_trials(name):
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_every_committed_seed_flies_the_first_trial_of_its_kept_rows_again(path):
-    """Provenance: each kept row of docs/results/table1_seeds_trials.csv names the policy file that flew it
+    """Provenance: each kept row of studies/table1_v1/results/table1_seeds_trials.csv names the policy file that flew it
     (``policy_sha256``, the SHA-256 of the file's bytes), and the file flies the row's map A trial 0 again to
     60 s as kept: it ends the same way at the same time and distance, or still flies at 60 s."""
     from vertinav.policy import file_sha256
 
-    kept = {t: r for t, r in kept_trials(ROOT / "docs" / "results" / "table1_seeds_trials.csv", path.stem,
+    kept = {t: r for t, r in kept_trials(V1 / "table1_seeds_trials.csv", path.stem,
                                          "map_a").items() if t == 0}
     assert kept and kept[0]["policy_sha256"] == file_sha256(path)
     results = refly(path, path.stem, "map_a", 1, 60.0)

@@ -85,48 +85,114 @@ def test_the_winner_rule_names_one_candidate_of_the_grid_for_every_reward():
     assert set(won) == set(REWARDS) and set(won.values()) <= set(CANDIDATES)
 
 
-INTERIM = ROOT / "docs" / "results" / "table1_tuned_interim"
+RESULTS = ROOT / "docs" / "results"
+TABLE = RESULTS / "table1_seeds"  # the final table, docs/table1_protocol.md "The table"
+TEST_MAPS = ["A", "B", "C", "procedural:95001", "procedural:95002", "procedural:95003"]
 
 
-def test_the_interim_tuned_table_is_rebuilt_from_its_kept_trials_of_the_final_agents():
-    """docs/results/table1_tuned_interim.json (maps A, B, C with the final agents flown so far) is what
-    vertinav.eval.seed_table makes of the rows kept beside it; every row was flown by the final agent of its
-    name (``policy_sha256``), baseline and literal at seeds 0-9, proposed at least at the tuning seeds."""
+@lru_cache(maxsize=1)
+def final() -> tuple[dict, list[dict]]:
+    import json
+
+    return json.loads(TABLE.with_suffix(".json").read_text()), read_trials([RESULTS / f"{TABLE.name}_trials.csv"])
+
+
+def test_the_final_table_is_rebuilt_from_its_kept_trials_and_the_tuning_block():
+    """docs/results/table1_seeds.json is what ``final_table`` makes of the rows kept beside it and of
+    docs/results/tuning.json's blocks: ten seeds of every reward on A, B, C, the generalisation maps and the
+    fresh test maps, every ratio with its unpaired seed-bootstrap interval, each reward's winner the one the
+    kept tuning trials give."""
     import json
     import math
 
-    from vertinav.eval.seed_table import seed_table
+    from vertinav.eval.seed_table import final_table
+    from vertinav.eval.splits import FRESH_TEST_MAPS, fresh_test_seeds
 
-    table = json.loads(INTERIM.with_suffix(".json").read_text())
+    table, rows = final()
     proto = table["protocol"]
-    rows = read_trials([INTERIM.parent / f"{INTERIM.name}_trials.csv"])
-    again = seed_table(rows, proto["groups"], samples=proto["bootstrap"]["samples"],
-                       boot_seed=proto["bootstrap"]["seed"])
-    maps = [m for m in table if m != "protocol"]
-    assert maps == ["A", "B", "C"] == [m for m in again if m != "protocol"]
-    for m in maps:
-        assert table[m]["baseline"]["seeds"] == table[m]["literal"]["seeds"] == list(range(10))
-        assert set(SEEDS) <= set(table[m]["proposed"]["seeds"])
-        for row in ("baseline", "proposed", "literal"):
-            assert table[m][row]["seed_td_means"] == pytest.approx(again[m][row]["seed_td_means"], rel=1e-9)
-        for key in ("td_ratio", "t_ratio", "np_ratio", "literal_td_ratio"):
-            assert table[m][key]["value"] == pytest.approx(again[m][key]["value"], rel=1e-9)
-            assert table[m][key]["ci95"] == pytest.approx(again[m][key]["ci95"], rel=1e-9)
-        p, b = table[m]["proposed"]["seed_td_means"], table[m]["baseline"]["seed_td_means"]
-        assert table[m]["td_ratio"]["value"] == pytest.approx((math.fsum(p) / len(p)) / (math.fsum(b) / len(b)),
-                                                              rel=1e-9)
+    tuning = json.loads((RESULTS / "tuning.json").read_text())
+    again = final_table(rows, proto["groups"], {k: tuning[k] for k in ("tuning", "winner")}, FRESH_TEST_MAPS,
+                        samples=proto["bootstrap"]["samples"], boot_seed=proto["bootstrap"]["seed"])
+    assert list(FRESH_TEST_MAPS) == [f"procedural:{s}" for s in fresh_test_seeds()]
+    won, complete = winners()
+    assert complete and table["winner"] == again["winner"] == won
+    for reward in REWARDS:  # the same candidates for every reward, each at the tuning seeds
+        assert set(table["tuning"][reward]) == set(CANDIDATES)
+        for cand, entry in table["tuning"][reward].items():
+            assert len(entry["seeds"]) == len(entry["score"]) >= 3, (reward, cand)
+    for part, maps in ((table, TEST_MAPS), (table["fresh"], list(FRESH_TEST_MAPS))):
+        redo = again if part is table else again["fresh"]
+        assert sorted(m for m in part if m not in ("protocol", "fresh", "tuning", "winner")) == sorted(maps)
+        for m in maps:
+            e = part[m]
+            for row in ("baseline", "proposed", "literal"):
+                assert e[row]["seeds"] == list(range(10)) and e[row]["trials"] == [12] * 10, (m, row)
+                assert e[row]["seed_td_means"] == pytest.approx(redo[m][row]["seed_td_means"], rel=1e-9)
+            assert e["random"]["trials"] == 12
+            for key in ("td_ratio", "t_ratio", "np_ratio", "literal_td_ratio"):
+                assert e[key]["value"] == pytest.approx(redo[m][key]["value"], rel=1e-9)
+                lo, hi = e[key]["ci95"]
+                assert e[key]["ci95"] == pytest.approx(redo[m][key]["ci95"], rel=1e-9) and lo <= hi
+            p, b = e["proposed"]["seed_td_means"], e["baseline"]["seed_td_means"]
+            assert e["td_ratio"]["value"] == pytest.approx((math.fsum(p) / len(p)) / (math.fsum(b) / len(b)),
+                                                           rel=1e-9)
+
+
+def test_every_final_trial_row_names_the_final_agent_that_flew_it():
+    _, rows = final()
     sha = {p.stem: file_sha256(p) for p in FILES}
     agents = [r for r in rows if r["method"] != "random"]
-    assert agents and all(r["policy_sha256"] == sha[r["method"]] for r in agents)
+    assert {r["method"] for r in agents} == set(sha)
+    assert all(r["policy_sha256"] == sha[r["method"]] for r in agents)
+    assert all(r["policy_sha256"] == "" for r in rows if r["method"] == "random")
 
 
-def test_a_final_proposed_agent_flies_its_interim_table_trial_again():
-    """proposed_s0's map A trial 0 of the interim table, flown again from checkpoints/table1_tuned to 60 s: the
+# baseline and literal's final agents are the files of checkpoints/table1_seeds (the same bytes), which
+# tests/test_table1_seed_checkpoints.py flies again; the proposed agents are flown again here
+PROPOSED = [p for p in FILES if p.stem.startswith("proposed_")]
+
+
+@pytest.mark.parametrize("path", PROPOSED, ids=[p.stem for p in PROPOSED])
+def test_a_final_proposed_agent_flies_its_first_table_trial_again(path):
+    """The agent's map A trial 0 of the final table, flown again from checkpoints/table1_tuned to 60 s: the
     same end, time and distance, or still flying at 60 s as kept."""
     from vertinav.eval.reflight import kept_trials, refly, reflight_mismatches
 
-    kept = {t: r for t, r in kept_trials(INTERIM.parent / f"{INTERIM.name}_trials.csv", "proposed_s0",
-                                         "map_a").items() if t == 0}
-    assert kept and kept[0]["policy_sha256"] == file_sha256(FINAL / "proposed_s0.pt")
-    results = refly(FINAL / "proposed_s0.pt", "proposed_s0", "map_a", 1, 60.0)
+    kept = {t: r for t, r in kept_trials(RESULTS / f"{TABLE.name}_trials.csv", path.stem, "map_a").items()
+            if t == 0}
+    assert kept and kept[0]["policy_sha256"] == file_sha256(path)
+    results = refly(path, path.stem, "map_a", 1, 60.0)
     assert reflight_mismatches(results, kept, 60.0)[0] == []
+
+
+def test_the_same_bytes_fly_baseline_and_literal_in_both_tables():
+    seeds = ROOT / "checkpoints" / "table1_seeds"
+    for p in FILES:
+        if not p.stem.startswith("proposed_"):
+            assert file_sha256(p) == file_sha256(seeds / p.name), p.name
+
+
+def test_the_named_evaluation_flies_every_final_agent_and_writes_the_committed_table(tmp_path):
+    """``python recipes/evaluate.py --config-name table1_seeds`` flies exactly the final agents and the random
+    policy by evaluate.yaml's protocol on A, B, C, the fresh test maps and the generalisation maps, and its table
+    step makes the committed table of the kept rows (the flights themselves are the rows' own: tested above)."""
+    import json
+
+    from vertinav.eval.report import write_seed_tables
+    from vertinav.eval.splits import FRESH_TEST_MAPS, TEST_MAPS
+
+    evaluate = load_script("recipes/evaluate.py")
+    cfg = evaluate.load_config(ROOT / "recipes" / "config" / "table1_seeds.yaml", [])
+    evaluate.check_config(cfg)
+    protocol = evaluate.load_config(ROOT / "recipes" / "config" / "evaluate.yaml", [])
+    assert cfg["methods"] == {"random": None, **{p.stem: f"checkpoints/table1_tuned/{p.name}" for p in FILES}}
+    for key in ("role", "seed", "flight_time_cap", "start_noise", "epsilon", "depth_noise", "disturbance"):
+        assert cfg[key] == protocol[key], key
+    assert set(cfg) == set(protocol)
+    assert cfg["maps"] == [*TEST_MAPS, *FRESH_TEST_MAPS] and cfg["trials"] == cfg["generalisation"]["trials"] == 12
+    assert cfg["generalisation"]["seeds"] == [95001, 95002, 95003]
+    table, rows = final()
+    write_seed_tables(tmp_path, {**cfg, "seed_table": {**cfg["seed_table"], "out_dir": str(tmp_path)}}, rows)
+    again = json.loads((tmp_path / "table1_seeds.json").read_text())
+    committed = {k: v for k, v in table.items() if k != "protocol"}
+    assert {k: v for k, v in again.items() if k != "protocol"} == committed
