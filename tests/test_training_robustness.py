@@ -98,7 +98,7 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
     run = tmp_path / "run"
     long_run = ["collector.total_frames=100000", "logger.eval_interval=0", "checkpoint.interval=16",
                 "checkpoint.snapshots=false"]
-    first = subprocess.Popen([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *long_run],
+    first = subprocess.Popen([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *long_run],
                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait(lambda: (run / "checkpoint.pt").exists(), first)  # it trains: its checkpoint is there
@@ -108,7 +108,7 @@ def test_a_second_training_run_on_a_run_dir_is_refused_naming_the_first_ones_pid
         with pytest.raises(TrainingError, match=rf"run_dir={run} is in use: pid {first.pid} \(train\)"):
             train(run, *short)
         # from the command line: one line, exit status 2, nothing of the first run touched
-        second = subprocess.run([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *short],
+        second = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *short],
                                 cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert second.returncode == 2, second.stderr[-2000:]
         assert second.stderr.strip().splitlines() == [
@@ -323,7 +323,7 @@ def test_an_adam_moment_of_another_shape_is_refused_not_a_native_crash(base_run,
     """The fused Adam kernel reads a moment by its parameter's size: one of another shape was a SIGSEGV."""
     run = copy_run(base_run, tmp_path)
     before = reseal(run, _set("optimizer.state.6.exp_avg", lambda t: t[:, :100].contiguous()))
-    out = subprocess.run([sys.executable, str(SCRIPT), "recipe=smoke", f"run_dir={run}", *TINY,
+    out = subprocess.run([sys.executable, str(SCRIPT), "--config-name", "smoke", f"run_dir={run}", *TINY,
                           "collector.total_frames=48"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 2, (out.returncode, out.stderr[-2000:])
     lines = out.stderr.strip().splitlines()
