@@ -18,7 +18,7 @@ noise, so trial ``i`` starts from the same pose in every condition):
 
 Writes ``OUT/trials.csv`` (method ``<agent>_<condition>``; a finished (agent, map, condition) is read back, not
 flown again, so a stopped run resumes, and a complete one only rebuilds the table), ``TABLE_DIR/sim_to_real.json``
-and ``TABLE_DIR/sim_to_real.md`` (``--table-dir``, default OUT): per map and
+and ``TABLE_DIR/sim_to_real.md`` (``--table-dir``, default OUT; ``--name`` renames them): per map and
 condition the mean over agents of each agent's mean TD, net progress and collisions, and each condition's
 ratio to ``protocol`` with a 95 % seed-bootstrap interval, paired by agent (the same agent flies every
 condition; 10,000 resamples).
@@ -114,7 +114,8 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--cap", type=float, default=200.0, help="s of simulated flight per trial")
     ap.add_argument("--out", required=True, help="the folder of trials.csv")
-    ap.add_argument("--table-dir", default=None, help="the folder of sim_to_real.json and .md (default: --out)")
+    ap.add_argument("--table-dir", default=None, help="the folder of the table's .json and .md (default: --out)")
+    ap.add_argument("--name", default="sim_to_real", help="the table's file name: NAME.json, NAME.md")
     a = ap.parse_args(argv)
     import torch
 
@@ -150,12 +151,12 @@ def main(argv=None) -> int:
                      "bootstrap": {"samples": 10000, "paired": "by agent"}}
     tables = Path(a.table_dir or out)
     tables.mkdir(parents=True, exist_ok=True)
-    (tables / "sim_to_real.json").write_text(json.dumps(t, indent=1))
+    (tables / f"{a.name}.json").write_text(json.dumps(t, indent=1))
     command = "python studies/sim_to_real.py " + " ".join(argv if argv is not None else sys.argv[1:])
     md = (f"# Sim-to-real: the evaluation protocol against software in the loop\n\n{len(agents)} agents, "
           f"{a.trials} trials a map, {a.cap:g} s cap (studies/sim_to_real.py's docstring; docs/deploy.md §8). "
           f"Command: `{command}`.\n\n" + render({m: e for m, e in t.items() if m != "protocol"}))
-    (tables / "sim_to_real.md").write_text(md)
+    (tables / f"{a.name}.md").write_text(md)
     print(md)
     return 0
 
