@@ -134,7 +134,24 @@ def test_a_value_of_the_wrong_type_names_key_and_type():
 def test_the_simulator_keys_and_hydra_keys_pass_to_their_owners():
     check_overrides(["+env.sim.camera.height=48", "env.sim.map=map_a", "hydra.run.dir=x", "optim.lr=1e-4",
                      "seed=1,2", "name=${seed}", "+env.sim.disturbance={force_std: 0.05, time_constant: 1.0}",
-                     "env.depth_noise={scale_error: 0.1}", "checkpoint.init_from=null"])
+                     "env.depth_noise=null", "checkpoint.init_from=null"])
+
+
+@pytest.mark.parametrize("override", ["env.depth_noise={}", "env.depth_noise={scale_error: 0.1}",
+                                      "+env.depth_noise.scale_error=0.1", "env.depth_noise.scale_error=0.1"])
+def test_a_mapping_for_a_null_default_on_the_command_line_is_refused(override):
+    """OmegaConf does not merge a mapping into a null node ({} composes to null, silently: exact depth; any other
+    mapping is a merge error), so env.depth_noise is refused on the command line, naming the way that works."""
+    with pytest.raises(ConfigError, match=r"env\.depth_noise is a mapping whose default is null.*recipe file.*"
+                                          r"env: \{depth_noise: \{KEY: VALUE\}\}"):
+        check_overrides([override])
+
+
+def test_a_recipe_file_sets_depth_noise(tmp_path):
+    """The way that works: a recipe file whose defaults list the recipe sets the mapping as written."""
+    (tmp_path / "noisy.yaml").write_text("defaults:\n  - smoke\n  - _self_\nenv:\n  depth_noise: {scale_error: 0.1}\n")
+    cfg = training_config.compose_recipe("noisy", extra_dir=tmp_path)
+    assert OmegaConf.to_container(cfg, resolve=True)["env"]["depth_noise"] == {"scale_error": 0.1}
 
 
 def test_an_unknown_recipe_lists_the_recipes():

@@ -21,7 +21,7 @@ import math
 import re
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, get_type_hints
+from typing import Any, Dict, List, Optional, get_args, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -338,13 +338,24 @@ def check_recipe_keys(name: str | None, config_dirs=()) -> None:
         todo += _defaults_of(path)
 
 
+def _example_mapping(key: str) -> str:
+    """``env: {depth_noise: {KEY: VALUE}}``: how a recipe file sets the dotted mapping ``key``."""
+    *heads, leaf = key.split(".")
+    text = f"{leaf}: {{KEY: VALUE}}"
+    for head in reversed(heads):
+        text = f"{head}: {{{text}}}"
+    return text
+
+
 def check_overrides(overrides: list[str]) -> None:
     """Command-line overrides against the schema, before Hydra composes anything.
 
     A key the recipe does not have is a :class:`ConfigError` with a suggestion (``optim.lrr`` ->
     ``optim.lr``), also with ``+`` (which would only add a key nothing reads); a value of the wrong
-    type names the key and the type. Keys under ``env.sim`` / ``env.depth_noise`` and ``hydra.*``
-    pass through (their owners check them); what the override grammar cannot parse is left to Hydra.
+    type names the key and the type. Keys under ``env.sim`` and ``hydra.*`` pass through (their owners check
+    them); what the override grammar cannot parse is left to Hydra. A mapping key whose default is null
+    (``env.depth_noise``) takes only ``null`` here: OmegaConf does not merge a mapping into a null node (``{}``
+    would compose to null), so a recipe file sets it.
     A renamed key (``env.env.map=train``, ``+env.env.x=1``, ``~env.env.x``) is refused with its new name.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -355,6 +366,7 @@ def check_overrides(overrides: list[str]) -> None:
     except Exception:  # noqa: BLE001 - a grammar error: Hydra reports it with its position
         return
     keys, free = schema_keys(), _free_prefixes()
+    null_maps = {k for k, (tp, _) in keys.items() if k in free and type(None) in get_args(tp)}
     sections = {k.rsplit(".", 1)[0] for k in keys if "." in k} | {k.split(".")[0] for k in keys}
     for o in parsed:
         key = o.key_or_group
@@ -362,6 +374,11 @@ def check_overrides(overrides: list[str]) -> None:
             raise ConfigError(f"'{_clip(o.input_line)}': {renamed_message(key, o.input_line)}")
         if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
             continue
+        nullable = next((p for p in free if (key == p or key.startswith(p + ".")) and p in null_maps), None)
+        if nullable and not (key == nullable and not o.is_sweep_override() and o.value() is None):
+            raise ConfigError(f"'{_clip(o.input_line)}': {nullable} is a mapping whose default is null, and a mapping "
+                              f"given on the command line is not merged into null ({{}} would compose to null); set it "
+                              f"in a recipe file whose defaults list the recipe, e.g. {_example_mapping(nullable)}")
         if any(key == p or key.startswith(p + ".") for p in free):
             continue
         if key not in keys and not (key in sections and not o.is_add()):  # 'optim={lr: 1e-3}': checked below
