@@ -332,6 +332,22 @@ def _noisy(seed, depth):
     return t(TensorDict({"depth": depth.clone()}, batch_size=[]))["depth"]
 
 
+def _noisy_rollout(seed, noise):
+    env = make_env({"depth_noise": noise, "num_envs": 2, "sim": SMALL_CAM})
+    return _fixed_rollout(env, 4, seed)["next", "pixels"]
+
+
+def test_depth_noise_follows_the_env_seed():
+    """The training env's set_seed seeds its DepthNoise (TorchRL's seeds the base env only): the same seed
+    gives the same noisy frames, another seed others; a DepthNoise seed of its own is kept."""
+    a, b, c = (_noisy_rollout(s, {"scale_error": 0.15}) for s in (3, 3, 4))
+    clean = _noisy_rollout(3, None)
+    assert torch.equal(a, b)
+    assert not torch.equal(a, c) and not torch.equal(a, clean)
+    own = [_noisy_rollout(s, {"scale_error": 0.15, "seed": 7}) for s in (3, 3)]
+    assert torch.equal(own[0], own[1]) and not torch.equal(own[0], a)
+
+
 def test_depth_noise():
     depth = torch.linspace(0.3, 6.0, 12 * 16).reshape(12, 16).contiguous()
     depth[:, 8:] = 1.0  # a depth edge

@@ -65,7 +65,8 @@ PROCESSING_TAKES_NO_SIM_TIME = 1e9
 PROTOCOL_START_NOISE = {"xy": 0.3, "z": 0.15, "yaw_deg": 15.0}  # recipes/config/evaluate.yaml's
 
 
-DEPTH_NOISE_STREAM = 1  # the depth noise's random stream beside the camera's drops (both from the trial seed)
+# the depth noise's random stream beside the camera's drops (both from the trial seed), as the training env's
+from vertinav.envs.factory import DEPTH_NOISE_STREAM  # noqa: E402
 
 
 @dataclass(frozen=True)

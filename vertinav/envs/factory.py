@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 from functools import partial
 
+import numpy as np
 from torchrl.envs import CatFrames, Compose, EnvBase, ParallelEnv, SerialEnv, TransformedEnv
 
 from vertinav.envs.config import (
@@ -35,6 +36,24 @@ DEFAULT_PIPELINE = {
     "num_workers": 1,  # > 1: that many processes (ParallelEnv) or SerialEnv copies, each with num_envs drones
     "parallel": True,  # ParallelEnv (processes) or SerialEnv for num_workers > 1
 }
+
+
+DEPTH_NOISE_STREAM = 1  # DepthNoise's random stream beside the simulator's, both from the env's seed
+
+
+class NavEnv(TransformedEnv):
+    """The training env: a ``TransformedEnv`` whose ``set_seed`` also seeds its ``DepthNoise``.
+
+    TorchRL's ``TransformedEnv.set_seed`` seeds the base env only, so without this a noisy env's corruption
+    would come from an unseeded generator and the same seed would give other frames on every run. A
+    ``DepthNoise`` built with a ``seed`` of its own keeps it."""
+
+    def set_seed(self, seed: int | None = None, static_seed: bool = False) -> int | None:
+        out = super().set_seed(seed, static_seed=static_seed)
+        for t in self.transform:
+            if isinstance(t, DepthNoise) and not t.fixed_seed:
+                t.set_seed(None if seed is None else np.random.SeedSequence([int(seed), DEPTH_NOISE_STREAM]))
+        return out
 
 
 MAX_FRAMES = 64  # frames stacked
@@ -111,4 +130,4 @@ def make_env(cfg: dict | None = None) -> TransformedEnv:
     transforms = make_transforms(cfg)  # checks frames, image and depth_noise; builds nothing costly
     cfg = check_pipeline(cfg)
     base = make_base_env(cfg["sim"], cfg["num_envs"], int(cfg["num_workers"]), bool(cfg["parallel"]))
-    return TransformedEnv(base, transforms)
+    return NavEnv(base, transforms)

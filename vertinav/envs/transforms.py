@@ -132,6 +132,7 @@ class DepthNoise(Transform):
         self.scale_error, self.edge_blur, self.edge_threshold = scale_error, edge_blur, edge_threshold
         self.noise_std, self.hole_prob, self.hole_value = noise_std, hole_prob, hole_value
         self.rng = np.random.default_rng(seed)
+        self.fixed_seed = seed is not None  # a seed of its own: the env's seed leaves it (see NavEnv.set_seed)
         self.scale = None
         self.max_depth = None  # the depth spec's upper bound, read in transform_observation_spec
 
@@ -140,8 +141,9 @@ class DepthNoise(Transform):
         self.max_depth = float(observation_spec[self.in_keys[0]].space.high.max())
         return observation_spec
 
-    def set_seed(self, seed: int | None):
+    def set_seed(self, seed: int | np.random.SeedSequence | None):
         self.rng = np.random.default_rng(seed)
+        self.scale = None  # the next reset draws each drone's scale error from the new generator
 
     def _new_scale(self, batch_shape):
         self.scale = self.rng.uniform(1 - self.scale_error, 1 + self.scale_error, size=batch_shape or (1,))
