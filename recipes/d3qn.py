@@ -24,7 +24,7 @@ from torchrl.envs import RewardSum
 from vertinav.training.builders import make_learner, make_logger, make_loss_fn, make_replay, make_train_env
 from vertinav.training.checkpoint import TrainState
 from vertinav.training.cli import check_command_line, one_line_errors
-from vertinav.training.collectors import READ_KEYS, STORED_KEYS, make_collector, train_env_fn
+from vertinav.training.collectors import READ_KEYS, STORED_KEYS, in_other_process, make_collector, train_env_fn
 from vertinav.training.config import validate
 from vertinav.training.interrupt import StopRequest
 from vertinav.training.learner import gradient_step
@@ -94,7 +94,8 @@ def train(cfg: DictConfig, stop: StopRequest, run: RunDir, ckpt: dict | None):
     if counters["frames"] >= total:
         print(f"run already complete ({counters['frames']} frames)")
         return counters
-    remote = cfg.collector.backend == "ray"  # remote collectors, each with envs of its own (docs/scale-out.md)
+    # the drones step in other processes (Ray collectors, or the local prefetching one), each with envs of its own
+    remote = in_other_process(cfg.collector)
     collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
                                frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
                                policy_device=device, keys=READ_KEYS)

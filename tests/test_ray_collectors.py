@@ -148,7 +148,7 @@ def test_a_prefetching_collector_collects_each_batch_with_the_weights_of_one_bat
     assert all(torch.equal(a, b) for a, b in zip(again, lagged))  # a function of the seed
 
 
-@pytest.mark.parametrize("collector, rule", [({"prefetch": True}, "needs collector.backend=ray"),
+@pytest.mark.parametrize("collector, rule", [({"prefetch": "yes"}, "must be true or false"),
                                              ({"backend": "ray", "sync": False, "prefetch": True},
                                               "needs collector.sync=true"),
                                              ({"backend": "ray", "prefetch": 1}, "must be true or false")])

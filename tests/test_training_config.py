@@ -41,7 +41,14 @@ def test_the_fast_recipe_is_the_trained_command():
                                       "network.geometry=patch4", "network.channels=[16,16,16]",
                                       "loss.impl=direct", "collector.backend=ray", "collector.num_collectors=1",
                                       "collector.prefetch=true", "threads=1", "name=d3qn_fast"])
-    assert OmegaConf.to_container(compose_recipe("fast")) == OmegaConf.to_container(trained)
+    fast = OmegaConf.to_container(compose_recipe("fast"))
+    trained = OmegaConf.to_container(trained)
+    # its seeds collected with one Ray collector a batch ahead; the recipe collects in a local process a batch
+    # ahead, which gives the same weights for the same seed (tests/test_local_prefetch.py)
+    assert (fast["collector"]["backend"], fast["collector"]["prefetch"]) == ("local", True)
+    for cfg in (fast, trained):
+        del cfg["collector"]["backend"], cfg["collector"]["num_collectors"]
+    assert fast == trained
 
 
 @pytest.mark.parametrize("name", ["combined", "combined_cam64", "baseline_cam64"])

@@ -1,12 +1,11 @@
 # The fast learner at update-to-data ratio 0.5: 12 x 16 frames, 4 x 4 patch convolutions of 16 channels, a 64-unit
-# head, the loss from the tensors and one Ray collector a batch ahead of the learner. Its throughput and its scores
+# head, the loss from the tensors and one collector process a batch ahead of the learner. Its throughput and its scores
 # on the validation maps: docs/training.md, "The fast learner". Not the default.
-# Needs Ray: pip install -e ".[ray]".
 defaults:
   - d3qn
   - _self_
 name: d3qn_fast
-threads: 1                 # the learner keeps one core; the remote collector's drones step on the other
+threads: 1                 # the learner keeps one core; the collector process's drones step on the other
 env:
   image: {size: [12, 16]}  # the 24 x 32 frames area-averaged once more
 network:
@@ -18,6 +17,5 @@ loss:
 optim:
   updates_per_batch: 8     # update-to-data ratio 0.5
 collector:
-  backend: ray
-  num_collectors: 1
-  prefetch: true           # batch k+1 collected while the learner learns from batch k
+  prefetch: true           # batch k+1 collected in a process of its own while the learner learns from batch k; the
+                           # weights of collector.backend=ray with one collector, bit for bit (docs/training.md)

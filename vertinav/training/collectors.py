@@ -23,8 +23,10 @@ Ray keys (all optional; defaults in ``RAY_DEFAULTS``):
     collector's ``frames_per_batch`` frames, first ready first served (collectors keep
     collecting while the learner learns); batches of different collectors interleave, so
     it is refused with ``loss.n_steps > 1``.
-``prefetch``
-    with ``sync``: ask the collectors for the next batch before handing this one to the learner
+``prefetch`` (also with ``backend: local``)
+    local: TorchRL's ``Collector`` in one process of its own, one batch ahead of the learner
+    (:class:`~vertinav.training.local_prefetch.LocalPrefetchCollector`), with the weight lag below and
+    the same batches as ``backend: ray`` with one collector; no Ray needed. Ray, with ``sync``: ask the collectors for the next batch before handing this one to the learner
     (:class:`PrefetchingRayCollector`), so that the envs step while the learner learns, on a
     core of their own. Every batch is then collected with the weights of one batch earlier (batch
     k+1 with the weights pushed after learning from batch k-1). A function of the seed, as without.
@@ -83,9 +85,8 @@ def collector_settings(collector_cfg) -> dict:
         raise ValueError(f"collector.backend={c['backend']!r}: must be one of {', '.join(BACKENDS)}")
     for key, value in RAY_DEFAULTS.items():
         c.setdefault(key, value)
-    if c["backend"] != "ray" and c["prefetch"] is not False:
-        raise ValueError(f"collector.prefetch={c['prefetch']!r}: needs collector.backend=ray (the local collector "
-                         "steps its env in this process, between learning phases)")
+    if not isinstance(c["prefetch"], bool):
+        raise ValueError(f"collector.prefetch={c['prefetch']!r}: must be true or false")
     if c["backend"] == "ray":
         for key in ("num_collectors", "weight_update_interval"):
             if not isinstance(c[key], int) or not RAY_RULES[key](c[key]):
@@ -147,6 +148,8 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     c = collector_settings(cfg.collector)
     total = int(c["total_frames"]) - int(frames_done)
     init_random = max(0, int(c["init_random_frames"]) - int(frames_done))
+    if c["backend"] == "local" and c["prefetch"]:
+        return _local_prefetch_collector(c, make_env_fn, policy, total, init_random, seed, keys)
     if c["backend"] == "local":
         from torchrl.collectors import Collector
 
@@ -163,6 +166,28 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     # remote envs are seeded as they are built (_seeded_env): seeding them again after their first reset would
     # restart each drone's generator, and its second start pose would repeat its first
     return _ray_collector(cfg, c, make_env_fn, policy, total, init_random, ray_init_config, seed, keys)
+
+
+def in_other_process(collector_cfg) -> bool:
+    """Whether the drones step in other processes (Ray collectors, or the local prefetching one): the recipe
+    then pushes the learner's weights after each learning phase, and a checkpoint keeps no drone state (a
+    resumed run re-seeds them with ``seed + frames``)."""
+    c = collector_settings(collector_cfg)
+    return c["backend"] == "ray" or bool(c["prefetch"])
+
+
+def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_random: int, seed, keys):
+    """One collector process one batch ahead (:class:`LocalPrefetchCollector`), with the arguments and seeds of
+    the Ray collector with one remote collector, so the two give the same batches."""
+    from vertinav.training.local_prefetch import LocalPrefetchCollector, seeded_env_fn
+
+    kwargs = {"frames_per_batch": int(c["frames_per_batch"]), "init_random_frames": init_random, "device": "cpu",
+              "max_frames_per_traj": -1, "reset_at_each_iter": False, "split_trajs": False,
+              "auto_register_policy_transforms": False,
+              "postproc": _consolidate if keys is None else
+              functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k for k in keys])}
+    return LocalPrefetchCollector(seeded_env_fn(make_env_fn, seed), policy, total_frames=total,
+                                  collector_kwargs=kwargs, weight_update_interval=int(c["weight_update_interval"]))
 
 
 def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed,

@@ -168,9 +168,10 @@ class CollectorConfig:
                                RAY_RULES["num_collectors"])
     sync: bool = _opt(RAY_DEFAULTS["sync"], "backend ray: every batch holds an equal share of each collector (needed "
                       "by n-step returns)")
-    prefetch: bool = _opt(RAY_DEFAULTS["prefetch"], "backend ray, sync: collect the next batch while the learner "
-                          "learns from this one (each batch with the weights of one batch earlier; docs/scale-out.md)")
-    weight_update_interval: int = _opt(RAY_DEFAULTS["weight_update_interval"], "backend ray: batches a collector "
+    prefetch: bool = _opt(RAY_DEFAULTS["prefetch"], "collect the next batch while the learner learns from this one, "
+                          "each batch with the weights of one batch earlier: backend local, in one process of its own; "
+                          "backend ray, with sync (docs/training.md)")
+    weight_update_interval: int = _opt(RAY_DEFAULTS["weight_update_interval"], "backend ray, or prefetch: batches a collector "
                                        "collects with one set of the learner's weights",
                                        RAY_RULES["weight_update_interval"])
     num_cpus: float = _opt(RAY_DEFAULTS["num_cpus"], "backend ray: CPUs reserved per collector",
