@@ -118,11 +118,10 @@ def check_config(cfg: dict) -> dict:
         for row, group in groups.items():
             if group not in seeded:  # found now, not after the flights
                 raise SystemExit(f"evaluation config: seed_table row {row}: no method is named {group}_s<seed>")
-        if st.get("tuning"):
-            check_tuning_table(st["tuning"], groups, [*cfg["maps"], *(f"procedural:{g}" for g in
-                                                                    (cfg.get("generalisation") or {}).get("seeds", []))])
     gen = cfg.get("generalisation") or {}
     flown = [*cfg["maps"], *(f"procedural:{g}" for g in gen.get("seeds", []))]
+    if st is not None and st.get("tuning"):
+        check_tuning_table(st["tuning"], groups, flown)
     try:  # choices are made on validation maps: no test map, no training maze, no generalisation map
         check_role(cfg.get("role", "test"), flown)
     except ValueError as err:
@@ -133,22 +132,17 @@ def check_config(cfg: dict) -> dict:
 def check_tuning_table(path: str, groups: dict, flown: list[str]) -> None:
     """``seed_table.tuning``: a JSON file with the ``"tuning"`` and ``"winner"`` blocks that names a winner for
     every row, and the fresh test maps among the maps flown (the tuned Table I has a ``"fresh"`` block)."""
+    from vertinav.eval.seed_table import check_tuning_block
     from vertinav.eval.splits import FRESH_TEST_MAPS
 
     try:
         data = json.loads(Path(path).read_text())
     except (OSError, ValueError) as err:
         raise SystemExit(f"evaluation config: seed_table.tuning={path}: not a readable JSON file ({err})") from None
-    if not isinstance(data, dict) or not {"tuning", "winner"} <= set(data):
-        raise SystemExit(f"evaluation config: seed_table.tuning={path} holds no 'tuning' and 'winner' blocks "
-                         "(python recipes/tables.py mode=tuning writes them)")
-    missing = sorted(set(groups) - set(data["winner"]))
-    if missing:
-        raise SystemExit(f"evaluation config: seed_table.tuning={path} names no winner for {', '.join(missing)}")
-    unflown = [m for m in FRESH_TEST_MAPS if m not in flown]
-    if unflown:
-        raise SystemExit(f"evaluation config: seed_table.tuning makes the tuned Table I, whose fresh test maps "
-                         f"{', '.join(unflown)} are not among the maps flown")
+    try:  # the tuned table's own rules (final_table checks them again on the rows flown)
+        check_tuning_block(data, groups, flown, FRESH_TEST_MAPS)
+    except ValueError as err:
+        raise SystemExit(f"evaluation config: seed_table.tuning={path}: {err}") from None
 
 
 def apply_quick(cfg: dict, given: set[str]) -> dict:

@@ -5,6 +5,7 @@ the winner's tuning runs themselves, byte for byte."""
 
 from __future__ import annotations
 
+import json
 from functools import lru_cache
 from pathlib import Path
 
@@ -196,3 +197,20 @@ def test_the_named_evaluation_flies_every_final_agent_and_writes_the_committed_t
     again = json.loads((tmp_path / "table1_seeds.json").read_text())
     committed = {k: v for k, v in table.items() if k != "protocol"}
     assert {k: v for k, v in again.items() if k != "protocol"} == committed
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda cfg, tuning: tuning["winner"].pop("proposed"), r"rows \['proposed'\] have no winner"),
+    (lambda cfg, tuning: cfg["maps"].remove("procedural:700002"), r"fresh maps not flown: \['procedural:700002'\]"),
+    (lambda cfg, tuning: tuning.pop("tuning"), "holds no 'tuning' and 'winner' blocks")])
+def test_a_tuned_table_that_final_table_would_refuse_is_refused_before_the_flights(tmp_path, change, message):
+    """recipes/evaluate.py's check_config applies final_table's rules (seed_table.check_tuning_block) to the
+    config's maps before anything flies."""
+    evaluate = load_script("recipes/evaluate.py")
+    cfg = evaluate.load_config(ROOT / "recipes" / "config" / "table1_seeds.yaml", [])
+    tuning = json.loads((ROOT / "docs" / "results" / "tuning.json").read_text())
+    change(cfg, tuning)
+    (tmp_path / "tuning.json").write_text(json.dumps(tuning))
+    cfg["seed_table"] = {**cfg["seed_table"], "tuning": str(tmp_path / "tuning.json")}
+    with pytest.raises(SystemExit, match=message):
+        evaluate.check_config(cfg)

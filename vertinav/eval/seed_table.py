@@ -271,6 +271,22 @@ def table_maps(table: Mapping) -> list[str]:
     return [k for k in table if k not in TABLE_KEYS]
 
 
+def check_tuning_block(tuning: Mapping, groups: Mapping[str, str], flown: Iterable[str],
+                       fresh_maps: Iterable[str]) -> None:
+    """The rules of a tuned Table I (:func:`final_table`), checkable before its flights: ``tuning`` has the
+    ``"tuning"`` and ``"winner"`` blocks, every row of ``groups`` has a winner and every fresh map is among the
+    maps ``flown``. A ValueError names what is missing."""
+    if not isinstance(tuning, Mapping) or not {"tuning", "winner"} <= set(tuning):
+        raise ValueError("the tuning block holds no 'tuning' and 'winner' blocks (python recipes/tables.py "
+                         "mode=tuning writes them)")
+    missing = sorted(set(groups) - set(tuning["winner"]))
+    if missing:
+        raise ValueError(f"rows {missing} have no winner in the tuning block (its rewards: {sorted(tuning['winner'])})")
+    fresh_maps, flown = list(fresh_maps), set(flown)
+    if not fresh_maps or set(fresh_maps) - flown:
+        raise ValueError(f"fresh maps not flown: {sorted(set(fresh_maps) - flown) or 'none given'}")
+
+
 def final_table(rows: Iterable[Mapping], groups: Mapping[str, str], tuning: Mapping, fresh_maps: Iterable[str],
                 random: str = "random", samples: int = 10000, boot_seed: int = 0, protocol: Mapping | None = None) -> dict:
     """The tuned Table I (docs/table1_protocol.md, "The table"): :func:`seed_table` of the rows on every map but
@@ -281,12 +297,7 @@ def final_table(rows: Iterable[Mapping], groups: Mapping[str, str], tuning: Mapp
     rows, fresh_maps = list(rows), list(dict.fromkeys(fresh_maps))
     if set(tuning) != {"tuning", "winner"}:
         raise ValueError(f"the tuning block has the keys {sorted(tuning)}, expected ['tuning', 'winner']")
-    missing = sorted(set(groups) - set(tuning["winner"]))
-    if missing:
-        raise ValueError(f"rows {missing} have no winner in the tuning block (its rewards: {sorted(tuning['winner'])})")
-    flown = {r["map"] for r in rows}
-    if not fresh_maps or set(fresh_maps) - flown:
-        raise ValueError(f"fresh maps not flown: {sorted(set(fresh_maps) - flown) or 'none given'}")
+    check_tuning_block(tuning, groups, {r["map"] for r in rows}, fresh_maps)
     test = [r for r in rows if r["map"] not in fresh_maps]
     if not test:
         raise ValueError("no trials on maps other than the fresh ones")
