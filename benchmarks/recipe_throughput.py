@@ -9,7 +9,8 @@ machine slows all alike. A run's rate is its frames over the seconds the recipe 
 collection and learning (the ``frames_per_s`` it logs over the whole run; its closing ``done: ...
 collect Xs, learn Ys`` line where that log is missing), so Ray's start-up is left out. Without
 ``--variant`` it compares the recipe's local collector with one Ray collector, with and without
-prefetching (docs/scale-out.md, "Collecting while the learner learns"). ``--against REV`` runs the
+prefetching, and with the local prefetching collector (docs/scale-out.md, "Collecting while the learner
+learns"; docs/training.md, "Collection beside learning"). ``--against REV`` runs the
 recipe of the git revision ``REV`` (a temporary ``git worktree``, its own default config) as the first
 variant, named after it, in the same alternating rounds; every variant must take as many gradient steps
 a frame as the first, or it stops before printing a ratio. Last line:
@@ -37,6 +38,7 @@ DEFAULT_VARIANTS = {
     "local": "threads=2",
     "ray": "collector.backend=ray collector.num_collectors=1 threads=1",
     "ray_prefetch": "collector.backend=ray collector.num_collectors=1 collector.prefetch=true threads=1",
+    "local_prefetch": "collector.prefetch=true threads=1",
 }
 DONE = re.compile(r"done: (\d+) frames, (\d+) updates.*collect ([\d.]+)s, learn ([\d.]+)s")
 

@@ -13,9 +13,16 @@ from vertinav.policy import file_sha256
 ROOT = Path(__file__).resolve().parents[2]
 TABLE = ROOT / "docs" / "results" / "sim_to_real.json"
 TRIALS = ROOT / "studies" / "data" / "sim_to_real" / "trials.csv"
+# the agents trained with DepthNoise (studies/config/fast_depth_noise.yaml) and their retention against TABLE's
+RANDOMISED = ROOT / "docs" / "results" / "sim_to_real_randomised.json"
+RANDOMISED_TRIALS = ROOT / "studies" / "data" / "sim_to_real_randomised" / "trials.csv"
+RETENTION = ROOT / "docs" / "results" / "retention.json"
 
 
-def test_the_committed_table_is_rebuilt_from_the_kept_trials():
+@pytest.mark.parametrize("table_file, trials_file", [(TABLE, TRIALS), (RANDOMISED, RANDOMISED_TRIALS)],
+                         ids=["clean", "randomised"])
+def test_the_committed_table_is_rebuilt_from_the_kept_trials(table_file, trials_file):
+    TABLE, TRIALS = table_file, trials_file
     committed = json.loads(TABLE.read_text())
     proto = committed.pop("protocol")
     rows = read_trials([TRIALS])
@@ -45,3 +52,44 @@ def test_sitl_with_exact_depth_flies_the_protocols_trial():
     assert proto["end"] == sitl["end"] == "time cap" and proto["travel_distance"] > 5.0
     assert sitl["travel_distance"] == pytest.approx(proto["travel_distance"], abs=0.1)
     assert sitl["policy_sha256"] == proto["policy_sha256"] == file_sha256(agent)
+
+
+def test_the_randomised_agents_trained_with_depth_noise_on_the_fast_recipe():
+    """Each randomised agent's stored config is the fast recipe with DepthNoise on (a null there, as a mapping
+    merged into null on the command line once gave, would be a clean-trained agent)."""
+    import yaml
+
+    from vertinav.policy import load_checkpoint
+    from vertinav.training.config import compose_recipe
+
+    from omegaconf import OmegaConf
+
+    recipe = OmegaConf.to_container(compose_recipe("fast_depth_noise", extra_dir=ROOT / "studies" / "config"),
+                                    resolve=True)
+    agents = json.loads(RANDOMISED.read_text())["protocol"]["agents"]
+    assert len(agents) >= 3
+    for i, path in enumerate(agents):
+        cfg = load_checkpoint(ROOT / path)["config"]
+        cfg = yaml.safe_load(cfg) if isinstance(cfg, str) else cfg
+        assert cfg["env"]["depth_noise"] == {"scale_error": 0.15}, path
+        for key in ("env", "network", "loss", "optim", "collector", "buffer"):
+            got, want = dict(cfg[key]), dict(recipe[key])
+            for k in ("backend", "num_collectors") if key == "collector" else ():
+                got.pop(k, None), want.pop(k, None)  # one Ray collector or one local process: the same weights
+            assert got == want, (path, key)
+        assert cfg["seed"] == i
+
+
+def test_the_retention_table_is_rebuilt_from_the_two_sim_to_real_tables():
+    import retention
+
+    committed = json.loads(RETENTION.read_text())
+    proto = committed.pop("protocol")
+    assert (proto["clean"], proto["randomised"]) == ("docs/results/sim_to_real.json",
+                                                   "docs/results/sim_to_real_randomised.json")
+    again = retention.compare(json.loads(TABLE.read_text()), json.loads(RANDOMISED.read_text()))
+    assert again == committed
+    for where in ("map_a", "map_b", "map_c", "all"):
+        for cond in retention.CONDITIONS:
+            e = committed[where][cond]["td"]
+            assert e["ci95"][0] <= e["ratio"] <= e["ci95"][1]
