@@ -98,3 +98,21 @@ def test_the_recipe_trains_the_reading_the_validation_table_chose():
     stage.optim.updates_per_batch = 4
     stage.name = recipe.name
     assert recipe == stage and recipe.env.sim.terminate_on_lidar is False
+
+
+@pytest.mark.parametrize("config_name, change", [
+    ("fast_depth_noise", ["env.depth_noise={scale_error: 0.15}"]),
+    ("fast_utd025", ["optim.updates_per_batch=4"])])
+def test_a_fast_learner_study_is_the_fast_recipe_with_one_change(config_name, change):
+    """studies/config/fast_depth_noise.yaml and fast_utd025.yaml: recipes/config/fast.yaml with one setting changed
+    (and their own name and run folder)."""
+    study = OmegaConf.to_container(compose_study(config_name), resolve=True)
+    fast = OmegaConf.to_container(compose_recipe("fast"), resolve=True)
+    base = OmegaConf.create(fast)
+    for item in change:
+        key, _, value = item.partition("=")
+        OmegaConf.update(base, key, yaml.safe_load(value), merge=False)
+    want = OmegaConf.to_container(base)
+    want["name"] = f"d3qn_{config_name}"
+    want["run_dir"] = f"runs/d3qn_{config_name}"  # the recipe's run_dir follows its name
+    assert study == want
