@@ -347,6 +347,14 @@ ABLATIONS = {
         ["utd4.csv", "in12p4.csv"], [], ("in12p4", "utd4"), {
             "travel_distance": ["| all maps | 1.08 | 7 and 10 seeds | 0.79-1.41 |"],
             "abs_net_progress": ["| all maps | 1.12 | 7 and 10 seeds | 0.82-1.47 |"]}),
+    "the fast learner's ten seeds (seeds 7-9: the tuned Table I's, flown on the validation maps) against the "
+    "default recipe's ten (0.25): 7 over the ten-seed check's 40.5 m": (
+        ["utd4.csv", "in12p4.csv", *(f"../tuning/proposed_fast_s{s}.csv" for s in (7, 8, 9))],
+        [a for s in (7, 8, 9) for a in ("--alias", f"proposed_fast_s{s}=in12p4_s{s}")], ("in12p4", "utd4"), {
+            "travel_distance": ["| all maps | 1.06 | 10 and 10 seeds | 0.83-1.33 |"],
+            "abs_net_progress": ["| all maps | in12p4 | s0 93.1, s1 81.5, s2 102.4, s3 32.1, s4 130.1, s5 81.9, "
+                                 "s6 70.9, s7 81.2, s8 39.1, s9 27.2 | 73.9 |",
+                                 "| all maps | 0.98 | 10 and 10 seeds | 0.71-1.30 |"]}),
     "the fast learner's seven seeds against the same learner's ten with the stride2 convolutions": (
         ["in12.csv", "in12p4.csv"], [], ("in12p4", "in12"), {
             "travel_distance": ["| all maps | 1.10 | 7 and 10 seeds | 0.80-1.42 |"],
