@@ -95,21 +95,22 @@ def _train(run_dir, *extra):
     return load_checkpoint(Path(run_dir) / "checkpoint.pt")
 
 
-def test_the_recipe_with_local_prefetch_gives_the_same_weights_for_the_same_seed(tmp_path):
+def test_the_recipe_with_local_prefetch_gives_the_same_weights_for_the_same_seed_as_one_ray_collector(tmp_path):
+    """The same seed twice: the same weights; and (with Ray installed, as in CI) the weights of
+    collector.backend=ray collector.num_collectors=1 collector.prefetch=true, bit for bit: the fast recipe's
+    collection without Ray."""
     a, b = _train(tmp_path / "a"), _train(tmp_path / "b")
-    assert a["counters"]["frames"] == 128 and a["counters"]["updates"] == 7  # batches ending at 32, 48, .., 128 frames, 1 each
+    assert a["counters"]["frames"] == 128 and a["counters"]["updates"] == 7  # batches ending at 32, 48, .., 128
     assert a["env"] is None and a["collector"] is None  # the drones live in the collector process
-    assert a["model"].keys() == b["model"].keys()
-    for k in a["model"]:
-        assert torch.equal(a["model"][k], b["model"][k]), k
-
-
-def test_the_recipe_with_local_prefetch_learns_the_weights_of_one_ray_collector_a_batch_ahead(tmp_path):
-    """The fast recipe's collection without Ray: the same seed gives the weights of collector.backend=ray
-    collector.num_collectors=1 collector.prefetch=true, bit for bit."""
-    pytest.importorskip("ray", reason="the comparison needs Ray: pip install -e '.[ray]' (CI installs it)")
-    local = _train(tmp_path / "local")
-    remote = _train(tmp_path / "ray", "collector.backend=ray", "collector.num_collectors=1")
-    assert remote["counters"] == local["counters"]
-    for k in local["model"]:
-        assert torch.equal(local["model"][k], remote["model"][k]), k
+    runs = {"again": b}
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        runs["ray"] = _train(tmp_path / "ray", "collector.backend=ray", "collector.num_collectors=1")
+    for name, other in runs.items():
+        assert other["counters"] == a["counters"], name
+        assert other["model"].keys() == a["model"].keys(), name
+        for k in a["model"]:
+            assert torch.equal(a["model"][k], other["model"][k]), (name, k)
