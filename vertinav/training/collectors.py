@@ -179,14 +179,15 @@ def in_other_process(collector_cfg) -> bool:
 def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_random: int, seed, keys):
     """One collector process one batch ahead (:class:`LocalPrefetchCollector`), with the arguments and seeds of
     the Ray collector with one remote collector, so the two give the same batches."""
-    from vertinav.training.local_prefetch import LocalPrefetchCollector, seeded_env_fn
+    from vertinav.training.local_prefetch import LocalPrefetchCollector
 
     kwargs = {"frames_per_batch": int(c["frames_per_batch"]), "init_random_frames": init_random, "device": "cpu",
               "max_frames_per_traj": -1, "reset_at_each_iter": False, "split_trajs": False,
               "auto_register_policy_transforms": False,
               "postproc": _consolidate if keys is None else
               functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k for k in keys])}
-    return LocalPrefetchCollector(seeded_env_fn(make_env_fn, seed), policy, total_frames=total,
+    env_fn = make_env_fn if seed is None else _seeded_env_fn(make_env_fn, int(seed), 0, 0)  # as Ray's first
+    return LocalPrefetchCollector(env_fn, policy, total_frames=total,
                                   collector_kwargs=kwargs, weight_update_interval=int(c["weight_update_interval"]))
 
 
@@ -221,9 +222,7 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
     # consecutive env seeds, as TorchRL's chained set_seed gives them: collector i's drone j gets
     # seed + i * drones + j (a batched env seeds drone j with its seed + j), no two drones alike
     drones = _drones_per_env(cfg)
-    env_fns = [make_env_fn if seed is None else
-               functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003 * (i + 1), int(seed) + i * drones)
-               for i in range(k)]
+    env_fns = [make_env_fn if seed is None else _seeded_env_fn(make_env_fn, int(seed), i, drones) for i in range(k)]
     options = {
         "frames_per_batch": int(c["frames_per_batch"]), "total_frames": total, "init_random_frames": init_random,
         "device": "cpu",
@@ -254,6 +253,12 @@ def _drones_per_env(cfg) -> int:
     select = (lambda key: OmegaConf.select(cfg, key)) if isinstance(cfg, DictConfig) else \
         (lambda key: cfg.get("env", {}).get(key.split(".")[1]))
     return max(1, int(select("env.num_envs") or 1)) * max(1, int(select("env.num_workers") or 1))
+
+
+def _seeded_env_fn(make_env_fn, seed: int, index: int, drones: int):
+    """Collector ``index``'s env constructor: its torch generator seeded with ``seed + 1000003 * (index + 1)``,
+    its drones with ``seed + index * drones`` onwards (``drones``: the drones of one collector's env)."""
+    return functools.partial(_seeded_env, make_env_fn, seed + 1000003 * (index + 1), seed + index * drones)
 
 
 def _seeded_env(make_env_fn, torch_seed: int, env_seed: int):

@@ -10,7 +10,7 @@ same fixed weight lag. The process serves its requests in the order they were se
 ``update_policy_weights_()`` (after learning from batch k) is sent after the request for batch k+1 and before
 the request for batch k+2: batch k+2 is collected with the weights learnt from batches 0..k, every batch with
 the weights of one batch earlier than without prefetching (batches 0 and 1 with the initial ones). The process's
-env and torch generator are seeded as the Ray collector's (``collectors._seeded_env``), its ``Collector`` takes
+env and torch generator are seeded as the Ray collector's (``make_collector`` passes such an env constructor), its ``Collector`` takes
 the Ray collector's arguments, so the same seed gives the same batches, and the same weights, as
 ``collector.backend=ray`` with one collector (``tests/test_local_prefetch.py``).
 
@@ -21,7 +21,6 @@ background thread, at a point that depends on timing: the same seed would not gi
 
 from __future__ import annotations
 
-import functools
 import multiprocessing
 import pickle
 import queue
@@ -188,12 +187,3 @@ def _cpu_copy(policy):
     import copy
 
     return copy.deepcopy(policy).cpu()
-
-
-def seeded_env_fn(make_env_fn: Callable, seed: int | None) -> Callable:
-    """The child's env constructor, seeded as the Ray collector's first (``collectors._seeded_env``)."""
-    from vertinav.training.collectors import _seeded_env
-
-    if seed is None:
-        return make_env_fn
-    return functools.partial(_seeded_env, make_env_fn, int(seed) + 1000003, int(seed))
