@@ -11,7 +11,7 @@ config=$1 seed=$2 out=${3:-studies/data/candidates}
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
 name=${config}_s$seed
 run=$PWD/runs/candidates/$name
-mkdir -p "$out/logs"
+mkdir -p "$out/logs" "$(dirname "$run")"
 echo "$(date -u +%FT%TZ) start $name"
 /usr/bin/time -v -o "$run.time.txt" python recipes/d3qn.py --config-dir studies/config --config-name "$config" \
     seed="$seed" name="$name" run_dir="$run"
