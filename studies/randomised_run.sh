@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One randomised-training run of the sim-to-real study (docs/deploy.md, "Randomisation that survives it"):
 #   bash studies/randomised_run.sh CONFIG SEED [OUT]
-# trains runs/randomised/<CONFIG>_s<SEED> from studies/config/<CONFIG>.yaml (resumes it when its checkpoint is
+# trains runs/randomised/<CONFIG>_s<SEED> from the recipe <CONFIG> (recipes/config or studies/config) (resumes it when its checkpoint is
 # there), exports it to checkpoints/randomised/<CONFIG>_s<SEED>.pt and flies the validation protocol into
 # OUT/<CONFIG>_s<SEED>.csv (OUT defaults to studies/data/randomised). Run it from the repository root with the
 # venv active; TRAIN_TREE=DIR trains with the code of another checkout (a worktree pinned at a commit).

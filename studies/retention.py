@@ -9,7 +9,8 @@ is the ratio of its agents' means, as the sim-to-real table's ratios are. Per ma
 agent's mean over the maps' trials), for ``sitl_noise`` and ``sitl_lag``: each group's retention, and the
 randomised group's over the clean group's with a 95 % bootstrap interval that resamples the agents of each group
 on their own (unpaired: the groups are other runs; within a group an agent's conditions stay together), 10,000
-resamples. ``keeps_90`` says whether the randomised group's retention is at least 0.9 in every row.
+resamples; beside them each group's mean TD under the protocol and under the condition (a group that flies less
+far under the protocol can keep more of it). ``keeps_90`` says whether the randomised group's retention is at least 0.9 in every row.
 """
 
 from __future__ import annotations
@@ -63,6 +64,9 @@ def compare(clean: dict, randomised: dict, samples: int = SAMPLES, seed: int = 0
                 ci = bootstrap((c, r), stat, paired=False, vectorized=True, axis=-1, n_resamples=samples,
                                method="percentile", random_state=np.random.default_rng(seed)).confidence_interval
                 entry[key] = {"clean": _retention(c), "randomised": _retention(r), "ratio": float(ratio),
+                              # the agents' mean figures (m): under the protocol, then under the condition
+                              "clean_m": [float(c[1].mean()), float(c[0].mean())],
+                              "randomised_m": [float(r[1].mean()), float(r[0].mean())],
                               "ci95": [float(ci.low), float(ci.high)],
                               "clean_agents": (c[0] / c[1]).tolist(), "randomised_agents": (r[0] / r[1]).tolist()}
             out[where][cond] = entry
@@ -71,14 +75,16 @@ def compare(clean: dict, randomised: dict, samples: int = SAMPLES, seed: int = 0
 
 
 def render(t: dict) -> str:
-    lines = ["| maps | condition | TD retention, clean | TD retention, randomised | randomised / clean [95 %] "
-             "| net-progress retention, clean | randomised | randomised / clean [95 %] |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| maps | condition | TD (m), clean: protocol -> condition | randomised | TD retention, clean "
+             "| randomised | randomised / clean [95 %] | net-progress retention, clean | randomised "
+             "| randomised / clean [95 %] |", "|---|---|---|---|---|---|---|---|---|---|"]
     for where, entry in t.items():
         if where in ("keeps_90", "protocol"):
             continue
         for cond, e in entry.items():
-            cells = []
+            td = e["td"]
+            cells = [f"{td['clean_m'][0]:.1f} -> {td['clean_m'][1]:.1f}",
+                     f"{td['randomised_m'][0]:.1f} -> {td['randomised_m'][1]:.1f}"]
             for key in METRICS:
                 x = e[key]
                 cells += [f"{x['clean']:.2f}", f"{x['randomised']:.2f}",

@@ -17,7 +17,7 @@ from vertinav.training.config import (ConfigError, OptimConfig, TrainConfig, che
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDIES = ROOT / "studies" / "config"
-RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update", "fast"]
+RECIPE_NAMES = ["d3qn", "baseline", "smoke", "no_shift", "stacked", "hard_update", "fast", "fast_depth_noise"]
 
 
 def compose_recipe(name="smoke", overrides=()):

@@ -104,7 +104,7 @@ def test_the_recipe_trains_the_reading_the_validation_table_chose():
     ("fast_depth_noise", ["env.depth_noise={scale_error: 0.15}"]),
     ("fast_utd025", ["optim.updates_per_batch=4"])])
 def test_a_fast_learner_study_is_the_fast_recipe_with_one_change(config_name, change):
-    """studies/config/fast_depth_noise.yaml and fast_utd025.yaml: recipes/config/fast.yaml with one setting changed
+    """recipes/config/fast_depth_noise.yaml and studies/config/fast_utd025.yaml: fast.yaml with one setting changed
     (and their own name and run folder)."""
     study = OmegaConf.to_container(compose_study(config_name), resolve=True)
     fast = OmegaConf.to_container(compose_recipe("fast"), resolve=True)

@@ -13,7 +13,7 @@ from vertinav.policy import file_sha256
 ROOT = Path(__file__).resolve().parents[2]
 TABLE = ROOT / "docs" / "results" / "sim_to_real.json"
 TRIALS = ROOT / "studies" / "data" / "sim_to_real" / "trials.csv"
-# the agents trained with DepthNoise (studies/config/fast_depth_noise.yaml) and their retention against TABLE's
+# the agents trained with DepthNoise (recipes/config/fast_depth_noise.yaml) and their retention against TABLE's
 RANDOMISED = ROOT / "docs" / "results" / "sim_to_real_randomised.json"
 RANDOMISED_TRIALS = ROOT / "studies" / "data" / "sim_to_real_randomised" / "trials.csv"
 RETENTION = ROOT / "docs" / "results" / "retention.json"
@@ -64,7 +64,7 @@ def test_the_randomised_agents_trained_with_depth_noise_on_the_fast_recipe():
 
     from omegaconf import OmegaConf
 
-    recipe = OmegaConf.to_container(compose_recipe("fast_depth_noise", extra_dir=ROOT / "studies" / "config"),
+    recipe = OmegaConf.to_container(compose_recipe("fast_depth_noise"),
                                     resolve=True)
     agents = json.loads(RANDOMISED.read_text())["protocol"]["agents"]
     assert len(agents) >= 3
