@@ -355,6 +355,13 @@ ABLATIONS = {
             "abs_net_progress": ["| all maps | in12p4 | s0 93.1, s1 81.5, s2 102.4, s3 32.1, s4 130.1, s5 81.9, "
                                  "s6 70.9, s7 81.2, s8 39.1, s9 27.2 | 73.9 |",
                                  "| all maps | 0.98 | 10 and 10 seeds | 0.71-1.30 |"]}),
+    "the fast learner at 0.25 (studies/config/fast_utd025.yaml), ten seeds against the default recipe's ten (0.25): "
+    "8 over the ten-seed check's 40.5 m": (
+        ["utd4.csv", *(f"../candidates/fast_utd025_s{s}.csv" for s in range(10))], [], ("fast_utd025", "utd4"), {
+            "travel_distance": ["| all maps | 0.94 | 10 and 10 seeds | 0.74-1.19 |"],
+            "abs_net_progress": ["| all maps | fast_utd025 | s0 75.9, s1 24.2, s2 8.1, s3 113.3, s4 74.3, s5 61.8, "
+                                 "s6 55.5, s7 82.1, s8 99.4, s9 46.2 | 64.1 |",
+                                 "| all maps | 0.85 | 10 and 10 seeds | 0.58-1.16 |"]}),
     "the fast learner's seven seeds against the same learner's ten with the stride2 convolutions": (
         ["in12.csv", "in12p4.csv"], [], ("in12p4", "in12"), {
             "travel_distance": ["| all maps | 1.10 | 7 and 10 seeds | 0.80-1.42 |"],
