@@ -114,3 +114,19 @@ def test_the_recipe_with_local_prefetch_gives_the_same_weights_for_the_same_seed
         assert other["model"].keys() == a["model"].keys(), name
         for k in a["model"]:
             assert torch.equal(a["model"][k], other["model"][k]), (name, k)
+
+
+def test_a_run_that_stops_with_a_batch_in_flight_ends_its_collector_process():
+    """The recipe breaks out of its loop on Ctrl-C while the next batch is being collected: shutdown takes that
+    batch off the pipe, and the child ends on its close request, not at the terminate fallback."""
+    import time
+
+    cfg = smoke_cfg(backend="local", **CFG)
+    make_env, _, _, policy = build(cfg)
+    collector = make_collector(cfg, make_env, policy, seed=0)
+    for _ in collector:
+        break  # batch 1 is in flight
+    t0 = time.perf_counter()
+    collector.shutdown()
+    assert not collector._proc.is_alive() and collector._proc.exitcode == 0
+    assert time.perf_counter() - t0 < 25.0

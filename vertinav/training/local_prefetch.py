@@ -164,8 +164,11 @@ class LocalPrefetchCollector:
         """Ends the child (a batch in flight is dropped; a resumed run asks anew)."""
         if self._proc.is_alive():
             try:
+                if self._pending and self._conn.poll(_START_TIMEOUT_S):  # the child may be writing it: take it
+                    self._conn.recv_bytes()
+                self._pending = False
                 _send(self._conn, ("close", None))
-            except (BrokenPipeError, OSError):
+            except (BrokenPipeError, EOFError, OSError):
                 pass
             self._proc.join(timeout=30)
             if self._proc.is_alive():
