@@ -98,7 +98,7 @@ def train(cfg: DictConfig, stop: StopRequest, run: RunDir, ckpt: dict | None):
     remote = in_other_process(cfg.collector)
     collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
                                frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
-                               policy_device=device, keys=READ_KEYS)
+                               policy_device=device, keys=READ_KEYS, prefetch_state=state.prefetch_state())
     logger = make_logger(cfg.logger, run.path)
     evaluate = GreedyEvaluation(cfg, env, net, actor, device, seed) if cfg.logger.eval_interval else None
     state.resume_rollout(collector, policy, device, remote)  # the drones, the collector, then the RNG states
@@ -141,9 +141,9 @@ def train(cfg: DictConfig, stop: StopRequest, run: RunDir, ckpt: dict | None):
                 saving.saved()
             if stop.requested:
                 break
-    finally:
+    finally:  # the collector's processes and actors end with the run, on any exit
         progress.close()
-    collector.shutdown()
+        collector.shutdown()
     print(last_line(stop.requested, counters, clock, run.checkpoint))
     return counters
 

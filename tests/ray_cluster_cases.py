@@ -47,6 +47,7 @@ SMOKE_FRAMES = 320
 def smoke_cfg(**collector):
     """The smoke recipe as a plain config, with collector keys set."""
     cfg = compose_recipe("smoke", resolve=True)
+    collector.setdefault("prefetch", False)  # the default learner's local prefetch: only where a test asks for it
     cfg.collector.merge_with(collector)
     return cfg
 

@@ -56,9 +56,35 @@ NOT_THE_RECIPES = {
 }
 
 
-def _recipe() -> dict:
+def _recipe(*overrides) -> dict:
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
-        return OmegaConf.to_container(compose("d3qn"), resolve=True)
+        return OmegaConf.to_container(compose("d3qn", overrides=list(overrides)), resolve=True)
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in tree.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+# the keys a learner (recipes/config/learner/) sets: the network's input and convolutions, what computes the loss,
+# where the drones step, and the learner's torch threads
+LEARNER_KEYS = {"threads", "env.image.size", "network.geometry", "network.channels", "network.hidden", "loss.impl",
+                "collector.prefetch"}
+
+
+def test_every_learner_sets_the_same_keys_and_only_those():
+    """A learner is one choice of the same keys: switching it changes nothing else of a recipe."""
+    import yaml
+
+    files = sorted((ROOT / "recipes" / "config" / "learner").glob("*.yaml"))
+    assert [p.stem for p in files] == config.learners() and {"fast", "conv24"} <= set(config.learners())
+    for path in files:
+        assert path.read_text().startswith("# @package _global_"), path
+        assert set(_flat(yaml.safe_load(path.read_text()))) == LEARNER_KEYS, path
+    fast, conv24 = _flat(_recipe()), _flat(_recipe("learner=conv24"))
+    assert {k for k in fast if fast[k] != conv24[k]} == LEARNER_KEYS
 
 
 def _get(tree: dict, key: str):
@@ -109,8 +135,10 @@ def test_the_schema_defaults_are_the_modules_defaults():
 
 
 def test_the_recipe_is_the_modules_defaults():
-    """The recipe sets what the library does by default: a module built without arguments is the recipe's."""
-    recipe = _recipe()
+    """The recipe sets what the library does by default: a module built without arguments is the recipe's, with
+    the learner the schema defaults to (``conv24``: a checkpoint from before a learner key existed reads as it);
+    the default learner sets its keys itself (test_every_learner_sets_the_same_keys_and_only_those)."""
+    recipe = _recipe("learner=conv24")
     checked = []
     for section, callables in CONFIGURED.items():
         values = _get(recipe, section)

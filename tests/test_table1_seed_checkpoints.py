@@ -23,8 +23,9 @@ STUDIES = ROOT / "studies" / "config"
 FILES = sorted(KEPT.glob("*.pt"))
 
 
-# the protocol's sweep trains every row at UTD 0.5, the recipe's ratio when the runs were made (studies/table1_v1/protocol.md)
-PROTOCOL_OVERRIDES = ["optim.updates_per_batch=8"]
+# the protocol's sweep trains every row with the conv24 learner at UTD 0.5, the recipe's when the runs were made
+# (studies/table1_v1/protocol.md)
+PROTOCOL_OVERRIDES = ["learner=conv24", "optim.updates_per_batch=8"]
 
 
 def row_recipe(row: str, seed: int) -> dict:

@@ -51,6 +51,18 @@ def test_the_fast_recipe_is_the_trained_command():
     assert fast == trained
 
 
+def test_the_default_recipe_is_the_candidate_its_ten_kept_seeds_trained():
+    """recipes/config/d3qn.yaml is studies/config/fast_utd025.yaml but for its name: the ten kept seeds of
+    studies/data/candidates/ are the default recipe's (docs/results/ablations.md, "The fast learner at 0.25")."""
+    default = OmegaConf.to_container(training_config.compose_recipe("d3qn"), resolve=True)
+    candidate = OmegaConf.to_container(training_config.compose_recipe("fast_utd025", extra_dir=STUDIES), resolve=True)
+    assert candidate.pop("name") == "d3qn_fast_utd025" and default.pop("name") == "d3qn_proposed"
+    assert candidate.pop("run_dir") == "runs/d3qn_fast_utd025" and default.pop("run_dir") == "runs/d3qn_proposed"
+    assert default == candidate
+    assert (default["network"]["geometry"], default["optim"]["updates_per_batch"], default["collector"]["prefetch"]) \
+        == ("patch4", 4, True)
+
+
 @pytest.mark.parametrize("name", ["combined", "combined_cam64", "baseline_cam64"])
 def test_the_studies_recipes_compose_on_the_schema(name):
     """--config-dir studies/config: the studies' recipes extend d3qn / baseline and get the same checks."""
@@ -190,14 +202,14 @@ def test_only_resumable_keys_may_change_on_resume():
 def test_a_run_from_before_a_key_existed_resumes_at_its_default():
     """A saved config without keys the schema added later (with defaults of their own) still resumes,
     unless the new config sets one of them to something else."""
-    now = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
-    old = OmegaConf.to_container(compose_recipe("smoke"), resolve=True)
+    now = OmegaConf.to_container(compose_recipe("smoke", ["learner=conv24"]), resolve=True)  # stride2: the default
+    old = OmegaConf.to_container(compose_recipe("smoke", ["learner=conv24"]), resolve=True)
     del old["augment"], old["network"]["norm"], old["network"]["geometry"], old["optim"]["reset_interval"]
     del old["optim"]["reset_shrink"]
     for key in ("backend", "num_collectors", "sync"):
         del old["collector"][key]
     assert training_differences(old, now) == []
-    normed = OmegaConf.to_container(compose_recipe("smoke", ["network.norm=layer"]), resolve=True)
+    normed = OmegaConf.to_container(compose_recipe("smoke", ["learner=conv24", "network.norm=layer"]), resolve=True)
     assert training_differences(old, normed) == ["network.norm: 'none' -> 'layer'"]
     del old["optim"]["lr"]  # a key with no default of its own stays a difference
     assert training_differences(old, now) == ["optim.lr: <unset> -> 0.00025"]

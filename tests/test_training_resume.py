@@ -105,6 +105,17 @@ def _wait_for_checkpoint(run_dir, proc, at_least: int = 1, timeout=240):
     pytest.fail("no checkpoint in time")
 
 
+def test_resuming_the_in_process_collector_is_exact(tmp_path):
+    """learner=conv24 (collector.prefetch=false): the checkpoint holds the drones itself."""
+    ref, run = tmp_path / "reference", tmp_path / "resumed"
+    assert train(ref, *EXACT, "learner=conv24")["frames"] == 192
+    assert load_checkpoint(ref / "checkpoint.pt")["env"] is not None
+    assert train(run, *EXACT[1:], "collector.total_frames=96", "learner=conv24")["frames"] == 96
+    assert train(run, *EXACT, "learner=conv24")["frames"] == 192
+    assert_same_weights(ref, run)
+    assert_same_logs(ref, run)
+
+
 def test_kill_9_at_random_points_then_resume_is_bit_for_bit(reference, tmp_path):
     rng = random.Random(20240611)
     seen = []
@@ -289,6 +300,7 @@ def test_fine_tuning_from_a_slim_policy_file(tmp_path):
     policy_file = ROOT / "checkpoints" / "d3qn_proposed.pt"
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base="1.3"):
         cfg = compose("d3qn", overrides=[f"run_dir={tmp_path}", f"checkpoint.init_from={policy_file}",
+                                         "learner=conv24",  # the committed agent's network
                                          "env.image.size=null",  # the committed agent sees the camera's 36 x 48
                                          "collector.total_frames=16", "collector.init_random_frames=32",
                                          "buffer.size=100", "logger.eval_interval=0", "checkpoint.snapshots=false"])
@@ -323,11 +335,14 @@ def test_checkpoints_come_by_wall_time_as_well_as_by_frames(tmp_path, monkeypatc
 # the keys of a training checkpoint of format vertinav-d3qn-1: a key added, dropped or renamed is a new format
 # (bump vertinav.policy.FORMAT and keep reading this one)
 CHECKPOINT_KEYS = {"format", "config", "model", "loss", "exploration", "optimizer", "target_updater", "counters", "rng",
-                   "env", "collector", "n_step", "window", "buffer", "maps"}
+                   "env", "collector", "prefetch", "n_step", "window", "buffer", "maps"}
 
 
 def test_a_training_checkpoint_keeps_the_keys_of_its_format(reference):
     ckpt = load_checkpoint(reference / "checkpoint.pt")
     assert ckpt["format"] == "vertinav-d3qn-1" and set(ckpt) == CHECKPOINT_KEYS
     assert set(ckpt["counters"]) == set(checkpoint.COUNTERS) and ckpt["buffer"]["dir"]
-    assert set(ckpt["window"]) >= {"return", "td", "loss"} and ckpt["env"] is not None
+    assert set(ckpt["window"]) >= {"return", "td", "loss"}
+    # the default learner's drones step in the collector process: their state is its part, with the batch in flight
+    assert ckpt["env"] is None and ckpt["collector"] is None and set(ckpt["prefetch"]) == {"held", "process"}
+    assert set(ckpt["prefetch"]["process"]) == {"env", "collector", "rng"} and ckpt["prefetch"]["held"] is not None

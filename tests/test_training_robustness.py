@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import errno
+import io
 import json
 import os
 import shutil
@@ -37,9 +38,11 @@ from script_loader import load_script
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "recipes" / "d3qn.py"
 RECIPE = load_script("recipes/d3qn.py")
-# 32 frames of two drones, learning from frame 16 (Adam has state), a checkpoint every 16 frames, 3-step returns
+# 32 frames of two drones, learning from frame 16 (Adam has state), a checkpoint every 16 frames, 3-step returns;
+# the collector in this process, whose drones the checkpoint holds itself (the prefetching collector's: PREFETCH)
 TINY = ["collector.total_frames=32", "collector.init_random_frames=16", "logger.eval_interval=0",
-        "logger.log_interval=16", "checkpoint.interval=16", "checkpoint.snapshots=false"]
+        "logger.log_interval=16", "checkpoint.interval=16", "checkpoint.snapshots=false", "learner=conv24"]
+PREFETCH = TINY[:-1]  # the default learner: its drones step in a collector process a batch ahead
 
 
 def train(run_dir, *overrides):
@@ -292,6 +295,49 @@ def test_a_resealed_checkpoint_that_does_not_fit_is_refused_naming_the_key(base_
     assert (run / "checkpoint.pt").read_bytes() == before  # nothing trained, nothing written
 
 
+@pytest.fixture(scope="module")
+def prefetch_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("prefetch") / "run"
+    assert train(run_dir, *PREFETCH)["updates"] > 0
+    ckpt = load_checkpoint(run_dir / "checkpoint.pt")
+    assert ckpt["env"] is None and ckpt["prefetch"]["held"] is not None and ckpt["prefetch"]["process"]["env"]
+    return run_dir
+
+
+def _drop_a_process_drone(ckpt):
+    ckpt["prefetch"]["process"]["env"]["sims"] = ckpt["prefetch"]["process"]["env"]["sims"][:1]
+
+
+PREFETCH_RESEALED = {
+    "a batch in flight of text": (_set("prefetch.held", "batch"), r"prefetch.held: a str \('batch'\) where this run "
+                                                                  r"needs a tensordict"),
+    "a collector process without its RNG": (lambda c: c["prefetch"]["process"].pop("rng"),
+                                            r"prefetch.process: not a collector process's drones"),
+    "a collector process's drone dropped": (_drop_a_process_drone, r"env.sims: 1 entries where this run flies 2"),
+    "a collector process's drone shrunk": (_set("prefetch.process.env.sims.0.mujoco", lambda t: t[:-4]),
+                                           r"env.sims\[0\].mujoco: a float64 tensor of shape \(56,\)"),
+    "an n-step window of another length": (_set("n_step.batch_size", [2, 7]), r"n_step.batch_size: \[2, 7\]"),
+}
+
+
+@pytest.mark.parametrize("case", list(PREFETCH_RESEALED))
+def test_a_resealed_prefetch_checkpoint_that_does_not_fit_is_refused_naming_the_key(prefetch_run, tmp_path, case):
+    """The local prefetching collector's part of a checkpoint (the batch in flight, the process's drones and RNG
+    states) is checked as the rest: in this process, or in the collector process before it steps, one line."""
+    edit, match = PREFETCH_RESEALED[case]
+    run = copy_run(prefetch_run, tmp_path)
+    before = reseal(run, edit)
+    with pytest.raises(CheckpointError, match=match) as err:
+        train(run, *PREFETCH, "collector.total_frames=48")
+    assert str(err.value).startswith(f"checkpoint {run / 'checkpoint.pt'}: ") and "\n" not in str(err.value)
+    assert (run / "checkpoint.pt").read_bytes() == before  # nothing trained, nothing written
+
+
+def test_a_fitting_prefetch_checkpoint_resumes(prefetch_run, tmp_path):
+    run = copy_run(prefetch_run, tmp_path)
+    assert train(run, *PREFETCH, "collector.total_frames=48")["frames"] == 48
+
+
 def test_a_fitting_checkpoint_resumes(base_run, tmp_path):
     run = copy_run(base_run, tmp_path)
     assert train(run, *TINY, "collector.total_frames=48")["frames"] == 48
@@ -385,6 +431,8 @@ def _failing_torch_save(error, after: int = 1):
     calls = []
 
     def save(obj, f, *a, **k):
+        if isinstance(f, io.BytesIO):  # in memory (pickling a tensor for the collector process): no disk involved
+            return real(obj, f, *a, **k)
         calls.append(1)
         if len(calls) <= after:
             return real(obj, f, *a, **k)
@@ -399,19 +447,21 @@ def _failing_torch_save(error, after: int = 1):
      r"\d+ bytes free on its file system"),
     (OSError(errno.ENOSPC, "No space left on device"), r"no space left on device"),
 ])
-def test_a_full_disk_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path, monkeypatch, capsys, error, cause):
+@pytest.mark.parametrize("learner", [TINY, PREFETCH], ids=["conv24", "fast"])
+def test_a_full_disk_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path, monkeypatch, capsys, error, cause,
+                                                                       learner):
     run = tmp_path / "run"
     monkeypatch.setattr(torch, "save", _failing_torch_save(error))
     with pytest.raises(TrainingError, match=rf"could not write checkpoint {run / 'checkpoint.pt'}: {cause}; the "
                                             r"previous checkpoint is unchanged"):
-        train(run, *TINY)
+        train(run, *learner)
     ckpt = load_checkpoint(run / "checkpoint.pt")  # the first one, whole and sealed
     assert ckpt["counters"]["frames"] == 16 and not list(run.glob("*.tmp"))
     monkeypatch.setattr(torch, "save", _failing_torch_save(error, after=0))
-    code, err = one_line(capsys, train, run, *TINY)
+    code, err = one_line(capsys, train, run, *learner)
     assert code == 2 and err.startswith(f"error: could not write checkpoint {run / 'checkpoint.pt'}")
     monkeypatch.undo()  # room again: the run resumes from the checkpoint that was kept
-    assert train(run, *TINY)["frames"] == 32
+    assert train(run, *learner)["frames"] == 32
 
 
 def test_a_run_dir_that_is_a_file_is_one_line(tmp_path, capsys):

@@ -40,7 +40,8 @@ def full_grid(special: dict | None = None) -> dict:
 def test_the_grid_is_the_same_for_every_reward_and_has_at_least_three_candidates():
     assert set(REWARDS) == {"baseline", "literal", "proposed"}
     assert len(CANDIDATES) >= 3 and len(SEEDS) >= 3
-    assert overrides("utd05") == ["optim.updates_per_batch=8"]
+    assert overrides("utd05") == ["learner=conv24", "optim.updates_per_batch=8"]  # each names its learner
+    assert all(overrides(c)[0].startswith("learner=") for c in CANDIDATES)
     assert "env.image.size=[12,16]" in overrides("fast") and "collector.prefetch=true" in overrides("fast")
     assert reward_recipe("literal") == ["--config-dir", "studies/config", "--config-name", "literal"]
     assert reward_recipe("baseline") == ["--config-name", "baseline"]
@@ -60,7 +61,7 @@ def test_each_reward_gets_its_own_winner_by_the_score_and_td_breaks_a_tie():
     assert block["winner"] == {"baseline": "in36x48", "literal": "default", "proposed": "utd05"}
     entry = block["tuning"]["proposed"]["utd05"]
     assert entry["seeds"] == [0, 1, 2] and entry["score"] == [5.0, 60.0, 25.0]  # absolute net progress per seed
-    assert entry["config"] == {"optim.updates_per_batch": 8}
+    assert entry["config"] == {"learner": "conv24", "optim.updates_per_batch": 8}
     assert set(block["tuning"]["baseline"]) == set(CANDIDATES)
     json.dumps(block)  # the block goes into table1_seeds.json as it is
 

@@ -4,19 +4,18 @@
 # Every key is typed and range-checked (vertinav/training/config.py); `--help` documents them.
 defaults:
   - optional schema: d3qn  # the typed schema, registered when recipes/d3qn.py imports vertinav.training.config
+  - learner: fast          # the network's input, size and loss, and where the drones step (recipes/config/learner/):
+                           # fast (default) | conv24, the 24 x 32 learner of the tuned Table I (learner=conv24)
   - override hydra/job_logging: none  # the recipe prints; no empty d3qn.log
   - _self_
 
 name: d3qn_proposed
 seed: 0
-threads: 2                 # torch intra-op threads for the learner
 device: cpu                # cpu | cuda | cuda:N: the learner and the policy's inference; the env stays on the CPU
 
 env:                       # vertinav.envs.make_env pipeline
   frames: 6                # §IV-A: six depth frames
-  # size: the 36 x 48 camera's depth resized to 24 x 32 (area average) for the network: the learner's convolutions
-  # cost ~2x less, and four seeds score level with 36 x 48 on the validation maps (docs/training.md, "Ablations")
-  image: {mode: scale, min_depth: 0.1, max_depth: 6.0, size: [24, 32]}
+  image: {mode: scale, min_depth: 0.1, max_depth: 6.0}  # size: the learner's
   depth_noise: null
   num_envs: 4              # drones flown side by side in one env: batched stepping and inference
   num_workers: 1           # > 1: ParallelEnv processes, each with num_envs drones
@@ -38,8 +37,7 @@ env:                       # vertinav.envs.make_env pipeline
 network:
   arch: tsm                # tsm | stacked (Xie et al. 2017 ablation)
   shift: forward           # forward (paper, s = 5) | bidirectional (TSM) | none (ablation)
-  channels: [8, 16, 16]     # sized for CPU training (benchmarks/learner_micro.py)
-  hidden: 128
+  # geometry, channels, hidden: the learner's
   norm: none               # none (paper) | layer: LayerNorm before every ReLU (PQN)
 
 loss:
@@ -49,7 +47,7 @@ loss:
   hard_update_period: 1000
   loss_function: smooth_l1 # Huber
   n_steps: 3               # n-step returns (1 = the paper's one-step target, Eq. 5)
-  impl: torchrl            # torchrl (DQNLoss) | direct: the same loss from the tensors (docs/training.md)
+  # impl (torchrl: DQNLoss | direct: the same loss from the tensors): the learner's
 
 optim:
   lr: 2.5e-4

@@ -1,21 +1,9 @@
-# The fast learner at update-to-data ratio 0.5: 12 x 16 frames, 4 x 4 patch convolutions of 16 channels, a 64-unit
-# head, the loss from the tensors and one collector process a batch ahead of the learner. Its throughput and its scores
-# on the validation maps: docs/training.md, "The fast learner". Not the default.
+# The default learner (recipes/config/learner/fast.yaml) at update-to-data ratio 0.5 (8 gradient steps of 32 per 16
+# frames), the ratio its first ten seeds were trained with: 7 of 10 over the ten-seed check's mark, one short of the
+# check's 8 (docs/training.md, "The fast learner").
 defaults:
   - d3qn
   - _self_
 name: d3qn_fast
-threads: 1                 # the learner keeps one core; the collector process's drones step on the other
-env:
-  image: {size: [12, 16]}  # the 24 x 32 frames area-averaged once more
-network:
-  geometry: patch4         # 4 x 4 patches of stride 4, 3 x 3 of stride 1, 3 x 3 of stride 2: 12 x 16 -> 3 x 4 -> 2 x 2
-  channels: [16, 16, 16]   # a 4 x 4 patch's 16 pixels into 16 channels
-  hidden: 64
-loss:
-  impl: direct             # DirectDQNLoss: DQNLoss's loss to 1e-6 (vertinav/objectives/direct.py)
 optim:
   updates_per_batch: 8     # update-to-data ratio 0.5
-collector:
-  prefetch: true           # batch k+1 collected in a process of its own while the learner learns from batch k; the
-                           # weights of collector.backend=ray with one collector, bit for bit (docs/training.md)

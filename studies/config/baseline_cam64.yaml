@@ -3,6 +3,7 @@
 # python recipes/d3qn.py --config-dir studies/config --config-name baseline_cam64
 defaults:
   - baseline
+  - override learner: conv24  # the 24 x 32 learner its kept results were trained with
   - _self_
 name: d3qn_baseline_cam64
 env:

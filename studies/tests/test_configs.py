@@ -25,11 +25,14 @@ CAM64 = ["+env.sim.camera.height=48", "+env.sim.camera.width=64"]
 NATIVE = ["env.image.size=null"]
 # and they took 8 gradient steps per 16 frames (UTD 0.5), the recipes' 4 (UTD 0.25) came after
 UTD05 = ["optim.updates_per_batch=8"]
-NAMED = [("combined", "d3qn", NATIVE + COMBINED + UTD05), ("combined_cam64", "d3qn", NATIVE + COMBINED + CAM64 + UTD05),
-         ("baseline_cam64", "baseline", NATIVE + CAM64 + UTD05),
+# with the 24 x 32 learner's network, loss and collector, the recipes' before the fast learner became the default
+CONV24 = ["learner=conv24"]
+NAMED = [("combined", "d3qn", CONV24 + NATIVE + COMBINED + UTD05),
+         ("combined_cam64", "d3qn", CONV24 + NATIVE + COMBINED + CAM64 + UTD05),
+         ("baseline_cam64", "baseline", CONV24 + NATIVE + CAM64 + UTD05),
          # the protocol's readings 1 and 2 (studies/table1_v1/protocol.md); 3, the chosen, is d3qn.yaml's
          ("literal", "d3qn", ["env.sim.reward_readings=[]", "env.sim.terminate_on_lidar=true", *UTD05]),
-         ("clearance_cruise", "d3qn", ["env.sim.reward_readings=[clearance_gating,cruise_altitude]",
+         ("clearance_cruise", "d3qn", [*CONV24, "env.sim.reward_readings=[clearance_gating,cruise_altitude]",
                                        "env.sim.terminate_on_lidar=true", *UTD05])]
 
 
@@ -85,14 +88,16 @@ def test_the_simulator_flies_the_named_readings(config_name, readings):
 
 
 def test_the_recipe_trains_the_reading_the_validation_table_chose():
-    """recipes/config/d3qn.yaml flies the reading docs/results/validation.json chose: the combined one at 24 x 32,
-    which is what the validation stage trained (studies/config/combined.yaml with env.image.size=[24,32]), at the
-    update-to-data ratio chosen since (0.25: 4 gradient steps per 16 frames; the stage trained at 0.5)."""
+    """recipes/config/d3qn.yaml flies the reading docs/results/validation.json chose: the combined one, which the
+    validation stage trained at 24 x 32 (studies/config/combined.yaml with env.image.size=[24,32]); with the conv24
+    learner the recipe is that stage at the update-to-data ratio chosen since (0.25: 4 gradient steps per 16
+    frames; the stage trained at 0.5)."""
     import json
 
     chosen = json.loads((ROOT / "docs" / "results" / "validation.json").read_text())["choice"]
     assert chosen == "combined"
-    recipe, stage = compose_recipe("d3qn", []), compose_study("combined")
+    assert compose_recipe("d3qn", []).env.sim == compose_recipe("d3qn", ["learner=conv24"]).env.sim  # any learner
+    recipe, stage = compose_recipe("d3qn", ["learner=conv24"]), compose_study("combined")
     assert (recipe.optim.updates_per_batch, stage.optim.updates_per_batch) == (4, 8)
     stage.env.image.size = [24, 32]
     stage.optim.updates_per_batch = 4

@@ -24,15 +24,34 @@ from typing import Any
 import torch
 
 from vertinav.errors import TrainingError, describe_os_error
+from vertinav.training.local_prefetch import LocalPrefetchCollector
 from vertinav.policy import FORMAT, CheckpointError, export_policy, load_checkpoint, save_atomic
 from vertinav.training.replay import dump_buffer, load_buffer, prune_dumps
 # what a checkpoint holds, and the checks before a resume loads it (imported from here too)
 from vertinav.training.resume_checks import (COUNTERS, MAX_COUNT, check_counters, check_learner_state,  # noqa: F401
-                                             check_like, check_plain_state, check_rng_state, check_rollout_state)
+                                             check_held_n_step, check_like, check_plain_state, check_rng_state,
+                                             check_rollout_state)
 from vertinav.training.rundir import changed_maps, map_file, map_hashes  # noqa: F401
 from vertinav.training.state import (collector_state, env_state, load_collector_state, load_env_state,  # noqa: F401
                                      load_multistep_state, load_plain_state, load_simulator_state, multistep_state,
                                      plain_state, rng_state, set_rng_state, simulator_state, to_cpu)
+
+
+# ------------------------------------------------------------------- the local prefetching collector
+def load_process_rollout(collector, policy, state: dict, path: str = ""):
+    """Runs in the local prefetching collector's process (:class:`LocalPrefetchCollector`): a checkpoint's drones,
+    carrier and frame stacks and RNG states of that process into its freshly built collector, each part checked
+    against it first (the same drones, worlds, keys, dtypes and shapes); the RNG states last (the check draws)."""
+    from vertinav.training.resume_checks import _error
+
+    if not isinstance(state, dict) or state.get("env") is None or set(state) != {"env", "collector", "rng"}:
+        raise _error(path, "prefetch.process", "not a collector process's drones, carrier and RNG states")
+    check_rollout_state({"env": state["env"], "collector": state["collector"]}, path, env=collector.env,
+                        collector=collector, n_step=None, policy=policy)
+    check_rng_state(state["rng"], path)
+    load_env_state(collector.env, state["env"])
+    load_collector_state(collector, state["collector"])
+    set_rng_state(state["rng"])
 
 
 # ----------------------------------------------------------------------------------- finiteness
@@ -181,14 +200,47 @@ class TrainState:
             load_env_state(self.env, ckpt["env"])
             load_collector_state(collector, ckpt["collector"])
             load_multistep_state(self.n_step, ckpt.get("n_step"))
+        elif self.prefetch_state() is not None and collector._held is not None:
+            # the drones resumed in the collector process (make_collector); the n-step window here, checked
+            # against the batch in flight (none is only after the last batch: the window then starts empty)
+            check_held_n_step(ckpt.get("n_step"), self.n_step, collector._held, self.run.checkpoint)
+            load_multistep_state(self.n_step, ckpt.get("n_step"))
         set_rng_state(ckpt["rng"])
+
+    def prefetch_state(self) -> dict | None:
+        """The local prefetching collector's part of the checkpoint, checked, for ``make_collector(prefetch_state=)``:
+        the batch that was in flight (a tensordict, or ``None``), the collector process's state and the function
+        that checks and loads it there. ``None`` when this run does not collect so or the checkpoint has none
+        (the drones then start new episodes)."""
+        from functools import partial
+
+        from vertinav.training.collectors import collector_settings
+        from vertinav.training.resume_checks import _check_td_state, _error
+        from vertinav.training.state import _td_from_state
+
+        saved = None if self.ckpt is None else self.ckpt.get("prefetch")
+        c = collector_settings(self.cfg.collector)
+        if saved is None or not (c["backend"] == "local" and c["prefetch"]):
+            return None
+        path = self.run.checkpoint
+        if not isinstance(saved, dict) or set(saved) != {"held", "process"}:
+            raise _error(path, "prefetch", "not a collector process's state (held, process)")
+        held = None
+        if saved["held"] is not None:
+            _check_td_state(saved["held"], "prefetch.held", path)
+            try:
+                held = _td_from_state(saved["held"])
+            except Exception as err:  # noqa: BLE001 - any malformed content is the checkpoint's
+                raise _error(path, "prefetch.held", f"not a batch ({type(err).__name__}: {err})") from None
+        return {"held": held, "process": saved["process"], "load_state": partial(load_process_rollout, path=str(path))}
 
     def describe_resume(self) -> str | None:
         """One line for the user on how this run resumed (``None``: a fresh run)."""
         ckpt = self.ckpt
         if ckpt is None:
             return None
-        how = ("exactly" if ckpt.get("env") else "new episodes: the drones of env.num_workers > 1 are not saved") \
+        how = ("exactly" if ckpt.get("env") or ckpt.get("prefetch") else
+               "new episodes: the drones of env.num_workers > 1 or of remote collectors are not saved") \
             if ckpt.get("buffer") else f"the replay buffer refills until {self.learn_from} frames"
         return (f"resumed from {self.run.checkpoint} at {self.counters['frames']} frames, "
                 f"{self.counters['updates']} updates ({how})")
@@ -211,6 +263,8 @@ class TrainState:
             "rng": rng_state(),
             "env": None if remote else env_state(self.env),  # None for env.num_workers > 1 or remote collectors
             "collector": None if remote else collector_state(self.collector),
+            # the local prefetching collector's batch in flight and its process's drones and RNG states
+            "prefetch": self.collector.state_dict() if isinstance(self.collector, LocalPrefetchCollector) else None,
             "n_step": multistep_state(self.n_step),
             "window": self.window,
             "buffer": buffer_dump,

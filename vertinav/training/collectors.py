@@ -129,7 +129,7 @@ def train_env_fn(env_cfg) -> Callable:
 
 def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done: int = 0, seed: int | None = None,
                    ray_init_config: dict | None = None, policy_device: str | torch.device = "cpu",
-                   keys: list | None = None):
+                   keys: list | None = None, prefetch_state: dict | None = None):
     """The collector of a training run that has ``frames_done`` frames behind it.
 
     ``cfg``: the training config (reads ``cfg.collector`` and ``cfg.loss.n_steps``).
@@ -149,7 +149,8 @@ def make_collector(cfg, make_env_fn: Callable, policy, *, env=None, frames_done:
     total = int(c["total_frames"]) - int(frames_done)
     init_random = max(0, int(c["init_random_frames"]) - int(frames_done))
     if c["backend"] == "local" and c["prefetch"]:
-        return _local_prefetch_collector(c, make_env_fn, policy, total, init_random, seed, keys)
+        return _local_prefetch_collector(c, make_env_fn, policy, total, int(c["init_random_frames"]) - int(frames_done),
+                                         seed, keys, prefetch_state)
     if c["backend"] == "local":
         from torchrl.collectors import Collector
 
@@ -176,10 +177,16 @@ def in_other_process(collector_cfg) -> bool:
     return c["backend"] == "ray" or bool(c["prefetch"])
 
 
-def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_random: int, seed, keys):
+def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_random: int, seed, keys,
+                              resume: dict | None = None):
     """One collector process one batch ahead (:class:`LocalPrefetchCollector`), with the arguments and seeds of
-    the Ray collector with one remote collector, so the two give the same batches."""
+    the Ray collector with one remote collector, so the two give the same batches. ``init_random``: random frames
+    still to come of the learner's count; resumed with a batch in flight, the process has collected it already."""
     from vertinav.training.local_prefetch import LocalPrefetchCollector
+
+    if resume is not None and resume["held"] is not None:
+        init_random -= resume["held"].numel()
+    init_random = max(0, init_random)
 
     kwargs = {"frames_per_batch": int(c["frames_per_batch"]), "init_random_frames": init_random, "device": "cpu",
               "max_frames_per_traj": -1, "reset_at_each_iter": False, "split_trajs": False,
@@ -187,8 +194,10 @@ def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_ran
               "postproc": _consolidate if keys is None else
               functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k for k in keys])}
     env_fn = make_env_fn if seed is None else _seeded_env_fn(make_env_fn, int(seed), 0, 0)  # as Ray's first
-    return LocalPrefetchCollector(env_fn, policy, total_frames=total,
-                                  collector_kwargs=kwargs, weight_update_interval=int(c["weight_update_interval"]))
+    return LocalPrefetchCollector(env_fn, policy, total_frames=total, collector_kwargs=kwargs,
+                                  weight_update_interval=int(c["weight_update_interval"]),
+                                  resume=None if resume is None else {"held": resume["held"], "process": resume["process"]},
+                                  load_state=None if resume is None else resume["load_state"])
 
 
 def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: int, ray_init_config, seed,

@@ -375,6 +375,9 @@ def check_overrides(overrides: list[str]) -> None:
             raise ConfigError(f"'{_clip(o.input_line)}': {renamed_message(key, o.input_line)}")
         if key.split(".")[0] == "hydra" or key.split("@")[0] == SCHEMA_GROUP or o.is_delete():
             continue
+        if key == LEARNER_GROUP:
+            _check_learner(o)
+            continue
         nullable = next((p for p in free if (key == p or key.startswith(p + ".")) and p in null_maps), None)
         if nullable and not (key == nullable and not o.is_sweep_override() and o.value() is None):
             raise ConfigError(f"'{_clip(o.input_line)}': {nullable} is a mapping whose default is null, and a mapping "
@@ -583,6 +586,7 @@ def training_differences(saved: dict, now: dict) -> list[str]:
 
 # ------------------------------------------------------------------------------------ recipes and help
 RECIPES_DIR = Path(__file__).resolve().parents[2] / "recipes" / "config"
+LEARNER_GROUP = "learner"  # the config group of the learners (recipes/config/learner/): `learner=conv24`
 
 
 def _defaults_of(path: Path) -> list[str]:
@@ -594,6 +598,23 @@ def _defaults_of(path: Path) -> list[str]:
         return []
     return [d for d in data.get("defaults", []) if isinstance(d, str) and d != "_self_"] \
         if isinstance(data, dict) else []
+
+
+def learners() -> list[str]:
+    """The options of the ``learner`` config group (``recipes/config/learner/*.yaml``)."""
+    return sorted(p.stem for p in (RECIPES_DIR / LEARNER_GROUP).glob("*.yaml"))
+
+
+def _check_learner(o) -> None:
+    """``learner=NAME`` (also a sweep ``learner=fast,conv24``): every NAME one of :func:`learners`."""
+    names = learners()
+    values = list(o.sweep_iterator()) if o.is_sweep_override() else [o.value()]
+    for value in values:
+        if value not in names:
+            close = difflib.get_close_matches(str(value), names, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError(f"'{_clip(o.input_line)}': learner must be one of {', '.join(names)}{hint} "
+                              "(recipes/config/learner/)")
 
 
 def training_recipes(config_dirs=()) -> dict[str, Path]:

@@ -62,17 +62,36 @@ def _read_commands(conn, commands: queue.SimpleQueue):
         commands.put(("close", None))
 
 
-def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, threads: int):
-    """The collector process: builds TorchRL's ``Collector`` over ``make_env_fn()`` and answers the pipe's
-    requests in order: ``("next", None)`` -> the next batch, ``("weights", state)`` ->
-    loaded into the policy, ``("close", None)`` -> returns. An exception is sent back as its traceback."""
+def _rollout_state(collector) -> dict:
+    """What the process's collector steps next: every drone and the env's transforms, the collector's carrier and
+    frame stacks, and the process's RNG states (its epsilon-greedy and random-action draws)."""
+    from vertinav.training.state import collector_state, env_state, rng_state
+
+    return {"env": env_state(collector.env), "collector": collector_state(collector), "rng": rng_state()}
+
+
+def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, threads: int,
+           resume: dict | None = None, load_state: Callable | None = None):
+    """The collector process: builds TorchRL's ``Collector`` over ``make_env_fn()`` (and has ``load_state(collector,
+    policy, resume)`` check and load ``resume``, a checkpoint's :func:`_rollout_state`, into it) and answers the pipe's requests in order: ``("next", None)`` ->
+    the next batch, ``("weights", state)`` -> loaded into the policy, ``("state", None)`` -> its
+    :func:`_rollout_state`, ``("close", None)`` -> returns. A checkpoint that does not fit is sent back as its
+    message, any other exception as its traceback."""
     from torchrl.collectors import Collector
+
+    from vertinav.policy import CheckpointError
 
     torch.set_num_threads(threads)
     policy = pickle.loads(policy)
     try:
         collector = Collector(make_env_fn, policy, total_frames=-1, **collector_kwargs)
+        if resume is not None:
+            load_state(collector, policy, resume)
         batches = iter(collector)
+    except CheckpointError as err:
+        _send(conn, ("checkpoint", str(err)))
+        conn.close()
+        return
     except BaseException:  # noqa: BLE001 - reported to the learner, which raises it
         _send(conn, ("error", traceback.format_exc()))
         conn.close()
@@ -88,6 +107,8 @@ def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, t
                 policy.load_state_dict(arg)
             elif cmd == "next":
                 _send(conn, ("batch", next(batches)))
+            elif cmd == "state":
+                _send(conn, ("state", _rollout_state(collector)))
     except BaseException:  # noqa: BLE001
         _send(conn, ("error", traceback.format_exc()))
     finally:
@@ -102,22 +123,28 @@ class LocalPrefetchCollector:
     policy the learner updates; the child acts with a CPU copy. ``collector_kwargs``: TorchRL ``Collector``
     arguments besides the env, the policy and ``total_frames``. ``total_frames``: the frames this collector
     gives before it stops. ``weight_update_interval``: ``update_policy_weights_()`` calls per push, as the Ray
-    collector's. ``threads``: the child's torch threads."""
+    collector's. ``threads``: the child's torch threads. ``resume``: a checkpoint's :meth:`state_dict`, its
+    ``held`` batch as a tensordict: the batch that was in flight is the first this collector gives, and
+    ``load_state(collector, policy, resume["process"])`` (picklable; it checks before it loads) puts the child's
+    drones, carrier and RNG states of the stop into the child's collector, so the run goes on as if not stopped."""
 
     def __init__(self, make_env_fn: Callable, policy, *, total_frames: int, collector_kwargs: dict,
-                 weight_update_interval: int = 1, threads: int = 1):
+                 weight_update_interval: int = 1, threads: int = 1, resume: dict | None = None,
+                 load_state: Callable | None = None):
         self.policy = policy
         self.total_frames = int(total_frames)
         self.collected_frames = 0
         self.interval = int(weight_update_interval)
         self._calls = 0
         self._pending = False
+        self._held = None if resume is None else resume["held"]  # given before anything is asked
         ctx = multiprocessing.get_context(_CONTEXT)
         self._conn, child = ctx.Pipe()
         # by value (see _send): the child's policy is a copy, which takes the learner's weights only when sent
         cpu_policy = pickle.dumps(_cpu_copy(policy), protocol=pickle.HIGHEST_PROTOCOL)
         self._proc = ctx.Process(target=_serve, args=(child, make_env_fn, cpu_policy, dict(collector_kwargs),
-                                                      int(threads)), daemon=True, name="vertinav-collector")
+                                                      int(threads), resume and resume["process"], load_state),
+                                 daemon=True, name="vertinav-collector")
         self._proc.start()
         child.close()
 
@@ -126,30 +153,41 @@ class LocalPrefetchCollector:
         _send(self._conn, ("next", None))
         self._pending = True
 
-    def _receive(self, timeout: float | None = None) -> TensorDictBase:
+    def _receive(self, timeout: float | None = None, want: str = "batch"):
         if timeout is not None and not self._conn.poll(timeout):
-            raise RuntimeError(f"the collector process sent no batch within {timeout:.0f} s")
+            raise RuntimeError(f"the collector process sent no {want} within {timeout:.0f} s")
         try:
             kind, value = _recv(self._conn)
         except EOFError as err:
             code = self._proc.exitcode
-            raise RuntimeError(f"the collector process ended (exit code {code}) before sending its batch") from err
-        self._pending = False
+            raise RuntimeError(f"the collector process ended (exit code {code}) before sending its {want}") from err
+        if kind == "batch":
+            self._pending = False
+        if kind == "checkpoint":
+            from vertinav.policy import CheckpointError
+
+            raise CheckpointError(value)
         if kind == "error":
             raise RuntimeError(f"the collector process failed:\n{value}")
+        if kind != want:
+            raise RuntimeError(f"the collector process sent a {kind} where a {want} was due")
         return value
 
     # ------------------------------------------------------------------------------ the collector API
     def __iter__(self) -> Iterator[TensorDictBase]:
         first = True
         while self.collected_frames < self.total_frames:
-            if not self._pending:  # the first batch, or the first after a break: nothing was asked for yet
-                self._request()
-            out = self._receive(_START_TIMEOUT_S if first else None)
+            if self._held is not None:  # taken off the pipe by state_dict, or the one a checkpoint kept
+                out, self._held = self._held, None
+            else:
+                if not self._pending:  # the first batch, or the first after a break: nothing was asked for yet
+                    self._request()
+                out = self._receive(_START_TIMEOUT_S if first else None)
             first = False
             self.collected_frames += out.numel()
-            if self.collected_frames < self.total_frames:
-                self._request()  # collected while the learner learns from `out`
+            # collected while the learner learns from `out`; after the last batch too, so that a checkpoint of the
+            # end holds the batch that follows it, with the weight lag of every other batch (state_dict)
+            self._request()
             yield out
 
     def update_policy_weights_(self):
@@ -159,6 +197,17 @@ class LocalPrefetchCollector:
         if self._calls % self.interval:
             return
         _send(self._conn, ("weights", {k: v.detach().cpu() for k, v in self.policy.state_dict().items()}))
+
+    def state_dict(self) -> dict:
+        """What a checkpoint keeps of the collection, for an exact resume: the batch in flight (taken off the pipe
+        and given next, as it would have been) and the child's :func:`_rollout_state` once it has loaded every
+        weight push sent so far, i.e. the drones as they stand before the next batch is asked for."""
+        from vertinav.training.state import _td_state
+
+        if self._pending:
+            self._held = self._receive(_START_TIMEOUT_S)
+        _send(self._conn, ("state", None))
+        return {"held": _td_state(self._held), "process": self._receive(_START_TIMEOUT_S, want="state")}
 
     def shutdown(self):
         """Ends the child (a batch in flight is dropped; a resumed run asks anew)."""

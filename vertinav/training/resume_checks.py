@@ -334,6 +334,12 @@ def _check_n_step(saved, n_step, step, path, action_dtypes=(), key: str = "n_ste
         _check_tensor(got[k], torch.empty((*batch, *w.shape[1:]), dtype=w.dtype), f"{key}.data.{'.'.join(k)}", path)
 
 
+def check_held_n_step(saved, n_step, held, path):
+    """The n-step window of a checkpoint that the local prefetching collector resumes, against the batch in flight
+    it kept (``[drones, time]``: its first step is one step of this run's drones as the replay pipeline takes it)."""
+    _check_n_step(saved, n_step, held[:, 0] if held.ndim > 1 else held, path)
+
+
 def _probe_step(env, collector, policy, device):
     """What the collector holds after a step, built without stepping: its carrier (this run's observations)
     with the policy's outputs (one greedy-or-random choice on a copy) and the env's ``next`` entries."""
