@@ -2,6 +2,7 @@
 
     python benchmarks/recipe_throughput.py [--frames 3200] [--rounds 2] [--variant NAME='KEY=VALUE ...'] ...
     python benchmarks/recipe_throughput.py --against fbf9df7 --variant fast='KEY=VALUE ...'   # beside a revision
+    python benchmarks/recipe_throughput.py --learner conv24   # every variant with that learner (recipes/config/learner/)
 
 Each variant runs ``recipes/d3qn.py`` for ``--frames`` frames (200 of them random, no periodic
 greedy flight, no snapshots) in a fresh run folder, in alternating rounds so that a shared, noisy
@@ -35,8 +36,8 @@ from revision import revision_tree  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_VARIANTS = {
-    "local": "threads=2",
-    "ray": "collector.backend=ray collector.num_collectors=1 threads=1",
+    "local": "collector.prefetch=false threads=2",
+    "ray": "collector.backend=ray collector.num_collectors=1 collector.prefetch=false threads=1",
     "ray_prefetch": "collector.backend=ray collector.num_collectors=1 collector.prefetch=true threads=1",
     "local_prefetch": "collector.prefetch=true threads=1",
 }
@@ -82,6 +83,8 @@ def main():
                     help="also run the recipe of git revision REV, first: the reference")
     ap.add_argument("--against-overrides", default="", metavar="'KEY=VALUE ...'",
                     help="with --against: overrides for REV's runs only")
+    ap.add_argument("--learner", default=None, metavar="NAME",
+                    help="the learner of every variant (learner=NAME before its overrides); not of --against's runs")
     args = ap.parse_args()
     if args.frames < 400 or args.rounds < 1:
         ap.error("--frames must be >= 400 (200 random frames, then learning) and --rounds >= 1")
@@ -93,7 +96,13 @@ def main():
         variants[name] = overrides
     if args.against_overrides and not args.against:
         ap.error("--against-overrides applies with --against only")
-    variants = variants or DEFAULT_VARIANTS
+    variants = variants or dict(DEFAULT_VARIANTS)
+    if args.learner is not None:
+        from vertinav.training.config import learners
+
+        if args.learner not in learners():
+            ap.error(f"--learner {args.learner!r}: must be one of {', '.join(learners())} (recipes/config/learner/)")
+        variants = {name: f"learner={args.learner} {overrides}".strip() for name, overrides in variants.items()}
     roots = {name: ROOT for name in variants}
     rates = {name: [] for name in variants}
     utd = {}

@@ -99,9 +99,13 @@ def train(cfg: DictConfig, stop: StopRequest, run: RunDir, ckpt: dict | None):
     collector = make_collector(cfg, train_env_fn(cfg.env), policy, env=None if remote else env,
                                frames_done=counters["frames"], seed=seed + counters["frames"] if remote else None,
                                policy_device=device, keys=READ_KEYS, prefetch_state=state.prefetch_state())
-    logger = make_logger(cfg.logger, run.path)
-    evaluate = GreedyEvaluation(cfg, env, net, actor, device, seed) if cfg.logger.eval_interval else None
-    state.resume_rollout(collector, policy, device, remote)  # the drones, the collector, then the RNG states
+    try:  # a failure before the loop ends the collector's processes and actors too (the loop's `finally` after)
+        logger = make_logger(cfg.logger, run.path)
+        evaluate = GreedyEvaluation(cfg, env, net, actor, device, seed) if cfg.logger.eval_interval else None
+        state.resume_rollout(collector, policy, device, remote)  # the drones, the collector, then the RNG states
+    except BaseException:
+        collector.shutdown()
+        raise
 
     # the loop's settings read once: an OmegaConf lookup costs more than a Python attribute, every batch
     updates = (int(cfg.optim.updates_per_batch), float(cfg.optim.max_grad_norm), int(cfg.optim.reset_interval),

@@ -683,6 +683,7 @@ def test_evaluate_bad_map_from_the_shell_has_no_traceback(tmp_path):
     ("benchmarks/recipe_throughput.py", ["--frames", "100"], None),
     ("benchmarks/recipe_throughput.py", ["--variant", "no name"], None),
     ("benchmarks/recipe_throughput.py", ["--against-overrides", "threads=1"], None),
+    ("benchmarks/recipe_throughput.py", ["--learner", "conv"], None),
     ("benchmarks/learner_profile.py", ["--variants", "torchrl,fast"], None),
     ("benchmarks/learner_profile.py", ["--steps", "0"], None),
     ("benchmarks/recipe_throughput.py", ["--against", "no-such-revision-xyz", "--frames", "400", "--rounds", "1"],

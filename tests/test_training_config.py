@@ -336,3 +336,7 @@ def test_help_lists_the_recipes_and_documents_every_key(cli):
     assert "optim.lr                       Adam learning rate (a number, > 0 and finite)" in out.stdout
     assert "lr: 0.00025" in out.stdout  # the composed config with its values
     assert "  combined " in out.stdout  # --config-dir studies/config adds the studies' recipes
+    # the learners, each with its file: `learner=NAME` is a choice of any recipe
+    assert "Learners (learner=NAME" in out.stdout
+    for name in training_config.learners():
+        assert f"  {name} " in out.stdout and f"recipes/config/learner/{name}.yaml" in out.stdout

@@ -4,6 +4,7 @@ an overwrite must be asked for, logs never repeat rows, a replay buffer is never
 from __future__ import annotations
 
 import csv
+import os
 import pickle
 import random
 import signal
@@ -116,6 +117,19 @@ def test_resuming_the_in_process_collector_is_exact(tmp_path):
     assert_same_logs(ref, run)
 
 
+def test_resuming_with_pushes_every_second_batch_is_exact(tmp_path):
+    """collector.weight_update_interval=2: the push schedule and the weights the collector process acts with
+    (not the learner's then) are in the checkpoint too."""
+    every2 = "collector.weight_update_interval=2"
+    ref, run = tmp_path / "reference", tmp_path / "resumed"
+    assert train(ref, *EXACT, every2)["frames"] == 192
+    assert train(run, *EXACT[1:], "collector.total_frames=96", every2)["frames"] == 96
+    assert load_checkpoint(run / "checkpoint.pt")["prefetch"]["calls"] == 3  # batches 64, 80, 96: mid-schedule
+    assert train(run, *EXACT, every2)["frames"] == 192
+    assert_same_weights(ref, run)
+    assert_same_logs(ref, run)
+
+
 def test_kill_9_at_random_points_then_resume_is_bit_for_bit(reference, tmp_path):
     rng = random.Random(20240611)
     seen = []
@@ -135,9 +149,11 @@ def test_kill_9_at_random_points_then_resume_is_bit_for_bit(reference, tmp_path)
 
 
 def test_ctrl_c_checkpoints_exits_0_and_resumes_exactly(reference, tmp_path):
-    proc = _start(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """A terminal's Ctrl-C: SIGINT to the whole process group, the collector process too (it ignores it; the
+    learner checkpoints, with the collector's part, and stops it)."""
+    proc = _start(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for_checkpoint(tmp_path, proc, 32)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert "Traceback" not in err
@@ -332,8 +348,9 @@ def test_checkpoints_come_by_wall_time_as_well_as_by_frames(tmp_path, monkeypatc
     assert saved == [64]
 
 
-# the keys of a training checkpoint of format vertinav-d3qn-1: a key added, dropped or renamed is a new format
-# (bump vertinav.policy.FORMAT and keep reading this one)
+# the keys of a training checkpoint of format vertinav-d3qn-1: a key dropped or renamed is a new format (bump
+# vertinav.policy.FORMAT and keep reading this one); a key added is read with .get, absent from older files
+# (`prefetch`: a checkpoint without it resumes with new episodes)
 CHECKPOINT_KEYS = {"format", "config", "model", "loss", "exploration", "optimizer", "target_updater", "counters", "rng",
                    "env", "collector", "prefetch", "n_step", "window", "buffer", "maps"}
 
@@ -344,5 +361,6 @@ def test_a_training_checkpoint_keeps_the_keys_of_its_format(reference):
     assert set(ckpt["counters"]) == set(checkpoint.COUNTERS) and ckpt["buffer"]["dir"]
     assert set(ckpt["window"]) >= {"return", "td", "loss"}
     # the default learner's drones step in the collector process: their state is its part, with the batch in flight
-    assert ckpt["env"] is None and ckpt["collector"] is None and set(ckpt["prefetch"]) == {"held", "process"}
-    assert set(ckpt["prefetch"]["process"]) == {"env", "collector", "rng"} and ckpt["prefetch"]["held"] is not None
+    assert ckpt["env"] is None and ckpt["collector"] is None and set(ckpt["prefetch"]) == {"held", "calls", "process"}
+    assert set(ckpt["prefetch"]["process"]) == {"env", "collector", "rng", "policy"}
+    assert ckpt["prefetch"]["held"] is not None

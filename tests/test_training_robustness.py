@@ -313,6 +313,10 @@ PREFETCH_RESEALED = {
                                                                   r"needs a tensordict"),
     "a collector process without its RNG": (lambda c: c["prefetch"]["process"].pop("rng"),
                                             r"prefetch.process: not a collector process's drones"),
+    "a collector process's weights of another shape": (
+        _set("prefetch.process.policy", lambda w: {k: v.reshape(-1) if v.ndim > 1 else v for k, v in w.items()}),
+        r"prefetch.process.policy"),
+    "a push count of text": (_set("prefetch.calls", "3"), r"prefetch.calls: '3' where this run needs a count"),
     "a collector process's drone dropped": (_drop_a_process_drone, r"env.sims: 1 entries where this run flies 2"),
     "a collector process's drone shrunk": (_set("prefetch.process.env.sims.0.mujoco", lambda t: t[:-4]),
                                            r"env.sims\[0\].mujoco: a float64 tensor of shape \(56,\)"),

@@ -10,7 +10,7 @@ role: validation                # refuses a test map, the training maze and gene
 maps: [procedural:80001, procedural:80002, procedural:80003]
 trials: 12
 flight_time_cap: 200.0
-# methods: evaluate.yaml's random policy and committed agents (the default recipe's seed 0, the yardstick);
+# methods: evaluate.yaml's random policy and committed agents (the conv24 learner's seed 0, the yardstick);
 # add trained agents with +methods.NAME=checkpoint
 generalisation: null
 record:

@@ -4,6 +4,7 @@
 # python recipes/d3qn.py --config-dir studies/config --config-name literal
 defaults:
   - d3qn
+  - override learner: conv24  # the 24 x 32 learner its kept results were trained with
   - _self_
 name: d3qn_literal
 env:

@@ -31,7 +31,7 @@ NAMED = [("combined", "d3qn", CONV24 + NATIVE + COMBINED + UTD05),
          ("combined_cam64", "d3qn", CONV24 + NATIVE + COMBINED + CAM64 + UTD05),
          ("baseline_cam64", "baseline", CONV24 + NATIVE + CAM64 + UTD05),
          # the protocol's readings 1 and 2 (studies/table1_v1/protocol.md); 3, the chosen, is d3qn.yaml's
-         ("literal", "d3qn", ["env.sim.reward_readings=[]", "env.sim.terminate_on_lidar=true", *UTD05]),
+         ("literal", "d3qn", [*CONV24, "env.sim.reward_readings=[]", "env.sim.terminate_on_lidar=true", *UTD05]),
          ("clearance_cruise", "d3qn", [*CONV24, "env.sim.reward_readings=[clearance_gating,cruise_altitude]",
                                        "env.sim.terminate_on_lidar=true", *UTD05])]
 

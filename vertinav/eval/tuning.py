@@ -33,9 +33,9 @@ REWARDS = {
 CANDIDATES = {
     "default": {"learner": "conv24", "optim.updates_per_batch": 4},
     "utd05": {"learner": "conv24", "optim.updates_per_batch": 8},
-    "fast": {"learner": "fast", "env.image.size": [12, 16], "network.geometry": "patch4", "network.channels": [16, 16, 16],
-             "network.hidden": 64, "loss.impl": "direct", "optim.updates_per_batch": 8,
-             "collector.backend": "ray", "collector.num_collectors": 1, "collector.prefetch": True},
+    "fast": {"learner": "fast", "env.image.size": [12, 16], "network.geometry": "patch4",
+             "network.channels": [16, 16, 16], "network.hidden": 64, "loss.impl": "direct",
+             "optim.updates_per_batch": 8, "collector.backend": "ray", "collector.num_collectors": 1, "collector.prefetch": True},
     "in36x48": {"learner": "conv24", "env.image.size": [36, 48], "optim.updates_per_batch": 8},
 }
 SEEDS = (0, 1, 2)

@@ -40,15 +40,18 @@ from vertinav.training.state import (collector_state, env_state, load_collector_
 # ------------------------------------------------------------------- the local prefetching collector
 def load_process_rollout(collector, policy, state: dict, path: str = ""):
     """Runs in the local prefetching collector's process (:class:`LocalPrefetchCollector`): a checkpoint's drones,
-    carrier and frame stacks and RNG states of that process into its freshly built collector, each part checked
+    carrier and frame stacks, RNG states and weights of that process into its freshly built collector and policy,
+    each part checked
     against it first (the same drones, worlds, keys, dtypes and shapes); the RNG states last (the check draws)."""
     from vertinav.training.resume_checks import _error
 
-    if not isinstance(state, dict) or state.get("env") is None or set(state) != {"env", "collector", "rng"}:
-        raise _error(path, "prefetch.process", "not a collector process's drones, carrier and RNG states")
+    if not isinstance(state, dict) or state.get("env") is None or set(state) != {"env", "collector", "rng", "policy"}:
+        raise _error(path, "prefetch.process", "not a collector process's drones, carrier, RNG states and weights")
+    check_like(state["policy"], dict(policy.state_dict()), "prefetch.process.policy", path)
     check_rollout_state({"env": state["env"], "collector": state["collector"]}, path, env=collector.env,
                         collector=collector, n_step=None, policy=policy)
     check_rng_state(state["rng"], path)
+    policy.load_state_dict(state["policy"])
     load_env_state(collector.env, state["env"])
     load_collector_state(collector, state["collector"])
     set_rng_state(state["rng"])
@@ -141,6 +144,7 @@ class TrainState:
     remote: bool = False  # collectors in other processes: the drones' state is not saved
     ckpt: dict | None = None
     learn_from: int = -1  # frames collected before the first gradient step
+    _prefetch: dict | None = None  # prefetch_state's, once checked
 
     def __post_init__(self):
         if self.learn_from < 0:
@@ -202,7 +206,7 @@ class TrainState:
             load_multistep_state(self.n_step, ckpt.get("n_step"))
         elif self.prefetch_state() is not None and collector._held is not None:
             # the drones resumed in the collector process (make_collector); the n-step window here, checked
-            # against the batch in flight (none is only after the last batch: the window then starts empty)
+            # against the batch in flight (a checkpoint always holds one, an edited file may not: then it starts empty)
             check_held_n_step(ckpt.get("n_step"), self.n_step, collector._held, self.run.checkpoint)
             load_multistep_state(self.n_step, ckpt.get("n_step"))
         set_rng_state(ckpt["rng"])
@@ -218,13 +222,18 @@ class TrainState:
         from vertinav.training.resume_checks import _check_td_state, _error
         from vertinav.training.state import _td_from_state
 
+        if self._prefetch is not None:
+            return self._prefetch
         saved = None if self.ckpt is None else self.ckpt.get("prefetch")
         c = collector_settings(self.cfg.collector)
         if saved is None or not (c["backend"] == "local" and c["prefetch"]):
             return None
         path = self.run.checkpoint
-        if not isinstance(saved, dict) or set(saved) != {"held", "process"}:
-            raise _error(path, "prefetch", "not a collector process's state (held, process)")
+        if not isinstance(saved, dict) or set(saved) != {"held", "calls", "process"}:
+            raise _error(path, "prefetch", "not a collector process's state (held, calls, process)")
+        calls = saved["calls"]
+        if isinstance(calls, bool) or not isinstance(calls, int) or calls < 0:
+            raise _error(path, "prefetch.calls", f"{calls!r} where this run needs a count of weight pushes")
         held = None
         if saved["held"] is not None:
             _check_td_state(saved["held"], "prefetch.held", path)
@@ -232,7 +241,9 @@ class TrainState:
                 held = _td_from_state(saved["held"])
             except Exception as err:  # noqa: BLE001 - any malformed content is the checkpoint's
                 raise _error(path, "prefetch.held", f"not a batch ({type(err).__name__}: {err})") from None
-        return {"held": held, "process": saved["process"], "load_state": partial(load_process_rollout, path=str(path))}
+        self._prefetch = {"held": held, "calls": calls, "process": saved["process"],
+                          "load_state": partial(load_process_rollout, path=str(path))}
+        return self._prefetch
 
     def describe_resume(self) -> str | None:
         """One line for the user on how this run resumed (``None``: a fresh run)."""

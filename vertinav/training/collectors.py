@@ -190,13 +190,12 @@ def _local_prefetch_collector(c: dict, make_env_fn, policy, total: int, init_ran
 
     kwargs = {"frames_per_batch": int(c["frames_per_batch"]), "init_random_frames": init_random, "device": "cpu",
               "max_frames_per_traj": -1, "reset_at_each_iter": False, "split_trajs": False,
-              "auto_register_policy_transforms": False,
-              "postproc": _consolidate if keys is None else
-              functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k for k in keys])}
+              "auto_register_policy_transforms": False, "postproc": _packing(keys)}
     env_fn = make_env_fn if seed is None else _seeded_env_fn(make_env_fn, int(seed), 0, 0)  # as Ray's first
     return LocalPrefetchCollector(env_fn, policy, total_frames=total, collector_kwargs=kwargs,
                                   weight_update_interval=int(c["weight_update_interval"]),
-                                  resume=None if resume is None else {"held": resume["held"], "process": resume["process"]},
+                                  resume=None if resume is None else
+                                  {"held": resume["held"], "calls": resume["calls"], "process": resume["process"]},
                                   load_state=None if resume is None else resume["load_state"])
 
 
@@ -236,10 +235,7 @@ def _ray_collector(cfg, c: dict, make_env_fn, policy, total: int, init_random: i
         "frames_per_batch": int(c["frames_per_batch"]), "total_frames": total, "init_random_frames": init_random,
         "device": "cpu",
         # a batch leaves its actor as one buffer: pickling 41 tensors one by one costs ten times more
-        "collector_kwargs": {"auto_register_policy_transforms": False,
-                             "postproc": _consolidate if keys is None else
-                             functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k
-                                                                     for k in keys])},
+        "collector_kwargs": {"auto_register_policy_transforms": False, "postproc": _packing(keys)},
         "remote_configs": remote,
         "ray_init_config": dict(ray_init_config) if ray_init_config is not None else
         ray_init_args(c["address"], "collector.address"),
@@ -281,6 +277,13 @@ def _seeded_env(make_env_fn, torch_seed: int, env_seed: int):
     env = make_env_fn()
     env.set_seed(env_seed)
     return env
+
+
+def _packing(keys: list | None):
+    """A collector process's postproc: the batch (only ``keys`` of it, when given) packed into one storage."""
+    if keys is None:
+        return _consolidate
+    return functools.partial(_select_consolidate, [tuple(k) if isinstance(k, list) else k for k in keys])
 
 
 def _consolidate(td):

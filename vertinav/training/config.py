@@ -702,6 +702,12 @@ def help_text(config_sources=None) -> str:
     for name, path in sorted(recipes.items()):
         first = next((ln[1:].strip() for ln in path.read_text().splitlines() if ln.startswith("#")), "")
         lines.append(f"  {name:<16} {first}  [{_rel(path)}]")
+    lines += ["", f"Learners ({LEARNER_GROUP}=NAME, any recipe; the network's input and convolutions, the loss, where "
+              "the drones step):"]
+    for name in learners():
+        path = RECIPES_DIR / LEARNER_GROUP / f"{name}.yaml"
+        text = [ln[1:].strip() for ln in path.read_text().splitlines() if ln.startswith("#") and "@package" not in ln]
+        lines.append(f"  {name:<16} {text[0] if text else ''}  [{_rel(path)}]")
     lines += ["", "Settings (KEY=VALUE; every key below exists in every recipe):"]
     section = None
     for key, (tp, meta) in schema_keys().items():

@@ -14,6 +14,11 @@ env and torch generator are seeded as the Ray collector's (``make_collector`` pa
 the Ray collector's arguments, so the same seed gives the same batches, and the same weights, as
 ``collector.backend=ray`` with one collector (``tests/test_local_prefetch.py``).
 
+A checkpoint keeps the collection too (:meth:`LocalPrefetchCollector.state_dict`): the batch in flight (the
+process keeps one in flight after the last batch as well) and the process's drones, carrier and RNG states once
+it has loaded every push sent; a resumed process checks and loads them and gives that batch first, so a resume
+with the replay buffer is the run that was not stopped, bit for bit (``tests/test_training_resume.py``).
+
 TorchRL's own multi-process collectors overlap collection too (``MultiaSyncCollector``, or
 ``MultiSyncCollector`` between batches), but their weights reach the workers through shared memory or a
 background thread, at a point that depends on timing: the same seed would not give the same run.
@@ -21,9 +26,11 @@ background thread, at a point that depends on timing: the same seed would not gi
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import pickle
 import queue
+import signal
 import threading
 import traceback
 from collections.abc import Callable, Iterator
@@ -62,20 +69,24 @@ def _read_commands(conn, commands: queue.SimpleQueue):
         commands.put(("close", None))
 
 
-def _rollout_state(collector) -> dict:
+def _rollout_state(collector, policy) -> dict:
     """What the process's collector steps next: every drone and the env's transforms, the collector's carrier and
-    frame stacks, and the process's RNG states (its epsilon-greedy and random-action draws)."""
+    frame stacks, the process's RNG states (its epsilon-greedy and random-action draws) and the weights it acts
+    with (with ``weight_update_interval > 1`` not the learner's)."""
     from vertinav.training.state import collector_state, env_state, rng_state
 
-    return {"env": env_state(collector.env), "collector": collector_state(collector), "rng": rng_state()}
+    from vertinav.training.state import to_cpu
+
+    return {"env": env_state(collector.env), "collector": collector_state(collector), "rng": rng_state(),
+            "policy": to_cpu(dict(policy.state_dict()))}
 
 
 def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, threads: int,
            resume: dict | None = None, load_state: Callable | None = None):
     """The collector process: builds TorchRL's ``Collector`` over ``make_env_fn()`` (and has ``load_state(collector,
-    policy, resume)`` check and load ``resume``, a checkpoint's :func:`_rollout_state`, into it) and answers the pipe's requests in order: ``("next", None)`` ->
-    the next batch, ``("weights", state)`` -> loaded into the policy, ``("state", None)`` -> its
-    :func:`_rollout_state`, ``("close", None)`` -> returns. A checkpoint that does not fit is sent back as its
+    policy, resume)`` check and load ``resume``, a checkpoint's :func:`_rollout_state`, into it) and answers the
+    pipe's requests in order: ``("next", None)`` -> the next batch, ``("weights", state)`` -> loaded into the
+    policy, ``("state", None)`` -> its :func:`_rollout_state`, ``("close", None)`` -> returns. A checkpoint that does not fit is sent back as its
     message, any other exception as its traceback."""
     from torchrl.collectors import Collector
 
@@ -87,6 +98,7 @@ def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, t
         collector = Collector(make_env_fn, policy, total_frames=-1, **collector_kwargs)
         if resume is not None:
             load_state(collector, policy, resume)
+            _send(conn, ("ready", None))
         batches = iter(collector)
     except CheckpointError as err:
         _send(conn, ("checkpoint", str(err)))
@@ -108,7 +120,7 @@ def _serve(conn, make_env_fn: Callable, policy: bytes, collector_kwargs: dict, t
             elif cmd == "next":
                 _send(conn, ("batch", next(batches)))
             elif cmd == "state":
-                _send(conn, ("state", _rollout_state(collector)))
+                _send(conn, ("state", _rollout_state(collector, policy)))
     except BaseException:  # noqa: BLE001
         _send(conn, ("error", traceback.format_exc()))
     finally:
@@ -135,9 +147,9 @@ class LocalPrefetchCollector:
         self.total_frames = int(total_frames)
         self.collected_frames = 0
         self.interval = int(weight_update_interval)
-        self._calls = 0
         self._pending = False
         self._held = None if resume is None else resume["held"]  # given before anything is asked
+        self._calls = 0 if resume is None else int(resume["calls"])  # where the push schedule stood
         ctx = multiprocessing.get_context(_CONTEXT)
         self._conn, child = ctx.Pipe()
         # by value (see _send): the child's policy is a copy, which takes the learner's weights only when sent
@@ -145,8 +157,11 @@ class LocalPrefetchCollector:
         self._proc = ctx.Process(target=_serve, args=(child, make_env_fn, cpu_policy, dict(collector_kwargs),
                                                       int(threads), resume and resume["process"], load_state),
                                  daemon=True, name="vertinav-collector")
-        self._proc.start()
+        with _signals_ignored():  # the learner stops the run: a terminal's Ctrl-C to the group must not kill the child
+            self._proc.start()
         child.close()
+        if resume is not None:  # the child checked and loaded the checkpoint's part before anything is learnt
+            self._receive(_START_TIMEOUT_S, want="ready")
 
     # ------------------------------------------------------------------------------------ the pipe
     def _request(self):
@@ -207,10 +222,11 @@ class LocalPrefetchCollector:
         if self._pending:
             self._held = self._receive(_START_TIMEOUT_S)
         _send(self._conn, ("state", None))
-        return {"held": _td_state(self._held), "process": self._receive(_START_TIMEOUT_S, want="state")}
+        return {"held": _td_state(self._held), "calls": self._calls,
+                "process": self._receive(_START_TIMEOUT_S, want="state")}
 
     def shutdown(self):
-        """Ends the child (a batch in flight is dropped; a resumed run asks anew)."""
+        """Ends the child; a batch in flight is dropped (a checkpoint written before has it: :meth:`state_dict`)."""
         if self._proc.is_alive():
             try:
                 if self._pending and self._conn.poll(_START_TIMEOUT_S):  # the child may be writing it: take it
@@ -229,6 +245,22 @@ class LocalPrefetchCollector:
         proc = getattr(self, "_proc", None)
         if proc is not None and proc.is_alive():
             proc.terminate()
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored while the child starts: a spawned interpreter keeps an ignored signal ignored, so
+    a Ctrl-C or SIGTERM sent to the whole process group reaches the learner (which checkpoints and stops the child)
+    and not the child. Outside the main thread (no signal handlers there) nothing changes."""
+    try:
+        saved = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        saved = {}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 def _cpu_copy(policy):
