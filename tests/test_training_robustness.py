@@ -284,15 +284,20 @@ RESEALED = {
 }
 
 
-@pytest.mark.parametrize("case", list(RESEALED))
-def test_a_resealed_checkpoint_that_does_not_fit_is_refused_naming_the_key(base_run, tmp_path, case):
-    edit, match = RESEALED[case]
-    run = copy_run(base_run, tmp_path)
+def refused(base, tmp_path, edit, match, overrides):
+    """The run ``base`` copied, its checkpoint edited and resealed, resumed with ``overrides``: one
+    ``CheckpointError`` line naming the file and ``match``, and nothing trained or written."""
+    run = copy_run(base, tmp_path)
     before = reseal(run, edit)
     with pytest.raises(CheckpointError, match=match) as err:
-        train(run, *TINY, "collector.total_frames=48")
+        train(run, *overrides, "collector.total_frames=48")
     assert str(err.value).startswith(f"checkpoint {run / 'checkpoint.pt'}: ") and "\n" not in str(err.value)
     assert (run / "checkpoint.pt").read_bytes() == before  # nothing trained, nothing written
+
+
+@pytest.mark.parametrize("case", list(RESEALED))
+def test_a_resealed_checkpoint_that_does_not_fit_is_refused_naming_the_key(base_run, tmp_path, case):
+    refused(base_run, tmp_path, *RESEALED[case], TINY)
 
 
 @pytest.fixture(scope="module")
@@ -328,13 +333,7 @@ PREFETCH_RESEALED = {
 def test_a_resealed_prefetch_checkpoint_that_does_not_fit_is_refused_naming_the_key(prefetch_run, tmp_path, case):
     """The local prefetching collector's part of a checkpoint (the batch in flight, the process's drones and RNG
     states) is checked as the rest: in this process, or in the collector process before it steps, one line."""
-    edit, match = PREFETCH_RESEALED[case]
-    run = copy_run(prefetch_run, tmp_path)
-    before = reseal(run, edit)
-    with pytest.raises(CheckpointError, match=match) as err:
-        train(run, *PREFETCH, "collector.total_frames=48")
-    assert str(err.value).startswith(f"checkpoint {run / 'checkpoint.pt'}: ") and "\n" not in str(err.value)
-    assert (run / "checkpoint.pt").read_bytes() == before  # nothing trained, nothing written
+    refused(prefetch_run, tmp_path, *PREFETCH_RESEALED[case], PREFETCH)
 
 
 def test_a_fitting_prefetch_checkpoint_resumes(prefetch_run, tmp_path):
